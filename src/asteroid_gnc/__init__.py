@@ -1,0 +1,17 @@
+"""asteroid_gnc: seeker-based adaptive guidance for asteroid close-proximity operations.
+
+Reproduces and extends Gaudet, Linares & Furfaro, "Seeker based Adaptive Guidance via
+Reinforcement Meta-Learning Applied to Asteroid Close Proximity Operations" (AAS 19-628).
+
+Layers (data flows one way): ``config``/``scenario`` -> ``physics`` -> ``sensors`` -> ``env`` ->
+``policies``/``evaluation`` -> ``cli``.
+"""
+
+__version__ = "0.1.0"
+
+
+def enable_x64() -> None:
+    """Enable float64 in JAX (needed for ``dtype="float64"`` configs and physics tests)."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)

@@ -1,0 +1,400 @@
+"""Configuration: one frozen dataclass per concern, presets built from the paper's tables.
+
+Every number carries its unit in its name and its source in its comment. Presets:
+
+* ``paper``: the paper's test conditions (Tables 2-5, 7), ellipsoid gravity.
+* ``paper-train``: as the paper trains: point-mass gravity (same GM distribution as the test).
+* ``increased-variation``: the paper's section of that name (biases 0.1, f_min 0.40, spin up to
+  6e-4 rad/s, centre-of-mass variation 0.2 m).
+* ``small-lander``: 20 cm cube, 5 kg, 10 mN thrusters; geometry and adaptation ranges scaled.
+* ``reference-code``: the authors' reference code where it differs (SRP 1e-6, Isp 210 s, triaxial
+  asteroids up to 400 m).
+
+Overrides by field name: ``make_config("paper", srp_max_ms2=1e-6)`` or ``"asteroid.srp_max_ms2"``.
+An impossible value raises ``ValueError`` naming the field and what is allowed.
+"""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+from dataclasses import dataclass, field
+
+from .physics.spacecraft import PAPER_THRUSTER_POSITIONS_M
+
+
+def _err(section: str, name: str, value, allowed: str) -> ValueError:
+    return ValueError(f"{section}.{name} = {value!r} is invalid: {allowed}")
+
+
+def _check_range(section, name, value, lo=None, hi=None, strict_lo=False):
+    try:
+        a, b = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise _err(section, name, value, "expected a (min, max) pair of numbers") from None
+    if not (a <= b):
+        raise _err(section, name, value, "min must be <= max")
+    for v in (a, b):
+        if lo is not None and (v < lo or (strict_lo and v <= lo)):
+            raise _err(section, name, value, f"values must be {'>' if strict_lo else '>='} {lo}")
+        if hi is not None and v > hi:
+            raise _err(section, name, value, f"values must be <= {hi}")
+
+
+def _check_num(section, name, value, lo=None, hi=None, strict_lo=False):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise _err(section, name, value, "expected a number") from None
+    if v != v:
+        raise _err(section, name, value, "NaN is not allowed")
+    if lo is not None and (v < lo or (strict_lo and v <= lo)):
+        raise _err(section, name, value, f"must be {'>' if strict_lo else '>='} {lo}")
+    if hi is not None and v > hi:
+        raise _err(section, name, value, f"must be <= {hi}")
+
+
+def _check_choice(section, name, value, choices):
+    if value not in choices:
+        raise _err(section, name, value, f"allowed: {', '.join(map(repr, choices))}")
+
+
+@dataclass(frozen=True)
+class AsteroidConfig:
+    """Randomized asteroid (paper Table 4)."""
+
+    c_range_m: tuple = (150.0, 300.0)  # semi-axis c ~ U(min, max) [m]
+    b_equals_c: bool = True  # Table 4: b = c (prolate); False: b ~ U(c, b_max_m)
+    b_max_m: float = 300.0  # upper limit of b when b_equals_c is False [m]
+    a_max_m: float = 300.0  # a ~ U(b, a_max_m) [m]
+    density_range_kgm3: tuple = (500.0, 5000.0)  # rho ~ U(min, max) [kg/m^3]
+    mu_range_m3s2: tuple | None = None  # if set, GM ~ U(min, max) [m^3/s^2] instead of G rho V
+    spin_rate_range_rads: tuple = (1e-6, 5e-4)  # w0 ~ U(min, max) [rad/s]
+    nutation_range_deg: tuple = (45.0, 90.0)  # angle between spin axis and symmetry axis [deg]
+    spin_model: str = "torque_free"  # "torque_free" (physical) or "paper" (Sawai formula)
+    gravity_model: str = "ellipsoid"  # "ellipsoid" or "point_mass"
+    srp_max_ms2: float = 100e-6  # SRP acceleration, each inertial axis U(+-max) [m/s^2] (Table 4)
+
+    def __post_init__(self):
+        s = "asteroid"
+        _check_range(s, "c_range_m", self.c_range_m, lo=0.0, strict_lo=True)
+        _check_num(s, "b_max_m", self.b_max_m, lo=0.0, strict_lo=True)
+        _check_num(s, "a_max_m", self.a_max_m, lo=0.0, strict_lo=True)
+        if not self.b_equals_c and self.b_max_m < self.c_range_m[1]:
+            raise _err(s, "b_max_m", self.b_max_m, f"must be >= max c ({self.c_range_m[1]}) so that b >= c")
+        b_hi = self.c_range_m[1] if self.b_equals_c else self.b_max_m
+        if self.a_max_m < b_hi:
+            raise _err(s, "a_max_m", self.a_max_m, f"must be >= the largest b ({b_hi}) so that a >= b")
+        _check_range(s, "density_range_kgm3", self.density_range_kgm3, lo=0.0, strict_lo=True)
+        if self.mu_range_m3s2 is not None:
+            _check_range(s, "mu_range_m3s2", self.mu_range_m3s2, lo=0.0, strict_lo=True)
+        _check_range(s, "spin_rate_range_rads", self.spin_rate_range_rads, lo=0.0, hi=0.05)
+        _check_range(s, "nutation_range_deg", self.nutation_range_deg, lo=0.0, hi=180.0)
+        _check_choice(s, "spin_model", self.spin_model, ("torque_free", "paper"))
+        _check_choice(s, "gravity_model", self.gravity_model, ("ellipsoid", "point_mass"))
+        _check_num(s, "srp_max_ms2", self.srp_max_ms2, lo=0.0)
+
+    @property
+    def prolate(self) -> bool:
+        """True when every sampled asteroid has b == c (closed-form gravity applies)."""
+        return self.b_equals_c
+
+
+@dataclass(frozen=True)
+class SpacecraftConfig:
+    """Spacecraft (paper Tables 2 and 5, Eq. inertia_tensor)."""
+
+    side_m: float = 2.0  # cube edge h = w = d [m]
+    mass_range_kg: tuple = (450.0, 500.0)  # initial wet mass ~ U(min, max) [kg]
+    thruster_positions_m: tuple = tuple(map(tuple, PAPER_THRUSTER_POSITIONS_M.tolist()))  # Table 2 [m]
+    thrust_N: float = 1.0  # nominal thrust of every thruster [N]
+    isp_s: float = 225.0  # specific impulse [s]
+    g_ref_ms2: float = 9.8  # reference gravity for the mass flow [m/s^2]
+    com_offset_max_m: float = 0.1  # initial centre-of-mass offset, each axis U(+-max) [m]
+    tank_position_m: tuple = (0.0, 0.0, 0.5)  # fuel feed point, body frame from the centre [m]
+    failure_probability: float = 0.5  # p_fail: one random thruster degraded per episode
+    failure_scale_range: tuple = (0.5, 1.0)  # (f_min, f_max): its thrust scale ~ U(min, max)
+
+    def __post_init__(self):
+        s = "spacecraft"
+        _check_num(s, "side_m", self.side_m, lo=0.0, strict_lo=True)
+        _check_range(s, "mass_range_kg", self.mass_range_kg, lo=0.0, strict_lo=True)
+        p = self.thruster_positions_m
+        try:
+            rows = [tuple(float(v) for v in row) for row in p]
+        except (TypeError, ValueError):
+            raise _err(s, "thruster_positions_m", p, "expected a (k, 3) table of numbers") from None
+        if len(rows) < 1 or any(len(r) != 3 for r in rows):
+            raise _err(s, "thruster_positions_m", p, "expected shape (k, 3) with k >= 1")
+        half = 0.5 * self.side_m
+        for i, r in enumerate(rows):
+            if abs(max(map(abs, r)) - half) > 1e-9:
+                raise _err(s, "thruster_positions_m", p, f"thruster {i + 1} at {r} is not on a face of the "
+                           f"{self.side_m} m cube (largest |coordinate| must be {half})")
+        _check_num(s, "thrust_N", self.thrust_N, lo=0.0, strict_lo=True)
+        _check_num(s, "isp_s", self.isp_s, lo=0.0, strict_lo=True)
+        _check_num(s, "g_ref_ms2", self.g_ref_ms2, lo=0.0, strict_lo=True)
+        _check_num(s, "com_offset_max_m", self.com_offset_max_m, lo=0.0, hi=half)
+        if len(self.tank_position_m) != 3:
+            raise _err(s, "tank_position_m", self.tank_position_m, "expected 3 numbers [m]")
+        _check_num(s, "failure_probability", self.failure_probability, lo=0.0, hi=1.0)
+        _check_range(s, "failure_scale_range", self.failure_scale_range, lo=0.0, hi=1.0)
+
+    @property
+    def n_thrusters(self) -> int:
+        return len(self.thruster_positions_m)
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """Seeker and attitude sensors (paper Table 5)."""
+
+    range_bias_max: float = 0.05  # r_bias ~ U(+-max): range x (1 + r_bias)
+    angle_bias_max: float = 0.05  # a_bias ~ U(+-max): angles x (1 + a_bias)
+    angle_noise_rad: float = 1e-3  # a_sigma, Gaussian seeker angle noise SD [rad]
+    attitude_bias_max: float = 0.05  # each element of q_bias ~ U(+-max): dq x (1 + q_bias)
+    rate_bias_max: float = 0.05  # each element of w_bias ~ U(+-max): w x (1 + w_bias)
+    field_of_regard_deg: float = 90.0  # full field of regard; |theta_u|, |theta_v| <= half [deg]
+
+    def __post_init__(self):
+        s = "sensors"
+        for n in ("range_bias_max", "angle_bias_max", "attitude_bias_max", "rate_bias_max"):
+            _check_num(s, n, getattr(self, n), lo=0.0, hi=0.9)
+        _check_num(s, "angle_noise_rad", self.angle_noise_rad, lo=0.0, hi=0.5)
+        _check_num(s, "field_of_regard_deg", self.field_of_regard_deg, lo=0.0, hi=180.0, strict_lo=True)
+
+
+@dataclass(frozen=True)
+class InitialConditionConfig:
+    """Initial conditions (paper Table 3) and the open-loop burn."""
+
+    range_m: tuple = (800.0, 1000.0)  # distance target -> spacecraft [m]
+    offset_angle_deg: tuple = (0.0, 45.0)  # angle of r_ts from the radial line through the site
+    heading_error_deg: tuple = (0.0, 22.5)  # angle of v from -r_ts
+    speed_ms: tuple = (0.05, 0.10)  # |v| in the asteroid frame [m/s]
+    attitude_error_deg: tuple = (0.0, 11.3)  # angle of body -Z from the line of sight
+    body_rate_max_rads: float = 0.05  # each body rate U(+-max) [rad/s]
+    open_loop_burn_s: float = 10.0  # burn before the first observation [s]
+    open_loop_thrusters: tuple = (11, 12)  # 1-based thrusters fired in the burn (+Z face: push -Z)
+
+    def __post_init__(self):
+        s = "initial"
+        _check_range(s, "range_m", self.range_m, lo=0.0, strict_lo=True)
+        _check_range(s, "offset_angle_deg", self.offset_angle_deg, lo=0.0, hi=90.0)
+        _check_range(s, "heading_error_deg", self.heading_error_deg, lo=0.0, hi=180.0)
+        _check_range(s, "speed_ms", self.speed_ms, lo=0.0)
+        _check_range(s, "attitude_error_deg", self.attitude_error_deg, lo=0.0, hi=180.0)
+        _check_num(s, "body_rate_max_rads", self.body_rate_max_rads, lo=0.0)
+        _check_num(s, "open_loop_burn_s", self.open_loop_burn_s, lo=0.0)
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Reward r = alpha|v_err| + beta s_err + gamma||T|| + eta + zeta*good + kappa*violation (Table 7)."""
+
+    v0_ms: float = 0.5  # reference speed scale v_o [m/s]
+    tau_s: float = 300.0  # reference speed time constant [s]
+    alpha: float = -0.5  # weight of |v_error| [per m/s]
+    beta: float = -0.5  # weight of s_error = ||(theta_u, theta_v)|| [per rad]
+    gamma: float = -0.05  # weight of ||T||: norm of the command vector in units of nominal thrust
+    eta: float = 0.01  # constant per-step progress bonus
+    zeta: float = 10.0  # terminal bonus for a good landing
+    kappa: float = -50.0  # terminal penalty for a constraint violation
+
+    def __post_init__(self):
+        _check_num("reward", "v0_ms", self.v0_ms, lo=0.0, strict_lo=True)
+        _check_num("reward", "tau_s", self.tau_s, lo=0.0, strict_lo=True)
+        for n in ("alpha", "beta", "gamma", "eta", "zeta", "kappa"):
+            _check_num("reward", n, getattr(self, n))
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """Target, termination and landing criteria."""
+
+    target_offset_m: float = 10.0  # d: adjusted range zero at distance d from the site [m]
+    landing_mode: str = "sphere"  # "sphere": |r - r_site| <= d (paper); "plane": height <= d
+    max_rate_rads: float = 0.1  # constraint on every |w_i| [rad/s]
+    range_divergence_m: float = 150.0  # terminate when range > running minimum + this [m]
+    time_limit_s: float = 5000.0  # truncation [s]
+    good_position_m: float = 1.0  # good landing: terminal position error below [m]
+    good_speed_ms: float = 0.1  # ... terminal speed below [m/s]
+    good_rate_rads: float = 0.025  # ... every |w_i| below [rad/s]
+
+    def __post_init__(self):
+        s = "task"
+        _check_num(s, "target_offset_m", self.target_offset_m, lo=0.0)
+        _check_choice(s, "landing_mode", self.landing_mode, ("sphere", "plane"))
+        for n in ("max_rate_rads", "range_divergence_m", "time_limit_s", "good_position_m", "good_speed_ms",
+                  "good_rate_rads"):
+            _check_num(s, n, getattr(self, n), lo=0.0, strict_lo=True)
+        if self.landing_mode == "sphere" and self.target_offset_m <= 0:
+            raise _err(s, "target_offset_m", self.target_offset_m, "must be > 0 with landing_mode 'sphere' "
+                       "(use landing_mode='plane' for d = 0)")
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Integration and numerics."""
+
+    dt_s: float = 2.0  # RK4 step [s]
+    guidance_period_s: float = 6.0  # policy period; thrust held over it [s]
+    dtype: str = "float64"  # "float64" (tests, Monte Carlo) or "float32" (training)
+
+    def __post_init__(self):
+        _check_num("sim", "dt_s", self.dt_s, lo=0.0, strict_lo=True)
+        _check_num("sim", "guidance_period_s", self.guidance_period_s, lo=0.0, strict_lo=True)
+        n = self.guidance_period_s / self.dt_s
+        if abs(n - round(n)) > 1e-9:
+            raise _err("sim", "guidance_period_s", self.guidance_period_s, f"must be a multiple of dt_s={self.dt_s}")
+        _check_choice("sim", "dtype", self.dtype, ("float32", "float64"))
+
+    @property
+    def substeps(self) -> int:
+        return int(round(self.guidance_period_s / self.dt_s))
+
+
+_SECTIONS = {
+    "asteroid": AsteroidConfig,
+    "spacecraft": SpacecraftConfig,
+    "sensors": SensorConfig,
+    "initial": InitialConditionConfig,
+    "reward": RewardConfig,
+    "task": TaskConfig,
+    "sim": SimConfig,
+}
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Everything that defines the environment; per-episode values are drawn from these ranges."""
+
+    preset: str = "paper"
+    asteroid: AsteroidConfig = field(default_factory=AsteroidConfig)
+    spacecraft: SpacecraftConfig = field(default_factory=SpacecraftConfig)
+    sensors: SensorConfig = field(default_factory=SensorConfig)
+    initial: InitialConditionConfig = field(default_factory=InitialConditionConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    task: TaskConfig = field(default_factory=TaskConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+
+    def __post_init__(self):
+        k = self.spacecraft.n_thrusters
+        bad = [i for i in self.initial.open_loop_thrusters if not (isinstance(i, int) and 1 <= i <= k)]
+        if bad:
+            raise _err("initial", "open_loop_thrusters", self.initial.open_loop_thrusters,
+                       f"1-based thruster numbers in 1..{k}")
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def _field_index() -> dict[str, list[str]]:
+    idx: dict[str, list[str]] = {}
+    for sec, cls in _SECTIONS.items():
+        for f in dataclasses.fields(cls):
+            idx.setdefault(f.name, []).append(sec)
+    return idx
+
+
+def field_names() -> list[str]:
+    """All overridable fields as ``section.field``."""
+    return [f"{s}.{f.name}" for s, c in _SECTIONS.items() for f in dataclasses.fields(c)]
+
+
+def parse_value(text: str):
+    """Parse a CLI override value: a Python literal (number, tuple, bool, None) or a bare string."""
+    try:
+        return ast.literal_eval(text)
+    except (ValueError, SyntaxError):
+        return text
+
+
+def with_overrides(cfg: EnvConfig, overrides: dict) -> EnvConfig:
+    """Return ``cfg`` with fields replaced; keys ``field`` (if unique) or ``section.field``."""
+    idx = _field_index()
+    per_sec: dict[str, dict] = {}
+    for key, value in overrides.items():
+        if "." in key:
+            sec, name = key.split(".", 1)
+            if sec not in _SECTIONS or name not in {f.name for f in dataclasses.fields(_SECTIONS[sec])}:
+                raise ValueError(f"unknown config field {key!r}; known fields: {', '.join(field_names())}")
+        else:
+            secs = idx.get(key)
+            if not secs:
+                raise ValueError(f"unknown config field {key!r}; known fields: {', '.join(field_names())}")
+            if len(secs) > 1:
+                raise ValueError(f"config field {key!r} is ambiguous; use one of "
+                                 f"{', '.join(s + '.' + key for s in secs)}")
+            sec, name = secs[0], key
+        if isinstance(value, list):
+            value = tuple(tuple(v) if isinstance(v, list) else v for v in value)
+        per_sec.setdefault(sec, {})[name] = value
+    changes = {sec: dataclasses.replace(getattr(cfg, sec), **kv) for sec, kv in per_sec.items()}
+    return dataclasses.replace(cfg, **changes)
+
+
+def _paper() -> EnvConfig:
+    return EnvConfig(preset="paper")
+
+
+def _paper_train() -> EnvConfig:
+    # The paper trains on a sphere (point-mass gravity); same GM distribution as the test asteroids
+    # (G rho V with Table 4 ranges: GM ~ 0.47-37.7 m^3/s^2), landing site still on the ellipsoid.
+    c = _paper()
+    return dataclasses.replace(c, preset="paper-train",
+                               asteroid=dataclasses.replace(c.asteroid, gravity_model="point_mass"),
+                               sim=dataclasses.replace(c.sim, dtype="float32"))
+
+
+def _increased_variation() -> EnvConfig:
+    # Paper, "Increased Parameter Variation". The paper writes the spin rate as 0.6e-4 rad/s, below
+    # Table 4's 5e-4 maximum; we read it as 6e-4 (an increase), see docs.
+    c = _paper()
+    return dataclasses.replace(
+        c, preset="increased-variation",
+        asteroid=dataclasses.replace(c.asteroid, spin_rate_range_rads=(1e-6, 6e-4)),
+        spacecraft=dataclasses.replace(c.spacecraft, failure_scale_range=(0.40, 1.0), com_offset_max_m=0.2),
+        sensors=dataclasses.replace(c.sensors, range_bias_max=0.1, angle_bias_max=0.1, attitude_bias_max=0.1,
+                                    rate_bias_max=0.1),
+    )
+
+
+def _small_lander() -> EnvConfig:
+    # Paper, "Small Lander Experiment": 20 cm cube, 5 kg nominal, 10 mN thrusters. Geometry scaled by
+    # 0.1, mass and thrust by 0.01 (same accelerations); centre-of-mass variation scaled with the size.
+    c = _paper()
+    pos = tuple(tuple(0.1 * v for v in row) for row in c.spacecraft.thruster_positions_m)
+    return dataclasses.replace(
+        c, preset="small-lander",
+        spacecraft=dataclasses.replace(c.spacecraft, side_m=0.2, mass_range_kg=(4.5, 5.0), thruster_positions_m=pos,
+                                       thrust_N=0.01, com_offset_max_m=0.01, tank_position_m=(0.0, 0.0, 0.05)),
+    )
+
+
+def _reference_code() -> EnvConfig:
+    c = _paper()
+    return dataclasses.replace(
+        c, preset="reference-code",
+        asteroid=dataclasses.replace(c.asteroid, srp_max_ms2=1e-6, b_equals_c=False, b_max_m=400.0, a_max_m=400.0),
+        spacecraft=dataclasses.replace(c.spacecraft, isp_s=210.0),
+    )
+
+
+PRESETS = {
+    "paper": _paper,
+    "paper-train": _paper_train,
+    "increased-variation": _increased_variation,
+    "small-lander": _small_lander,
+    "reference-code": _reference_code,
+}
+
+
+def make_config(preset: str = "paper", **overrides) -> EnvConfig:
+    """Build a preset and apply overrides (``field=value`` or ``section__field=value``)."""
+    if preset not in PRESETS:
+        raise ValueError(f"unknown preset {preset!r}; allowed: {', '.join(PRESETS)}")
+    cfg = PRESETS[preset]()
+    if overrides:
+        cfg = with_overrides(cfg, {k.replace("__", "."): v for k, v in overrides.items()})
+    return cfg

@@ -1,0 +1,273 @@
+"""The asteroid close-proximity landing environment: functional core (gymnax / Brax style).
+
+Env card
+--------
+**Task.** A 6-DOF, 12-thruster spacecraft starts 0.8-1.0 km from a landing site on a randomly
+generated, tumbling, uniform-density ellipsoidal asteroid and must come to rest at distance d
+(default 10 m) from the site, seeing only a biased, noisy stabilized seeker (two angles + LIDAR
+range) and biased attitude / rate sensors. Every episode has its own asteroid (size, density, spin,
+nutation), SRP, spacecraft mass, centre-of-mass offset, failed thruster and sensor biases.
+(Gaudet, Linares & Furfaro, AAS 19-628.)
+
+**Action space.** 12 on/off thruster commands (1 = fire, nominal 1 N each), held for the 6 s
+guidance period (three 2 s RK4 steps).
+
+**Observation space.** 13 values (Eq. obs), each divided by :data:`OBS_SCALE`:
+theta_u, theta_v [rad]; their rates [rad/s, /1e-3]; v_error = v_ref - v_c [m/s, /0.1];
+t_go = r/v_c [s, /1000]; dq (4) attitude change since the start; w (3) [rad/s, /0.01].
+r is the measured range adjusted by d, v_c its finite-difference closing velocity,
+v_ref = v0 (1 - exp(-t_go/tau)). When v_c <= 1 mm/s, t_go is capped at the time limit; r is clipped
+at 0, so no value is ever NaN or infinite.
+
+**Rewards** (Eq. reward_func, Table 7), each term in ``info["reward_terms"]``:
+velocity = alpha |v_error|, seeker = beta ||(theta_u, theta_v)||, effort = gamma ||cmd||,
+progress = eta, landing = zeta if good landing, violation = kappa on a constraint violation.
+Shaping terms use the ground-truth geometry (the critic may see truth; the policy does not).
+
+**Starting state.** Table 3 initial conditions, then a 10 s open-loop burn of thrusters 11 and 12
+(push along -Z toward the target) before the first observation.
+
+**Episode termination.** ``landed``: true range to the site reaches d (checked every 2 s RK4 step;
+``landing_mode="plane"``: height above the site's tangent plane reaches d); ``rate_limit``: any
+|w_i| > 0.1 rad/s; ``field_of_regard``: |theta_u| or |theta_v| > 45 deg or target behind the
+platform; ``range_divergence``: range 150 m above its running minimum; ``numerical``: the state went
+non-finite (the last finite state is kept). Truncation: ``time_limit`` at 5000 s. Good landing:
+landed with | |r - r_site| - d | < 1 m, speed < 0.1 m/s and every |w_i| < 0.025 rad/s.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import scenario, sensors
+from .config import EnvConfig, make_config
+from .physics import dynamics, quaternion as quat, vec
+from .physics.dynamics import Model, PhysState
+from .scenario import EpisodeParams
+
+OBS_DIM = 13
+OBS_NAMES = ("theta_u", "theta_v", "theta_u_rate", "theta_v_rate", "v_error", "t_go",
+             "dq_w", "dq_x", "dq_y", "dq_z", "w_x", "w_y", "w_z")
+#: physical observation = obs * OBS_SCALE (units: rad, rad, rad/s, rad/s, m/s, s, -, -, -, -, rad/s x3)
+OBS_SCALE = np.array([1.0, 1.0, 1e-3, 1e-3, 0.1, 1000.0, 1.0, 1.0, 1.0, 1.0, 0.01, 0.01, 0.01])
+OBS_CLIP = 1e4
+
+CAUSES = ("running", "landed", "rate_limit", "field_of_regard", "range_divergence", "numerical", "time_limit")
+RUNNING, LANDED, RATE, FOR, DIVERGE, NUMERICAL, TIME = range(7)
+VIOLATIONS = (RATE, FOR, DIVERGE, NUMERICAL)
+REWARD_TERMS = ("velocity", "seeker", "effort", "progress", "landing", "violation")
+_VC_MIN = 1e-3  # closing velocity floor for t_go [m/s]
+
+
+class EnvState(NamedTuple):
+    phys: PhysState
+    t: jax.Array  # time since the start of the manoeuvre [s]
+    steps: jax.Array  # guidance steps taken (int32)
+    q_BN0: jax.Array  # (4,) attitude at the start = seeker platform
+    prev_meas: jax.Array  # (3,) previous measured (theta_u, theta_v, adjusted range)
+    min_range: jax.Array  # running minimum of the true range [m]
+    done: jax.Array  # bool, episode over (terminated or truncated)
+    cause: jax.Array  # int32 index into CAUSES
+
+
+class Env:
+    """Batched-by-vmap functional environment. See the module docstring (env card)."""
+
+    def __init__(self, config: EnvConfig | str | None = None, **overrides):
+        if config is None or isinstance(config, str):
+            config = make_config(config or "paper", **overrides)
+        elif overrides:
+            from .config import with_overrides
+            config = with_overrides(config, overrides)
+        self.config = config
+        self.model = Model.from_config(config)
+        self.dtype = jnp.dtype(config.sim.dtype)
+        if self.dtype == jnp.float64 and not jax.config.jax_enable_x64:
+            raise ValueError("sim.dtype = 'float64' needs JAX x64: call asteroid_gnc.enable_x64() first "
+                             "(or use sim.dtype='float32')")
+        self.n_thrusters = config.spacecraft.n_thrusters
+        t = config.task
+        self.max_steps = int(math.ceil((t.time_limit_s - config.initial.open_loop_burn_s)
+                                       / config.sim.guidance_period_s))
+        self._half_for = math.radians(0.5 * config.sensors.field_of_regard_deg)
+
+    # ------------------------------------------------------------------ randomization
+    def sample_params(self, key) -> EpisodeParams:
+        """One episode's randomized parameters (vmap over keys for a batch)."""
+        return scenario.sample_params(key, self.config)
+
+    # ------------------------------------------------------------------ helpers
+    def _thrust(self, action, params: EpisodeParams):
+        cmd = (jnp.asarray(action) > 0.5).astype(self.dtype)
+        return cmd, cmd * params.phys.thrust_max_N
+
+    def _landed_c(self, r, params: EpisodeParams):
+        """Landing condition on the component-form position r = (x, y, z) [m]."""
+        d = self.config.task.target_offset_m
+        rel = tuple(r[i] - params.site_A[..., i] for i in range(3))
+        if self.config.task.landing_mode == "plane":
+            return sum(rel[i] * params.normal_A[..., i] for i in range(3)) <= d
+        return rel[0] * rel[0] + rel[1] * rel[1] + rel[2] * rel[2] <= d * d
+
+    def _propagate(self, t, x, thrust, params, n):
+        """n RK4 steps; the state freezes at the first step that meets the landing condition."""
+        return dynamics.rk4_steps(self.model, params.phys, t, x, thrust, self.config.sim.dt_s, n,
+                                  stop=lambda xc: self._landed_c(xc[0], params))
+
+    def _measure(self, key, x, q_BN0, params):
+        dcm_SN = quat.to_dcm(q_BN0).T
+        truth = sensors.seeker_truth(x.r_A, x.q_AN, params.site_A, dcm_SN)
+        tu, tv, rng = sensors.measure_seeker(key, truth, params.a_bias, params.r_bias,
+                                             self.config.sensors.angle_noise_rad)
+        meas = jnp.stack([tu, tv, rng - self.config.task.target_offset_m])
+        return truth, meas
+
+    def _obs(self, meas, prev_meas, period_s, x, q_BN0, params):
+        R = self.config.reward
+        rates = (meas[:2] - prev_meas[:2]) / period_s
+        r_adj = jnp.maximum(meas[2], 0.0)
+        v_c = -(meas[2] - prev_meas[2]) / period_s
+        t_go = jnp.where(v_c > _VC_MIN, jnp.minimum(r_adj / jnp.maximum(v_c, _VC_MIN), self.config.task.time_limit_s),
+                         self.config.task.time_limit_s)
+        v_ref = R.v0_ms * (1.0 - jnp.exp(-t_go / R.tau_s))
+        dq, w = sensors.measure_attitude(x.q_BN, q_BN0, x.w_B, params.q_bias, params.w_bias)
+        raw = jnp.concatenate([meas[:2], rates, jnp.stack([v_ref - v_c, t_go]), dq, w])
+        obs = raw / jnp.asarray(OBS_SCALE, dtype=self.dtype)
+        obs = jnp.clip(jnp.nan_to_num(obs, nan=0.0, posinf=OBS_CLIP, neginf=-OBS_CLIP), -OBS_CLIP, OBS_CLIP)
+        return obs.astype(self.dtype)
+
+    def _truth_shaping(self, x, truth, params):
+        """Ground-truth v_error and s_error for the shaping rewards."""
+        R = self.config.reward
+        r_TM = params.site_A - x.r_A
+        rng = vec.norm(r_TM)
+        v_c = vec.dot(r_TM, x.v_A) / jnp.maximum(rng, 1e-9)
+        r_adj = jnp.maximum(rng - self.config.task.target_offset_m, 0.0)
+        t_go = jnp.where(v_c > _VC_MIN, jnp.minimum(r_adj / jnp.maximum(v_c, _VC_MIN), self.config.task.time_limit_s),
+                         self.config.task.time_limit_s)
+        v_err = R.v0_ms * (1.0 - jnp.exp(-t_go / R.tau_s)) - v_c
+        s_err = jnp.sqrt(truth.theta_u**2 + truth.theta_v**2)
+        return v_err, s_err
+
+    def metrics(self, x: PhysState, params: EpisodeParams) -> dict:
+        """Terminal metrics: the paper's position error and the honest ones (see paper notes)."""
+        d = self.config.task.target_offset_m
+        rel = x.r_A - params.site_A
+        dist = vec.norm(rel)
+        aim = params.site_A + d * params.normal_A
+        cosang = vec.dot(rel, params.normal_A) / jnp.maximum(dist, 1e-9)
+        return {
+            "position_error_m": jnp.abs(dist - d),  # the paper's "terminal position"
+            "miss_aim_point_m": vec.norm(x.r_A - aim),  # distance from the point d above the site
+            "arrival_angle_rad": jnp.arccos(jnp.clip(cosang, -1.0, 1.0)),  # from the local vertical
+            "speed_ms": vec.norm(x.v_A),
+            "max_rate_rads": jnp.max(jnp.abs(x.w_B)),
+            "fuel_kg": params.phys.m0 - x.m,
+            "range_m": dist,
+        }
+
+    # ------------------------------------------------------------------ API
+    def reset(self, key, params: EpisodeParams):
+        """Start an episode: Table 3 initial state, the open-loop burn, first observation."""
+        k_init, k_m0, k_m1 = jax.random.split(key, 3)
+        x0 = scenario.sample_initial_state(k_init, self.config, params)
+        q_BN0 = x0.q_BN
+        _, meas0 = self._measure(k_m0, x0, q_BN0, params)
+        I = self.config.initial
+        cmd = np.zeros(self.n_thrusters)
+        cmd[[i - 1 for i in I.open_loop_thrusters]] = 1.0
+        _, thrust = self._thrust(jnp.asarray(cmd, self.dtype), params)
+        n_burn = int(round(I.open_loop_burn_s / self.config.sim.dt_s))
+        t0 = jnp.zeros((), self.dtype)
+        t, x, _ = self._propagate(t0, x0, thrust, params, n_burn)
+        _, meas = self._measure(k_m1, x, q_BN0, params)
+        obs = self._obs(meas, meas0, max(I.open_loop_burn_s, 1e-9), x, q_BN0, params)
+        rng = vec.norm(params.site_A - x.r_A)
+        state = EnvState(phys=x, t=t, steps=jnp.zeros((), jnp.int32), q_BN0=q_BN0, prev_meas=meas,
+                         min_range=jnp.minimum(rng, vec.norm(params.site_A - x0.r_A)),
+                         done=jnp.zeros((), bool), cause=jnp.zeros((), jnp.int32))
+        return state, obs
+
+    def step(self, key, state: EnvState, action, params: EpisodeParams):
+        """One 6 s guidance step. Returns (state, obs, reward, terminated, truncated, info).
+
+        Stepping an episode that is already done is a no-op (state kept, reward 0, flags repeated).
+        """
+        T, R = self.config.task, self.config.reward
+        period = self.config.sim.guidance_period_s
+        cmd, thrust = self._thrust(action, params)
+        t, x, landed = self._propagate(state.t, state.phys, thrust, params, self.config.sim.substeps)
+        finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(v)) for v in jax.tree.leaves(x)]))
+        x = jax.tree.map(lambda new, old: jnp.where(finite, new, old), x, state.phys)
+        t = jnp.where(finite, t, state.t)
+        truth, meas = self._measure(key, x, state.q_BN0, params)
+        obs = self._obs(meas, state.prev_meas, period, x, state.q_BN0, params)
+        m = self.metrics(x, params)
+        rate_bad = m["max_rate_rads"] > T.max_rate_rads
+        for_bad = (jnp.maximum(jnp.abs(truth.theta_u), jnp.abs(truth.theta_v)) > self._half_for) | ~truth.in_front
+        div_bad = truth.range_m > state.min_range + T.range_divergence_m
+        cause = jnp.select(
+            [~finite, landed, rate_bad, for_bad, div_bad, t >= T.time_limit_s - 1e-9],
+            [NUMERICAL, LANDED, RATE, FOR, DIVERGE, TIME], RUNNING).astype(jnp.int32)
+        good = ((cause == LANDED) & (m["position_error_m"] < T.good_position_m) & (m["speed_ms"] < T.good_speed_ms)
+                & (m["max_rate_rads"] < T.good_rate_rads))
+        violation = (cause == RATE) | (cause == FOR) | (cause == DIVERGE) | (cause == NUMERICAL)
+        v_err, s_err = self._truth_shaping(x, truth, params)
+        terms = {
+            "velocity": R.alpha * jnp.abs(v_err),
+            "seeker": R.beta * s_err,
+            "effort": R.gamma * jnp.sqrt(jnp.sum(cmd * cmd)),
+            "progress": jnp.asarray(R.eta, self.dtype),
+            "landing": jnp.where(good, R.zeta, 0.0).astype(self.dtype),
+            "violation": jnp.where(violation, R.kappa, 0.0).astype(self.dtype),
+        }
+        reward = sum(terms.values())
+        terminated = (cause != RUNNING) & (cause != TIME)
+        truncated = cause == TIME
+        new = EnvState(phys=x, t=t, steps=state.steps + 1, q_BN0=state.q_BN0, prev_meas=meas,
+                       min_range=jnp.minimum(state.min_range, truth.range_m), done=terminated | truncated,
+                       cause=cause)
+        # an episode already over stays as it was
+        was = state.done
+        new = jax.tree.map(lambda o, n: jnp.where(was, o, n), state, new)
+        reward = jnp.where(was, 0.0, reward).astype(self.dtype)
+        terms = {k: jnp.where(was, 0.0, v).astype(self.dtype) for k, v in terms.items()}
+        info = {"cause": new.cause, "good_landing": self._good(new, params), "reward_terms": terms,
+                "t_s": new.t, **self.metrics(new.phys, params)}
+        return new, obs, reward, new.done & (new.cause != TIME), new.done & (new.cause == TIME), info
+
+    def _good(self, state: EnvState, params):
+        T = self.config.task
+        m = self.metrics(state.phys, params)
+        return ((state.cause == LANDED) & (m["position_error_m"] < T.good_position_m)
+                & (m["speed_ms"] < T.good_speed_ms) & (m["max_rate_rads"] < T.good_rate_rads))
+
+    # ------------------------------------------------------------------ auto-reset (training)
+    def reset_autoreset(self, key):
+        """Sample params and reset: the carried state of the auto-resetting variant is (state, params)."""
+        kp, kr = jax.random.split(key)
+        params = self.sample_params(kp)
+        state, obs = self.reset(kr, params)
+        return (state, params), obs
+
+    def step_autoreset(self, key, carry, action):
+        """Step; where the episode ended, draw a new episode (new params) in the same call.
+
+        Returns (carry, obs, reward, terminated, truncated, info); ``obs`` is the first observation
+        of the new episode where one ended, and ``info["final_obs"]`` the last of the old one
+        (Gymnasium's SAME_STEP autoreset semantics).
+        """
+        state, params = carry
+        k_step, k_reset = jax.random.split(key)
+        state, obs, reward, term, trunc, info = self.step(k_step, state, action, params)
+        (s_new, p_new), obs_new = self.reset_autoreset(k_reset)
+        done = term | trunc
+        pick = lambda a, b: jax.tree.map(lambda u, v: jnp.where(done, u, v), a, b)  # noqa: E731
+        carry = (pick(s_new, state), pick(p_new, params))
+        info = dict(info, final_obs=obs)
+        return carry, jnp.where(done, obs_new, obs), reward, term, trunc, info

@@ -1,0 +1,282 @@
+"""Equations of motion of the spacecraft near a tumbling asteroid, and the RK4 integrator.
+
+State (per episode), SI units:
+
+* ``r_A``, ``v_A``: spacecraft centre-of-mass position and velocity in the rotating asteroid frame A
+  [m, m/s] (velocity relative to A, A components).
+* ``q_BN``, ``w_B``: spacecraft attitude (B relative to N) and body rate [rad/s] in B.
+* ``m``: spacecraft mass [kg].
+* ``q_AN``, ``w_A``: asteroid attitude and angular velocity [rad/s] in A.
+
+Translational motion in A (the paper's Eq. EQOMb plus the Euler term it omits):
+
+    dv_A/dt = C_AN C_NB F_B/m + C_AN a_srp_N + g_A(r_A) - 2 w x v - w x (w x r) - dw/dt x r,
+
+attitude by quaternion kinematics and Euler's equation with the paper's J_dot term
+(Eq. EulerRot):  J dw_B/dt = -w_B x J w_B - J_dot w_B + L_B,  mass by Eq. EQOMc, the asteroid rate
+by :mod:`.asteroid`. Classical RK4 with a fixed step; thrust held constant over the step; every
+term (gravity, mass properties) is evaluated at every RK4 stage (no freezing).
+
+The hot path is written in component form (:mod:`.components`) for XLA fusion; the public
+functions take and return the array-valued :class:`PhysState`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import asteroid, components as C, gravity, quaternion as quat, spacecraft
+
+
+class PhysState(NamedTuple):
+    r_A: jax.Array  # (3,) [m]
+    v_A: jax.Array  # (3,) [m/s]
+    q_BN: jax.Array  # (4,)
+    w_B: jax.Array  # (3,) [rad/s]
+    m: jax.Array  # () [kg]
+    q_AN: jax.Array  # (4,)
+    w_A: jax.Array  # (3,) [rad/s]
+
+
+class PhysParams(NamedTuple):
+    """Per-episode physical parameters (a pytree; vmap over a batch of episodes)."""
+
+    axes_m: jax.Array  # (3,) asteroid semi-axes (a, b, c) [m]
+    mu: jax.Array  # () G M [m^3/s^2]
+    j_ast: jax.Array  # (3,) asteroid principal moments per unit mass [m^2]
+    omega0: jax.Array  # () spin rate [rad/s] (paper spin model)
+    nutation: jax.Array  # () [rad] (paper spin model)
+    phase: jax.Array  # () [rad] (paper spin model)
+    srp_N: jax.Array  # (3,) SRP acceleration, inertial [m/s^2]
+    m0: jax.Array  # () initial spacecraft mass [kg]
+    com0_B: jax.Array  # (3,) initial centre of mass from the cube centre [m]
+    thrust_max_N: jax.Array  # (k,) available thrust per thruster (failure applied) [N]
+
+
+@dataclass(frozen=True)
+class Model:
+    """Static (non-randomized) part of the model; hashable, closed over by jitted functions."""
+
+    positions_m: tuple  # (k, 3) thruster positions [m]
+    side_m: float
+    tank_m: tuple  # (3,) fuel feed point [m]
+    isp_g0: float  # Isp * g_ref [m/s]
+    gravity: str  # "prolate", "general" or "point_mass"
+    spin_model: str  # "torque_free" or "paper"
+
+    @property
+    def directions(self) -> np.ndarray:
+        return spacecraft.inward_normals(np.asarray(self.positions_m))
+
+    @property
+    def torque_arms(self) -> np.ndarray:
+        """p_i x d_i [m]: torque per newton of each thruster about the cube centre."""
+        return np.cross(np.asarray(self.positions_m), self.directions)
+
+    @classmethod
+    def from_config(cls, cfg) -> "Model":
+        a = cfg.asteroid
+        g = "point_mass" if a.gravity_model == "point_mass" else ("prolate" if a.prolate else "general")
+        sc = cfg.spacecraft
+        return cls(positions_m=tuple(map(tuple, sc.thruster_positions_m)), side_m=float(sc.side_m),
+                   tank_m=tuple(float(v) for v in sc.tank_position_m), isp_g0=float(sc.isp_s * sc.g_ref_ms2),
+                   gravity=g, spin_model=a.spin_model)
+
+
+class _StepConst(NamedTuple):
+    """Per-episode quantities constant over one RK4 step (component form)."""
+
+    a2: jax.Array
+    b2: jax.Array
+    c2: jax.Array
+    mu: jax.Array
+    euler_k: tuple  # ((Jy-Jz)/Jx, (Jz-Jx)/Jy, (Jx-Jy)/Jz)
+    j_ast: tuple
+    omega0: jax.Array
+    nutation: jax.Array
+    phase: jax.Array
+    srp_N: tuple
+    m0: jax.Array
+    s0: tuple  # m0 * com0 [kg m]
+    J_O0: tuple  # inertia about the cube centre at m0 (sym 6) [kg m^2]
+    F_B: tuple  # body force [N] (thrust held over the step)
+    L_geo: tuple  # torque about the cube centre [N m]
+    m_dot: jax.Array  # [kg/s]
+
+
+def _step_const(model: Model, p: PhysParams, thrust_N) -> _StepConst:
+    ax = C.unstack(p.axes_m)
+    ja = C.unstack(p.j_ast)
+    T = C.unstack(thrust_N)
+    dirs, arms = model.directions, model.torque_arms
+    zero = jnp.zeros_like(p.m0)
+    F_B = tuple(sum((float(dirs[i, j]) * T[i] for i in range(len(T)) if dirs[i, j] != 0), zero) for j in range(3))
+    L_geo = tuple(sum((float(arms[i, j]) * T[i] for i in range(len(T)) if arms[i, j] != 0), zero) for j in range(3))
+    com0 = C.unstack(p.com0_B)
+    j0 = p.m0 * model.side_m**2 / 6.0  # paper Eq. inertia_tensor for a cube: m/12 (s^2 + s^2)
+    P0 = C.sym_parallel_axis(com0)
+    J_O0 = tuple((j0 if i < 3 else 0.0) + p.m0 * P0[i] for i in range(6))
+    return _StepConst(
+        a2=ax[0] ** 2, b2=ax[1] ** 2, c2=ax[2] ** 2, mu=p.mu,
+        euler_k=((ja[1] - ja[2]) / ja[0], (ja[2] - ja[0]) / ja[1], (ja[0] - ja[1]) / ja[2]), j_ast=ja,
+        omega0=p.omega0, nutation=p.nutation, phase=p.phase, srp_N=C.unstack(p.srp_N), m0=p.m0,
+        s0=C.scale(p.m0, com0), J_O0=J_O0, F_B=F_B, L_geo=L_geo,
+        m_dot=-sum(T) / model.isp_g0,
+    )
+
+
+def _gravity_c(model: Model, k: _StepConst, r):
+    if model.gravity == "point_mass":
+        return gravity.point_mass_components(*r, k.mu)
+    if model.gravity == "prolate":
+        return gravity.prolate_components(*r, k.a2, k.c2, k.mu)
+    return gravity.general_components(*r, k.a2, k.b2, k.c2, k.mu)
+
+
+def _asteroid_rate_c(model: Model, k: _StepConst, t, w):
+    if model.spin_model == "paper":
+        wv, dwv = asteroid.paper_rate(t, k.omega0, k.nutation, k.phase, jnp.stack(k.j_ast, axis=-1))
+        return C.unstack(wv), C.unstack(dwv)
+    kx, ky, kz = k.euler_k
+    return w, (kx * w[1] * w[2], ky * w[2] * w[0], kz * w[0] * w[1])
+
+
+def _mass_properties_c(model: Model, k: _StepConst, m):
+    """(r_com, J, dJ/dm) at mass m, component form; see :mod:`.spacecraft` for the model."""
+    tank = model.tank_m
+    burnt = k.m0 - m
+    s = tuple(k.s0[i] - burnt * tank[i] for i in range(3))
+    inv_m = 1.0 / m
+    Pt = C.sym_parallel_axis(tank)
+    Ps = C.sym_parallel_axis(s)
+    J = tuple(k.J_O0[i] - burnt * Pt[i] - Ps[i] * inv_m for i in range(6))
+    st = C.dot(s, tank)
+    # d/dm [P(s)/m] with ds/dm = tank: (2 (s.t) I - t s^T - s t^T)/m - P(s)/m^2
+    dP = (2 * st - 2 * s[0] * tank[0], 2 * st - 2 * s[1] * tank[1], 2 * st - 2 * s[2] * tank[2],
+          -(tank[0] * s[1] + s[0] * tank[1]), -(tank[0] * s[2] + s[0] * tank[2]), -(tank[1] * s[2] + s[1] * tank[2]))
+    dJ = tuple(Pt[i] - dP[i] * inv_m + Ps[i] * inv_m * inv_m for i in range(6))
+    return C.scale(inv_m, s), J, dJ
+
+
+def _deriv_c(model: Model, k: _StepConst, t, x):
+    """Component-form derivative; x = (r, v, q_BN, w_B, m, q_AN, w_A) as tuples."""
+    r, v, qb, wb, m, qa, wa_state = x
+    wa, dwa = _asteroid_rate_c(model, k, t, wa_state)
+    C_NA = C.dcm(qa)
+    C_NB = C.dcm(qb)
+    F_A = C.mtv(C_NA, C.mv(C_NB, k.F_B))
+    srp_A = C.mtv(C_NA, k.srp_N)
+    g = _gravity_c(model, k, r)
+    inv_m = 1.0 / m
+    cor = C.cross(wa, v)
+    cen = C.cross(wa, C.cross(wa, r))
+    eul = C.cross(dwa, r)
+    a = tuple(F_A[i] * inv_m + srp_A[i] + g[i] - 2.0 * cor[i] - cen[i] - eul[i] for i in range(3))
+    r_com, J, dJ = _mass_properties_c(model, k, m)
+    L = C.sub(k.L_geo, C.cross(r_com, k.F_B))
+    h = C.sym_mv(J, wb)
+    jdw = C.sym_mv(dJ, wb)
+    rhs = tuple(-c - k.m_dot * jd + l for c, jd, l in zip(C.cross(wb, h), jdw, L))
+    dwb = C.sym_solve(J, rhs)
+    return (v, a, C.quat_derivative(qb, wb), dwb, k.m_dot, C.quat_derivative(qa, wa), dwa)
+
+
+def _to_c(x: PhysState):
+    return (C.unstack(x.r_A), C.unstack(x.v_A), C.unstack(x.q_BN), C.unstack(x.w_B), x.m, C.unstack(x.q_AN),
+            C.unstack(x.w_A))
+
+
+def _from_c(xc) -> PhysState:
+    r, v, qb, wb, m, qa, wa = xc
+    st = lambda t: jnp.stack(t, axis=-1)  # noqa: E731
+    return PhysState(st(r), st(v), st(qb), st(wb), m, st(qa), st(wa))
+
+
+def _normalize_q(q):
+    n = 1.0 / jnp.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    return tuple(c * n for c in q)
+
+
+_RK4_C = (0.0, 0.5, 0.5, 1.0)  # stage times (fractions of dt)
+_RK4_W = (1.0, 2.0, 2.0, 1.0)  # stage weights (/6)
+_RK4_A = (0.5, 0.5, 1.0, 0.0)  # offset of the next stage's state (fraction of dt)
+
+
+def _rk4_c(model, k, t, xc, dt_s):
+    """One classical RK4 step, the four stages in a ``lax.scan`` so the (large) derivative is
+    compiled once: unrolled, XLA's CPU fusion duplicated the multiply-used stage expressions,
+    which made compilation take minutes."""
+    coef = jnp.asarray([_RK4_C, _RK4_W, _RK4_A], dtype=jnp.result_type(xc[4])).T
+
+    def stage(carry, cw):
+        xs, acc = carry
+        kk = _deriv_c(model, k, t + cw[0] * dt_s, xs)
+        acc = jax.tree.map(lambda a, d: a + cw[1] * d, acc, kk)
+        xs = jax.tree.map(lambda x0, d: x0 + (cw[2] * dt_s) * d, xc, kk)
+        return (xs, acc), None
+
+    zeros = jax.tree.map(jnp.zeros_like, xc)
+    (_, acc), _ = jax.lax.scan(stage, (xc, zeros), coef)
+    r, v, qb, wb, m, qa, wa = jax.tree.map(lambda x0, a: x0 + (dt_s / 6.0) * a, xc, acc)
+    return (r, v, _normalize_q(qb), wb, m, _normalize_q(qa), wa)
+
+
+def derivatives(model: Model, params: PhysParams, t, x: PhysState, thrust_N) -> PhysState:
+    """Time derivative of the state for actual thruster thrusts ``thrust_N`` (k,) [N]."""
+    return _from_c(_deriv_c(model, _step_const(model, params, thrust_N), t, _to_c(x)))
+
+
+def rk4_step(model: Model, params: PhysParams, t, x: PhysState, thrust_N, dt_s) -> PhysState:
+    """One classical RK4 step of ``dt_s`` [s] with thrust held; quaternions renormalized after it."""
+    return _from_c(_rk4_c(model, _step_const(model, params, thrust_N), t, _to_c(x), dt_s))
+
+
+def rk4_steps(model: Model, params: PhysParams, t, x: PhysState, thrust_N, dt_s, n: int, stop=None):
+    """``n`` RK4 steps (unrolled) with thrust held; returns (t, x, stopped).
+
+    ``stop(x_components) -> bool`` (optional): the state freezes at the first step after which it is
+    true (used for the landing condition).
+    """
+    k = _step_const(model, params, thrust_N)
+    xc = _to_c(x)
+
+    def body(carry, _):
+        t, xc, stopped = carry
+        xn = _rk4_c(model, k, t, xc, dt_s)
+        if stop is None:
+            return (t + dt_s, xn, stopped), None
+        xc = jax.tree.map(lambda a, b: jnp.where(stopped, a, b), xc, xn)
+        t = jnp.where(stopped, t, t + dt_s)
+        return (t, xc, stopped | stop(xc)), None
+
+    stopped = jnp.zeros(jnp.shape(t), bool)
+    (t, xc, stopped), _ = jax.lax.scan(body, (t, xc, stopped), None, length=n)
+    return t, _from_c(xc), stopped
+
+
+def propagate(model: Model, params: PhysParams, t0, x0: PhysState, thrust_N, dt_s, n_steps: int):
+    """``n_steps`` RK4 steps with constant thrust by ``lax.scan``; returns (t, x, history)."""
+
+    def body(carry, _):
+        t, x = carry
+        xn = rk4_step(model, params, t, x, thrust_N, dt_s)
+        return (t + dt_s, xn), xn
+
+    (t, x), hist = jax.lax.scan(body, (t0, x0), None, length=n_steps)
+    return t, x, hist
+
+
+def inertial_state(x: PhysState):
+    """Spacecraft position and velocity in N [m, m/s]: r_N = C_NA r_A, v_N = C_NA (v_A + w_A x r_A).
+
+    Uses the state's ``w_A`` (the true asteroid rate in both spin models).
+    """
+    from . import vec
+
+    dcm_NA = quat.to_dcm(x.q_AN)
+    return vec.matvec(dcm_NA, x.r_A), vec.matvec(dcm_NA, x.v_A + vec.cross(x.w_A, x.r_A))

@@ -1,0 +1,151 @@
+"""Randomization of episodes: asteroid, landing site, spacecraft, failures, sensor biases, and the
+initial state (paper Tables 3-5). Every function is pure and jittable; vmap over keys for a batch.
+
+Conventions we fixed where the paper is silent (see docs/physics.md):
+
+* The inertial frame N coincides with the asteroid frame A at t = 0 (q_AN = 1); the spin phase and the
+  random SRP direction make this no loss of generality.
+* The landing site is uniform over the ellipsoid's *surface* (rejection from a uniform direction with
+  acceptance proportional to the surface-area element; 16 candidates, the last one kept if all are
+  rejected: probability < 1e-10 for a/c <= 2).
+* Cone angles (offset, heading error, attitude error) are drawn uniformly in angle, about the nominal
+  direction, with a uniform azimuth (the paper's recipe); the roll about the boresight is uniform.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .config import EnvConfig
+from .physics import asteroid, gravity, quaternion as quat, vec
+from .physics.dynamics import PhysParams, PhysState
+
+_N_SITE_CANDIDATES = 16
+
+
+class EpisodeParams(NamedTuple):
+    """Everything drawn once per episode (a pytree)."""
+
+    phys: PhysParams
+    w_A0: jax.Array  # (3,) initial asteroid rate [rad/s] in A
+    site_A: jax.Array  # (3,) landing site on the surface [m]
+    normal_A: jax.Array  # (3,) outward unit surface normal at the site
+    density: jax.Array  # () [kg/m^3] (informational; mu is what the physics uses)
+    fail_index: jax.Array  # () int32, degraded thruster (0-based), -1 for none
+    fail_scale: jax.Array  # () its thrust scale (1 for none)
+    r_bias: jax.Array  # () range bias
+    a_bias: jax.Array  # () angle bias
+    q_bias: jax.Array  # (4,) attitude measurement bias
+    w_bias: jax.Array  # (3,) rate measurement bias
+
+
+def _u(key, lo, hi, dtype, shape=()):
+    return jax.random.uniform(key, shape, dtype=dtype, minval=lo, maxval=hi)
+
+
+def unit_orthogonal(axis):
+    """Two unit vectors (e1, e2) with (e1, e2, axis) right-handed orthonormal."""
+    ex = jnp.asarray([1.0, 0.0, 0.0], dtype=axis.dtype)
+    ey = jnp.asarray([0.0, 1.0, 0.0], dtype=axis.dtype)
+    h = jnp.where(jnp.abs(axis[..., :1]) < 0.9, ex, ey)
+    e1 = h - vec.dot(h, axis)[..., None] * axis
+    e1 = e1 / vec.norm(e1)[..., None]
+    return e1, vec.cross(axis, e1)
+
+
+def cone_direction(axis, theta, phi):
+    """Unit vector at angle ``theta`` [rad] from unit ``axis``, azimuth ``phi`` [rad] about it."""
+    e1, e2 = unit_orthogonal(axis)
+    return (jnp.cos(theta)[..., None] * axis
+            + jnp.sin(theta)[..., None] * (jnp.cos(phi)[..., None] * e1 + jnp.sin(phi)[..., None] * e2))
+
+
+def surface_point_uniform(key, axes):
+    """A point uniform over the surface of the ellipsoid with semi-axes ``axes``, and its normal."""
+    k1, k2 = jax.random.split(key)
+    dt = axes.dtype
+    u = jax.random.normal(k1, (_N_SITE_CANDIDATES, 3), dtype=dt)
+    u = u / vec.norm(u)[:, None]
+    a, b, c = axes[0], axes[1], axes[2]
+    # area element of x = (a u_x, b u_y, c u_z) relative to the unit sphere's
+    g = jnp.sqrt((b * c * u[:, 0]) ** 2 + (a * c * u[:, 1]) ** 2 + (a * b * u[:, 2]) ** 2)
+    g_max = jnp.max(jnp.stack([b * c, a * c, a * b]))
+    accept = jax.random.uniform(k2, (_N_SITE_CANDIDATES,), dtype=dt) * g_max <= g
+    idx = jnp.where(jnp.any(accept), jnp.argmax(accept), _N_SITE_CANDIDATES - 1)
+    p = u[idx] * axes
+    n = p / axes**2
+    return p, n / vec.norm(n)
+
+
+def sample_params(key, cfg: EnvConfig) -> EpisodeParams:
+    """Draw one episode's asteroid, site, spacecraft, failure and sensor biases."""
+    dt = jnp.dtype(cfg.sim.dtype)
+    A, S, Z = cfg.asteroid, cfg.spacecraft, cfg.sensors
+    ks = jax.random.split(key, 20)
+    c = _u(ks[0], *A.c_range_m, dt)
+    b = c if A.b_equals_c else _u(ks[1], c, A.b_max_m, dt)
+    a = _u(ks[2], b, A.a_max_m, dt)
+    axes = jnp.stack([a, b, c])
+    rho = _u(ks[3], *A.density_range_kgm3, dt)
+    mu = gravity.ellipsoid_mu(axes, rho) if A.mu_range_m3s2 is None else _u(ks[4], *A.mu_range_m3s2, dt)
+    w0 = _u(ks[5], *A.spin_rate_range_rads, dt)
+    nut = jnp.deg2rad(_u(ks[6], *A.nutation_range_deg, dt))
+    phase = _u(ks[7], -np.pi, np.pi, dt)
+    j_ast = asteroid.inertia_per_mass(axes)
+    if A.spin_model == "paper":
+        w_A0, _ = asteroid.paper_rate(jnp.zeros((), dt), w0, nut, phase, j_ast)
+    else:
+        w_A0 = asteroid.initial_rate_torque_free(w0, nut, phase)
+    srp = _u(ks[8], -A.srp_max_ms2, A.srp_max_ms2, dt, (3,))
+    site, normal = surface_point_uniform(ks[9], axes)
+    m0 = _u(ks[10], *S.mass_range_kg, dt)
+    com0 = _u(ks[11], -S.com_offset_max_m, S.com_offset_max_m, dt, (3,))
+    k = S.n_thrusters
+    failed = jax.random.uniform(ks[12], (), dtype=dt) < S.failure_probability
+    idx = jax.random.randint(ks[13], (), 0, k)
+    scale = _u(ks[14], *S.failure_scale_range, dt)
+    fail_index = jnp.where(failed, idx, -1).astype(jnp.int32)
+    fail_scale = jnp.where(failed, scale, 1.0).astype(dt)
+    thrust = jnp.full((k,), S.thrust_N, dtype=dt)
+    thrust = jnp.where(jnp.arange(k) == fail_index, thrust * fail_scale, thrust)
+    phys = PhysParams(axes_m=axes, mu=mu, j_ast=j_ast, omega0=w0, nutation=nut, phase=phase, srp_N=srp, m0=m0,
+                      com0_B=com0, thrust_max_N=thrust)
+    return EpisodeParams(
+        phys=phys, w_A0=w_A0, site_A=site, normal_A=normal, density=rho, fail_index=fail_index,
+        fail_scale=fail_scale,
+        r_bias=_u(ks[15], -Z.range_bias_max, Z.range_bias_max, dt),
+        a_bias=_u(ks[16], -Z.angle_bias_max, Z.angle_bias_max, dt),
+        q_bias=_u(ks[17], -Z.attitude_bias_max, Z.attitude_bias_max, dt, (4,)),
+        w_bias=_u(ks[18], -Z.rate_bias_max, Z.rate_bias_max, dt, (3,)),
+    )
+
+
+def sample_initial_state(key, cfg: EnvConfig, params: EpisodeParams) -> PhysState:
+    """Initial state at the start of the manoeuvre (before the open-loop burn), Table 3."""
+    I = cfg.initial
+    dt = params.site_A.dtype
+    ks = jax.random.split(key, 10)
+    deg = lambda lo_hi, k: jnp.deg2rad(_u(k, lo_hi[0], lo_hi[1], dt))  # noqa: E731
+    azi = lambda k: _u(k, -np.pi, np.pi, dt)  # noqa: E731
+    r_at = params.site_A / vec.norm(params.site_A)
+    r_ts = cone_direction(r_at, deg(I.offset_angle_deg, ks[0]), azi(ks[1]))
+    rng = _u(ks[2], *I.range_m, dt)
+    r_A = params.site_A + rng * r_ts
+    v_dir = cone_direction(-r_ts, deg(I.heading_error_deg, ks[3]), azi(ks[4]))
+    v_A = _u(ks[5], *I.speed_ms, dt) * v_dir
+    # attitude: body -Z within the attitude error of the line of sight (N = A at t = 0)
+    boresight_N = cone_direction(-r_ts, deg(I.attitude_error_deg, ks[6]), azi(ks[7]))
+    z_B = -boresight_N
+    e1, e2 = unit_orthogonal(z_B)
+    roll = azi(ks[8])
+    x_B = jnp.cos(roll) * e1 + jnp.sin(roll) * e2
+    y_B = vec.cross(z_B, x_B)
+    dcm_NB = jnp.stack([x_B, y_B, z_B], axis=-1)  # columns: body axes in N
+    q_BN = quat.from_dcm(dcm_NB)
+    w_B = _u(ks[9], -I.body_rate_max_rads, I.body_rate_max_rads, dt, (3,))
+    return PhysState(r_A=r_A, v_A=v_A, q_BN=q_BN, w_B=w_B, m=params.phys.m0,
+                     q_AN=jnp.asarray([1.0, 0.0, 0.0, 0.0], dtype=dt), w_A=params.w_A0)

@@ -1,0 +1,62 @@
+"""Stabilized seeker (two angles + LIDAR range) and the attitude / rate sensors (paper Table 5).
+
+The seeker platform frame S is fixed in N: it is the spacecraft body frame at the start of the
+manoeuvre (before the open-loop burn), boresight along -Z_S. With the line of sight
+lambda_S = C_SN C_NA (r_site - r_A) / |.|  (Eq. seeker1), the angles are
+theta_u = arcsin(lambda_S . x_S), theta_v = arcsin(lambda_S . y_S)  (Eqs. seeker3, seeker4).
+
+Distortions, drawn per episode: theta_meas = theta (1 + a_bias) + N(0, a_sigma^2);
+range_meas = |r_site - r| (1 + r_bias); dq_meas = dq (1 + q_bias) element-wise;
+w_meas = w_B (1 + w_bias) element-wise.
+
+Rates (our choice, documented): the angle rates and the closing velocity are finite differences of
+consecutive *measurements* over the guidance period (the paper's "filtering r"), so the angle noise
+and the range bias propagate into them as they would on a real seeker without Doppler.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from .physics import quaternion as quat, vec
+
+
+class SeekerTruth(NamedTuple):
+    theta_u: jax.Array  # [rad]
+    theta_v: jax.Array  # [rad]
+    range_m: jax.Array  # |r_site - r| [m]
+    in_front: jax.Array  # bool: target on the boresight side of the platform
+    los_S: jax.Array  # (3,) unit line of sight in S
+
+
+def seeker_truth(r_A, q_AN, site_A, dcm_SN) -> SeekerTruth:
+    """Ground-truth seeker geometry (no distortion)."""
+    r_TM_N = vec.matvec(quat.to_dcm(q_AN), site_A - r_A)
+    r_TM_S = vec.matvec(dcm_SN, r_TM_N)
+    rng = vec.norm(r_TM_S)
+    lam = r_TM_S / jnp.maximum(rng, 1e-9)
+    return SeekerTruth(
+        theta_u=jnp.arcsin(jnp.clip(lam[..., 0], -1.0, 1.0)),
+        theta_v=jnp.arcsin(jnp.clip(lam[..., 1], -1.0, 1.0)),
+        range_m=rng, in_front=lam[..., 2] < 0.0, los_S=lam,
+    )
+
+
+def measure_seeker(key, truth: SeekerTruth, a_bias, r_bias, angle_noise_rad):
+    """Measured (theta_u, theta_v, range) with bias and Gaussian angle noise."""
+    n = jax.random.normal(key, (2,), dtype=truth.theta_u.dtype) * angle_noise_rad
+    return (truth.theta_u * (1.0 + a_bias) + n[0], truth.theta_v * (1.0 + a_bias) + n[1],
+            truth.range_m * (1.0 + r_bias))
+
+
+def attitude_change(q_BN, q_BN0):
+    """dq = q_BN0^* (x) q_BN: attitude of the body relative to its attitude at the start (= S)."""
+    return quat.multiply(quat.conjugate(q_BN0), q_BN)
+
+
+def measure_attitude(q_BN, q_BN0, w_B, q_bias, w_bias):
+    """Biased attitude change dq (4,) and body rate (3,) [rad/s]."""
+    return attitude_change(q_BN, q_BN0) * (1.0 + q_bias), w_B * (1.0 + w_bias)
