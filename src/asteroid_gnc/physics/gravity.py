@@ -94,7 +94,7 @@ def confocal_lambda(r, axes, newton_steps: int | None = None):
     Newton's method from l0 = max(|r|^2 - a^2, 0): f(l) = sum x_i^2/(a_i^2+l) - 1 is convex and
     decreasing and f(l0) >= 0, so the iterates rise monotonically to the root.
     """
-    a2 = axes[..., None, :] ** 2 if axes.ndim == r.ndim else axes**2
+    a2 = jnp.broadcast_to(jnp.asarray(axes, dtype=r.dtype) ** 2, r.shape)
     x2 = r * r
     r2 = jnp.sum(x2, axis=-1)
     inside = jnp.sum(x2 / a2, axis=-1) <= 1.0
@@ -104,7 +104,7 @@ def confocal_lambda(r, axes, newton_steps: int | None = None):
         t = x2 / (a2 + lam[..., None])
         f = jnp.sum(t, axis=-1) - 1.0
         fp = -jnp.sum(t / (a2 + lam[..., None]), axis=-1)
-        lam = lam - f / jnp.where(fp < 0, fp, -1.0)
+        lam = jnp.maximum(lam - f / jnp.where(fp < 0, fp, -1.0), 0.0)  # >= 0 keeps inside points finite
     return jnp.where(inside, 0.0, lam)
 
 
@@ -183,7 +183,7 @@ def general_components(x, y, z, a2, b2, c2, mu):
         tx, ty, tz = x * x / (a2 + lam), y * y / (b2 + lam), z * z / (c2 + lam)
         f = tx + ty + tz - 1.0
         fp = -(tx / (a2 + lam) + ty / (b2 + lam) + tz / (c2 + lam))
-        lam = lam - f / jnp.where(fp < 0, fp, -1.0)
+        lam = jnp.maximum(lam - f / jnp.where(fp < 0, fp, -1.0), 0.0)  # >= 0 keeps inside points finite
     lam = jnp.where(inside, 0.0, lam)
     A, B, C = a2 + lam, b2 + lam, c2 + lam
     return (-mu * x * carlson_rd(B, C, A), -mu * y * carlson_rd(A, C, B), -mu * z * carlson_rd(A, B, C))
