@@ -57,9 +57,12 @@ def _inertial_rhs(t, y, thrust, p, spin):
     r_N, v_N, q_B, w_B, m, q_A, w_A = y[0:3], y[3:6], y[6:10], y[10:13], y[13], y[14:18], y[18:21]
     axes, mu = np.asarray(p.axes_m), float(p.mu)
     J_ast = np.asarray(p.j_ast)
-    if spin == "paper":
-        w_A_true, dw_A = (np.asarray(v) for v in asteroid.paper_rate(jnp.asarray(t), p.omega0, p.nutation, p.phase,
-                                                                         p.j_ast))
+    if spin == "paper":  # the paper's Eqs. wa_a-wa_f, written out again
+        w0, th, ph = float(p.omega0), float(p.nutation), float(p.phase)
+        wn = (J_ast[2] - J_ast[0]) / J_ast[0] * w0 * np.cos(th)
+        w_A_true = np.array([w0 * np.sin(th) * np.cos(wn * t + ph), w0 * np.sin(th) * np.sin(wn * t + ph),
+                             w0 * np.cos(th)])
+        dw_A = np.array([-w0 * np.sin(th) * wn * np.sin(wn * t + ph), w0 * np.sin(th) * wn * np.cos(wn * t + ph), 0.0])
     else:
         w_A_true = w_A
         dw_A = np.linalg.solve(np.diag(J_ast), -np.cross(w_A, J_ast * w_A))
@@ -92,13 +95,13 @@ SCHEDULE = [[0, 1], [2, 3], [4, 5, 8], [6, 7], [8, 9], [10, 11, 2], [0, 1, 6], [
 
 
 def _fly_ours(model, params, x0, dt_s):
-    x, t = x0, 0.0
+    x, t = x0, jnp.asarray(0.0)
     n = int(round(100.0 / dt_s))
+    seg_fn = jax.jit(lambda t, x, thr: dynamics.rk4_steps(model, params, t, x, thr, dt_s, n))
     for seg in SCHEDULE:
         thrust = np.zeros(12)
         thrust[seg] = 1.0
-        t_new, x, _ = dynamics.rk4_steps(model, params, jnp.asarray(t), x, jnp.asarray(thrust), dt_s, n)
-        t = float(t_new)
+        t, x, _ = seg_fn(t, x, jnp.asarray(thrust))
     return x
 
 
