@@ -15,3 +15,14 @@ def enable_x64() -> None:
     import jax
 
     jax.config.update("jax_enable_x64", True)
+
+
+def _register_gymnasium() -> None:
+    try:
+        from .gym import register
+    except ImportError:  # gymnasium missing: the functional core still works
+        return
+    register()
+
+
+_register_gymnasium()

@@ -167,6 +167,7 @@ class Env:
             "arrival_angle_rad": jnp.arccos(jnp.clip(cosang, -1.0, 1.0)),  # from the local vertical
             "speed_ms": vec.norm(x.v_A),
             "max_rate_rads": jnp.max(jnp.abs(x.w_B)),
+            "worst_rate_rads": x.w_B[jnp.argmax(jnp.abs(x.w_B))],  # signed worst-axis body rate
             "fuel_kg": params.phys.m0 - x.m,
             "range_m": dist,
         }

@@ -1,0 +1,195 @@
+"""Monte Carlo evaluation: fly any batched policy through N randomized episodes, all at once.
+
+Every episode runs until it terminates or is truncated; nothing is dropped: an episode that ends
+early (constraint violation) or goes non-finite is counted in every denominator and listed by
+cause. The batch is split across the host's JAX devices (``pmap``); the CLI makes two CPU devices
+so both cores work.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .env import CAUSES, LANDED, Env
+
+METRICS = ("position_error_m", "miss_aim_point_m", "arrival_angle_rad", "speed_ms", "max_rate_rads",
+           "worst_rate_rads", "fuel_kg", "range_m")
+
+
+class Progress:
+    """A one-line progress bar on stderr (no dependency)."""
+
+    def __init__(self, total: int, label: str = "", enabled: bool = True, stream=sys.stderr):
+        self.total, self.label, self.enabled, self.stream = total, label, enabled, stream
+        self.t0 = time.perf_counter()
+
+    def update(self, done: int, extra: str = ""):
+        if not self.enabled:
+            return
+        frac = done / max(self.total, 1)
+        bar = "#" * int(30 * frac) + "." * (30 - int(30 * frac))
+        el = time.perf_counter() - self.t0
+        eta = el / frac - el if frac > 0 else float("nan")
+        self.stream.write(f"\r{self.label} [{bar}] {100 * frac:5.1f}% {extra} {el:5.1f}s eta {eta:5.1f}s ")
+        self.stream.flush()
+
+    def close(self):
+        if self.enabled:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def _split_devices(tree, d):
+    return jax.tree.map(lambda a: a.reshape((d, a.shape[0] // d) + a.shape[1:]), tree)
+
+
+def _merge_devices(tree):
+    return jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:]), tree)
+
+
+def monte_carlo(env: Env, policy, episodes: int, seed: int = 0, chunk: int = 64, progress: bool = True,
+                label: str = "evaluate") -> dict:
+    """Run ``episodes`` episodes of ``env`` under ``policy``; returns per-episode NumPy arrays.
+
+    Episode i is determined by (seed, i) alone, whatever the batch size or device count.
+    Keys: ``cause`` (index into CAUSES), ``good_landing``, the terminal metrics, ``steps``,
+    ``return``, ``wall_s``, ``env_steps`` and the sampled parameters under ``param/...``.
+    """
+    if not (isinstance(episodes, int) and episodes >= 1):
+        raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
+    d = jax.local_device_count()
+    n = int(math.ceil(episodes / d) * d)
+    t0 = time.perf_counter()
+    base = jax.random.PRNGKey(seed)
+    ep_keys = jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(n))
+    kp, kr, kpol, ks = jax.vmap(lambda k: tuple(jax.random.split(k, 4)))(ep_keys)
+
+    def start(kp, kr, kpol):
+        params = jax.vmap(env.sample_params)(kp)
+        state, obs = jax.vmap(env.reset)(kr, params)
+        return params, state, obs, policy.init(kpol[0], kp.shape[0]), jnp.zeros(kp.shape[0], env.dtype)
+
+    def run_chunk(params, state, obs, pcarry, ret, ks, t_start):
+        def body(c, i):
+            state, obs, pcarry, ret = c
+            pcarry, act = policy.act(pcarry, obs)
+            keys = jax.vmap(lambda k: jax.random.fold_in(k, t_start + i))(ks)
+            state, obs, r, _, _, _ = jax.vmap(env.step)(keys, state, act, params)
+            return (state, obs, pcarry, ret + r), None
+
+        (state, obs, pcarry, ret), _ = jax.lax.scan(body, (state, obs, pcarry, ret), jnp.arange(chunk))
+        return state, obs, pcarry, ret, jnp.sum(~state.done)
+
+    pstart = jax.pmap(start)
+    pchunk = jax.pmap(run_chunk, in_axes=(0, 0, 0, 0, 0, 0, None))
+    params, state, obs, pcarry, ret = pstart(*(_split_devices(k, d) for k in (kp, kr, kpol)))
+    ks_d = _split_devices(ks, d)
+    bar = Progress(env.max_steps, label, progress)
+    steps = 0
+    while steps < env.max_steps:
+        state, obs, pcarry, ret, running = pchunk(params, state, obs, pcarry, ret, ks_d, steps)
+        steps += chunk
+        running = int(np.sum(running))
+        bar.update(min(steps, env.max_steps), f"running {running}/{n}")
+        if running == 0:
+            break
+    bar.close()
+    params, state, ret = _merge_devices(params), _merge_devices(state), _merge_devices(ret)
+    m = jax.vmap(env.metrics)(state.phys, params)
+    good = jax.vmap(env._good)(state, params)
+    wall = time.perf_counter() - t0
+    sl = slice(0, episodes)
+    out = {k: np.asarray(v)[sl] for k, v in m.items()}
+    out.update(cause=np.asarray(state.cause)[sl], good_landing=np.asarray(good)[sl], steps=np.asarray(state.steps)[sl],
+               t_s=np.asarray(state.t)[sl], **{"return": np.asarray(ret)[sl]})
+    p = params
+    out.update({
+        "param/a_m": np.asarray(p.phys.axes_m[:, 0])[sl], "param/b_m": np.asarray(p.phys.axes_m[:, 1])[sl],
+        "param/c_m": np.asarray(p.phys.axes_m[:, 2])[sl], "param/density_kgm3": np.asarray(p.density)[sl],
+        "param/mu_m3s2": np.asarray(p.phys.mu)[sl], "param/spin_rate_rads": np.asarray(p.phys.omega0)[sl],
+        "param/nutation_rad": np.asarray(p.phys.nutation)[sl], "param/mass_kg": np.asarray(p.phys.m0)[sl],
+        "param/fail_thruster": np.asarray(p.fail_index)[sl] + 1, "param/fail_scale": np.asarray(p.fail_scale)[sl],
+        "param/range_bias": np.asarray(p.r_bias)[sl], "param/angle_bias": np.asarray(p.a_bias)[sl],
+        **{f"param/com0_{ax}_m": np.asarray(p.phys.com0_B[:, i])[sl] for i, ax in enumerate("xyz")},
+        **{f"param/srp_{ax}_ms2": np.asarray(p.phys.srp_N[:, i])[sl] for i, ax in enumerate("xyz")},
+    })
+    out["wall_s"] = wall
+    out["env_steps"] = int(np.sum(out["steps"]))
+    return out
+
+
+def wilson_interval(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """95 % Wilson score interval for a binomial proportion k/n."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = k / n
+    den = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / den
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return (max(0.0, c - h), min(1.0, c + h))
+
+
+def _stats(x):
+    x = np.asarray(x, float)
+    if x.size == 0:
+        return {"mean": float("nan"), "std": float("nan"), "max": float("nan"), "n": 0}
+    return {"mean": float(np.mean(x)), "std": float(np.std(x)), "max": float(np.max(x)), "n": int(x.size)}
+
+
+def summarize(results: dict) -> dict:
+    """The paper's Table 8 statistics (over landed episodes), honest metrics, causes, Wilson CI."""
+    cause = np.asarray(results["cause"])
+    n = int(cause.size)
+    landed = cause == LANDED
+    k = int(np.sum(results["good_landing"]))
+    lo, hi = wilson_interval(k, n)
+    L = lambda key, s=1.0: _stats(np.asarray(results[key])[landed] * s)  # noqa: E731
+    worst = np.asarray(results["worst_rate_rads"])[landed] * 1e3
+    rot = _stats(worst)
+    if worst.size:
+        rot["max"] = float(np.max(np.abs(worst)))
+    return {
+        "episodes": n,
+        "landed": int(landed.sum()),
+        "good_landing_pct": 100.0 * k / n,
+        "good_landing_ci95": [100.0 * lo, 100.0 * hi],
+        "terminal_position_cm": L("position_error_m", 100.0),
+        "terminal_velocity_cms": L("speed_ms", 100.0),
+        "rotational_velocity_mrads": rot,
+        "fuel_kg": L("fuel_kg"),
+        "miss_aim_point_cm": L("miss_aim_point_m", 100.0),
+        "arrival_angle_deg": L("arrival_angle_rad", 180.0 / math.pi),
+        "causes": {c: int(np.sum(cause == i)) for i, c in enumerate(CAUSES) if np.any(cause == i)},
+    }
+
+
+def format_table(s: dict, title: str = "") -> str:
+    """Plain-text results table in the layout of the paper's Table 8, with the honest metrics."""
+    lines = []
+    if title:
+        lines.append(title)
+    lines.append(f"{'Parameter':34s} {'Mean':>10s} {'Std':>10s} {'Max':>10s}")
+    lines.append("-" * 67)
+    rows = [("Terminal Position (cm)", "terminal_position_cm"), ("Terminal Velocity (cm/s)", "terminal_velocity_cms"),
+            ("Rotational Velocity (mrad/s)", "rotational_velocity_mrads"), ("Fuel (kg)", "fuel_kg"),
+            ("Miss from aim point (cm)", "miss_aim_point_cm"), ("Arrival angle (deg)", "arrival_angle_deg")]
+    for name, key in rows:
+        st = s[key]
+        if st["n"] == 0:
+            lines.append(f"{name:34.34s} {'n/a':>10s} {'n/a':>10s} {'n/a':>10s}")
+        else:
+            lines.append(f"{name:34.34s} {st['mean']:10.3f} {st['std']:10.3f} {st['max']:10.3f}")
+    lo, hi = s["good_landing_ci95"]
+    lines.append(f"{'Good Landing (%)':34s} {s['good_landing_pct']:10.2f}   95% CI [{lo:.2f}, {hi:.2f}]")
+    lines.append(f"(statistics over the {s['landed']} of {s['episodes']} episodes that landed; "
+                 f"good landing over all {s['episodes']})")
+    lines.append("Termination causes: " + ", ".join(f"{c} {k}" for c, k in s["causes"].items()))
+    lines.append("Rotational velocity: signed worst-axis body rate (max is of |.|). Miss from aim point: distance "
+                 "from the point d above the site along its normal; arrival angle: from the site's local vertical.")
+    return "\n".join(lines)

@@ -1,0 +1,148 @@
+"""Gymnasium face of the functional environment: a single-episode ``gymnasium.Env`` and a native
+batched ``gymnasium.vector.VectorEnv`` (vector_entry_point) over the jitted, vmapped core.
+
+    import gymnasium, asteroid_gnc
+    env = gymnasium.make("asteroid_gnc/AsteroidLanding-v0", preset="paper")
+    venv = gymnasium.make_vec("asteroid_gnc/AsteroidLanding-v0", num_envs=256, preset="paper")
+
+Both default to ``dtype="float32"`` (observations are float32 either way); ``dtype="float64"``
+needs ``asteroid_gnc.enable_x64()`` first. The vector env auto-resets in Gymnasium's SAME_STEP
+mode: where an episode ends, the returned observation is the first of a new episode (new
+asteroid), ``info["final_obs"]`` holds the last one and ``info["final_info"]`` its metrics.
+"""
+
+from __future__ import annotations
+
+import gymnasium
+import jax
+import jax.numpy as jnp
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
+
+from .env import CAUSES, OBS_CLIP, OBS_DIM, Env
+
+ENV_ID = "asteroid_gnc/AsteroidLanding-v0"
+
+
+def _core(preset, dtype, overrides) -> Env:
+    return Env(preset, **{"dtype": dtype, **overrides})
+
+
+def _obs_space():
+    return spaces.Box(low=-OBS_CLIP, high=OBS_CLIP, shape=(OBS_DIM,), dtype=np.float32)
+
+
+def _np_info(info, idx=None):
+    out = {}
+    for k, v in info.items():
+        if k == "reward_terms":
+            out.update({f"reward/{n}": np.asarray(t) for n, t in v.items()})
+        elif k != "final_obs":
+            out[k] = np.asarray(v)
+    if "cause" in out:
+        c = out["cause"]
+        out["cause_name"] = CAUSES[int(c)] if c.ndim == 0 else np.array([CAUSES[int(i)] for i in c])
+    return out
+
+
+class AsteroidLandingEnv(gymnasium.Env):
+    """One episode at a time; see :mod:`asteroid_gnc.env` for the env card."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, preset: str = "paper", dtype: str = "float32", render_mode=None, **overrides):
+        if render_mode is not None:
+            raise ValueError(f"render_mode {render_mode!r} is not supported (allowed: None)")
+        self.core = _core(preset, dtype, overrides)
+        self.render_mode = None
+        self.observation_space = _obs_space()
+        self.action_space = spaces.MultiBinary(self.core.n_thrusters)
+        self._reset = jax.jit(lambda k: self.core.reset_autoreset(k))
+        self._step = jax.jit(lambda k, s, a, p: self.core.step(k, s, a, p))
+        self._key = None
+        self._state = None
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self._key = jax.random.PRNGKey(int(self.np_random.integers(0, 2**31 - 1)))
+        self._key, k = jax.random.split(self._key)
+        (self._state, self._params), obs = self._reset(k)
+        return np.asarray(obs, dtype=np.float32), {"preset": self.core.config.preset}
+
+    def step(self, action):
+        if self._state is None:
+            raise RuntimeError("call reset() before step()")
+        a = np.asarray(action)
+        if a.shape != (self.core.n_thrusters,):
+            raise ValueError(f"action must have shape ({self.core.n_thrusters},), got {a.shape}")
+        self._key, k = jax.random.split(self._key)
+        self._state, obs, r, term, trunc, info = self._step(k, self._state, jnp.asarray(a, self.core.dtype),
+                                                            self._params)
+        return np.asarray(obs, dtype=np.float32), float(r), bool(term), bool(trunc), _np_info(info)
+
+
+class AsteroidLandingVectorEnv(gymnasium.vector.VectorEnv):
+    """``num_envs`` episodes stepped together by one jitted, vmapped call (SAME_STEP autoreset)."""
+
+    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.SAME_STEP}
+
+    def __init__(self, num_envs: int = 1, preset: str = "paper", dtype: str = "float32", render_mode=None,
+                 **overrides):
+        if not (isinstance(num_envs, int) and num_envs >= 1):
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if render_mode is not None:
+            raise ValueError(f"render_mode {render_mode!r} is not supported (allowed: None)")
+        self.core = _core(preset, dtype, overrides)
+        self.num_envs = num_envs
+        self.render_mode = None
+        self.single_observation_space = _obs_space()
+        self.single_action_space = spaces.MultiBinary(self.core.n_thrusters)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self._reset = jax.jit(jax.vmap(self.core.reset_autoreset))
+        self._step = jax.jit(jax.vmap(self.core.step_autoreset))
+        self._key = None
+        self._carry = None
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        if seed is not None or self._key is None:
+            s = seed if seed is not None else int(np.random.SeedSequence().entropy % (2**31))
+            self._key = jax.random.PRNGKey(int(s))
+        self._key, k = jax.random.split(self._key)
+        self._carry, obs = self._reset(jax.random.split(k, self.num_envs))
+        return np.asarray(obs, dtype=np.float32), {}
+
+    def step(self, actions):
+        if self._carry is None:
+            raise RuntimeError("call reset() before step()")
+        a = np.asarray(actions)
+        if a.shape != (self.num_envs, self.core.n_thrusters):
+            raise ValueError(f"actions must have shape ({self.num_envs}, {self.core.n_thrusters}), got {a.shape}")
+        self._key, k = jax.random.split(self._key)
+        self._carry, obs, r, term, trunc, info = self._step(jax.random.split(k, self.num_envs), self._carry,
+                                                            jnp.asarray(a, self.core.dtype))
+        term, trunc = np.asarray(term), np.asarray(trunc)
+        done = term | trunc
+        terminal = _np_info(info)
+        out = {}
+        if done.any():
+            out["final_obs"] = np.asarray(info["final_obs"], dtype=np.float32)
+            out["_final_obs"] = done
+            out["final_info"] = terminal
+            out["_final_info"] = done
+        return np.asarray(obs, dtype=np.float32), np.asarray(r, dtype=np.float64), term, trunc, out
+
+
+def register() -> None:
+    """Register ``asteroid_gnc/AsteroidLanding-v0`` with Gymnasium (idempotent)."""
+    if ENV_ID in gymnasium.registry:
+        return
+    gymnasium.register(
+        id=ENV_ID,
+        entry_point="asteroid_gnc.gym:AsteroidLandingEnv",
+        vector_entry_point="asteroid_gnc.gym:AsteroidLandingVectorEnv",
+        disable_env_checker=False,
+    )
