@@ -96,6 +96,32 @@ class Env:
                                        / config.sim.guidance_period_s))
         self._half_for = math.radians(0.5 * config.sensors.field_of_regard_deg)
 
+    # ------------------------------------------------------------------ cached jitted batch functions
+    @property
+    def batch_sample_params(self):
+        """jit(vmap(sample_params)), built once per env."""
+        return self._cached("_j_sample", lambda: jax.jit(jax.vmap(self.sample_params)))
+
+    @property
+    def batch_reset(self):
+        """jit(vmap(reset)), built once per env."""
+        return self._cached("_j_reset", lambda: jax.jit(jax.vmap(self.reset)))
+
+    @property
+    def batch_step(self):
+        """jit(vmap(step)), built once per env."""
+        return self._cached("_j_step", lambda: jax.jit(jax.vmap(self.step)))
+
+    @property
+    def jit_step(self):
+        """jit(step) for one episode, built once per env."""
+        return self._cached("_j_step1", lambda: jax.jit(self.step))
+
+    def _cached(self, name, make):
+        if name not in self.__dict__:
+            self.__dict__[name] = make()
+        return self.__dict__[name]
+
     # ------------------------------------------------------------------ randomization
     def sample_params(self, key) -> EpisodeParams:
         """One episode's randomized parameters (vmap over keys for a batch)."""
@@ -227,6 +253,8 @@ class Env:
             "landing": jnp.where(good, R.zeta, 0.0).astype(self.dtype),
             "violation": jnp.where(violation, R.kappa, 0.0).astype(self.dtype),
         }
+        # a non-finite state (only possible from a non-finite input state) must not leak into rewards
+        terms = {k: jnp.where(jnp.isfinite(v), v, 0.0) for k, v in terms.items()}
         reward = sum(terms.values())
         terminated = (cause != RUNNING) & (cause != TIME)
         truncated = cause == TIME
