@@ -186,7 +186,7 @@ def test_observation_safe_when_receding_or_at_zero_range(env64):
     p = jax.tree.map(lambda a: a[0], params)
     s = jax.tree.map(lambda a: a[0], state)
     rec = _near_landing_state(env64, p, s, 200.0, -0.05)  # moving away: v_c < 0
-    rec = rec._replace(prev_meas=rec.prev_meas.at[2].set(190.0))
+    rec = rec._replace(prev_meas=rec.prev_meas.at[2].set(100.0))  # measured range grew: v_c < 0
     _, obs, _, _, _, _ = env64.jit_step(keys[0], rec, jnp.zeros(12), p)
     raw = np.asarray(obs) * E.OBS_SCALE
     assert np.all(np.isfinite(raw)) and raw[5] == env64.config.task.time_limit_s

@@ -145,11 +145,11 @@ class Env:
         return dynamics.rk4_steps(self.model, params.phys, t, x, thrust, self.config.sim.dt_s, n,
                                   stop=lambda xc: self._landed_c(xc[0], params))
 
-    def _measure(self, key, x, q_BN0, params):
+    def _measure(self, key, x, q_BN0, params, noise=None):
         dcm_SN = quat.to_dcm(q_BN0).T
         truth = sensors.seeker_truth(x.r_A, x.q_AN, params.site_A, dcm_SN)
         tu, tv, rng = sensors.measure_seeker(key, truth, params.a_bias, params.r_bias,
-                                             self.config.sensors.angle_noise_rad)
+                                             self.config.sensors.angle_noise_rad, noise)
         meas = jnp.stack([tu, tv, rng - self.config.task.target_offset_m])
         return truth, meas
 
@@ -201,10 +201,11 @@ class Env:
     # ------------------------------------------------------------------ API
     def reset(self, key, params: EpisodeParams):
         """Start an episode: Table 3 initial state, the open-loop burn, first observation."""
-        k_init, k_m0, k_m1 = jax.random.split(key, 3)
-        x0 = scenario.sample_initial_state(k_init, self.config, params)
+        U = scenario._Uniforms(key, 16, self.dtype)  # one threefry call: 12 initial-state + 4 noise draws
+        x0 = scenario.sample_initial_state(None, self.config, params, U)
+        z = U.normal((4,))
         q_BN0 = x0.q_BN
-        _, meas0 = self._measure(k_m0, x0, q_BN0, params)
+        _, meas0 = self._measure(None, x0, q_BN0, params, (z[0], z[1]))
         I = self.config.initial
         cmd = np.zeros(self.n_thrusters)
         cmd[[i - 1 for i in I.open_loop_thrusters]] = 1.0
@@ -212,7 +213,7 @@ class Env:
         n_burn = int(round(I.open_loop_burn_s / self.config.sim.dt_s))
         t0 = jnp.zeros((), self.dtype)
         t, x, _ = self._propagate(t0, x0, thrust, params, n_burn)
-        _, meas = self._measure(k_m1, x, q_BN0, params)
+        _, meas = self._measure(None, x, q_BN0, params, (z[2], z[3]))
         obs = self._obs(meas, meas0, max(I.open_loop_burn_s, 1e-9), x, q_BN0, params)
         rng = vec.norm(params.site_A - x.r_A)
         state = EnvState(phys=x, t=t, steps=jnp.zeros((), jnp.int32), q_BN0=q_BN0, prev_meas=meas,

@@ -43,8 +43,31 @@ class EpisodeParams(NamedTuple):
     w_bias: jax.Array  # (3,) rate measurement bias
 
 
-def _u(key, lo, hi, dtype, shape=()):
-    return jax.random.uniform(key, shape, dtype=dtype, minval=lo, maxval=hi)
+class _Uniforms:
+    """Hands out slices of one block of U(0, 1) draws: one threefry call per function instead of one
+    per variable, which keeps the compiled program (and its compile time) small."""
+
+    def __init__(self, key, n, dtype):
+        self.u = jax.random.uniform(key, (n,), dtype=dtype)
+        self.i = 0
+
+    def __call__(self, lo, hi, shape=()):
+        k = int(np.prod(shape)) if shape else 1
+        if self.i + k > self.u.shape[0]:
+            raise RuntimeError("internal: uniform block too small")
+        v = self.u[self.i:self.i + k].reshape(shape)
+        self.i += k
+        return lo + (hi - lo) * v
+
+    def normal(self, shape):
+        """Standard normal draws by Box-Muller from pairs of the block's uniforms."""
+        k = int(np.prod(shape))
+        m = (k + 1) // 2
+        u1 = 1.0 - self(0.0, 1.0, (m,))  # (0, 1]
+        u2 = self(0.0, 1.0, (m,))
+        rad = jnp.sqrt(-2.0 * jnp.log(u1))
+        z = jnp.concatenate([rad * jnp.cos(2 * np.pi * u2), rad * jnp.sin(2 * np.pi * u2)])
+        return z[:k].reshape(shape)
 
 
 def unit_orthogonal(axis):
@@ -64,17 +87,20 @@ def cone_direction(axis, theta, phi):
             + jnp.sin(theta)[..., None] * (jnp.cos(phi)[..., None] * e1 + jnp.sin(phi)[..., None] * e2))
 
 
-def surface_point_uniform(key, axes):
-    """A point uniform over the surface of the ellipsoid with semi-axes ``axes``, and its normal."""
-    k1, k2 = jax.random.split(key)
+def surface_point_uniform(key, axes, U=None):
+    """A point uniform over the surface of the ellipsoid with semi-axes ``axes``, and its normal.
+
+    ``U`` (optional): a :class:`_Uniforms` block to draw from instead of ``key``.
+    """
     dt = axes.dtype
-    u = jax.random.normal(k1, (_N_SITE_CANDIDATES, 3), dtype=dt)
+    U = U if U is not None else _Uniforms(key, _N_SITE_CANDIDATES * 4, dt)
+    u = U.normal((_N_SITE_CANDIDATES, 3))
     u = u / vec.norm(u)[:, None]
     a, b, c = axes[0], axes[1], axes[2]
     # area element of x = (a u_x, b u_y, c u_z) relative to the unit sphere's
     g = jnp.sqrt((b * c * u[:, 0]) ** 2 + (a * c * u[:, 1]) ** 2 + (a * b * u[:, 2]) ** 2)
     g_max = jnp.max(jnp.stack([b * c, a * c, a * b]))
-    accept = jax.random.uniform(k2, (_N_SITE_CANDIDATES,), dtype=dt) * g_max <= g
+    accept = U(0.0, 1.0, (_N_SITE_CANDIDATES,)) * g_max <= g
     idx = jnp.where(jnp.any(accept), jnp.argmax(accept), _N_SITE_CANDIDATES - 1)
     p = u[idx] * axes
     n = p / axes**2
@@ -85,29 +111,29 @@ def sample_params(key, cfg: EnvConfig) -> EpisodeParams:
     """Draw one episode's asteroid, site, spacecraft, failure and sensor biases."""
     dt = jnp.dtype(cfg.sim.dtype)
     A, S, Z = cfg.asteroid, cfg.spacecraft, cfg.sensors
-    ks = jax.random.split(key, 20)
-    c = _u(ks[0], *A.c_range_m, dt)
-    b = c if A.b_equals_c else _u(ks[1], c, A.b_max_m, dt)
-    a = _u(ks[2], b, A.a_max_m, dt)
+    U = _Uniforms(key, 32 + 4 * _N_SITE_CANDIDATES, dt)
+    c = U(*A.c_range_m)
+    b = c if A.b_equals_c else U(c, A.b_max_m)
+    a = U(b, A.a_max_m)
     axes = jnp.stack([a, b, c])
-    rho = _u(ks[3], *A.density_range_kgm3, dt)
-    mu = gravity.ellipsoid_mu(axes, rho) if A.mu_range_m3s2 is None else _u(ks[4], *A.mu_range_m3s2, dt)
-    w0 = _u(ks[5], *A.spin_rate_range_rads, dt)
-    nut = jnp.deg2rad(_u(ks[6], *A.nutation_range_deg, dt))
-    phase = _u(ks[7], -np.pi, np.pi, dt)
+    rho = U(*A.density_range_kgm3)
+    mu = gravity.ellipsoid_mu(axes, rho) if A.mu_range_m3s2 is None else U(*A.mu_range_m3s2)
+    w0 = U(*A.spin_rate_range_rads)
+    nut = jnp.deg2rad(U(*A.nutation_range_deg))
+    phase = U(-np.pi, np.pi)
     j_ast = asteroid.inertia_per_mass(axes)
     if A.spin_model == "paper":
         w_A0, _ = asteroid.paper_rate(jnp.zeros((), dt), w0, nut, phase, j_ast)
     else:
         w_A0 = asteroid.initial_rate_torque_free(w0, nut, phase)
-    srp = _u(ks[8], -A.srp_max_ms2, A.srp_max_ms2, dt, (3,))
-    site, normal = surface_point_uniform(ks[9], axes)
-    m0 = _u(ks[10], *S.mass_range_kg, dt)
-    com0 = _u(ks[11], -S.com_offset_max_m, S.com_offset_max_m, dt, (3,))
+    srp = U(-A.srp_max_ms2, A.srp_max_ms2, (3,))
+    site, normal = surface_point_uniform(None, axes, U)
+    m0 = U(*S.mass_range_kg)
+    com0 = U(-S.com_offset_max_m, S.com_offset_max_m, (3,))
     k = S.n_thrusters
-    failed = jax.random.uniform(ks[12], (), dtype=dt) < S.failure_probability
-    idx = jax.random.randint(ks[13], (), 0, k)
-    scale = _u(ks[14], *S.failure_scale_range, dt)
+    failed = U(0.0, 1.0) < S.failure_probability
+    idx = jnp.minimum(jnp.floor(U(0.0, k)), k - 1).astype(jnp.int32)
+    scale = U(*S.failure_scale_range)
     fail_index = jnp.where(failed, idx, -1).astype(jnp.int32)
     fail_scale = jnp.where(failed, scale, 1.0).astype(dt)
     thrust = jnp.full((k,), S.thrust_N, dtype=dt)
@@ -117,35 +143,35 @@ def sample_params(key, cfg: EnvConfig) -> EpisodeParams:
     return EpisodeParams(
         phys=phys, w_A0=w_A0, site_A=site, normal_A=normal, density=rho, fail_index=fail_index,
         fail_scale=fail_scale,
-        r_bias=_u(ks[15], -Z.range_bias_max, Z.range_bias_max, dt),
-        a_bias=_u(ks[16], -Z.angle_bias_max, Z.angle_bias_max, dt),
-        q_bias=_u(ks[17], -Z.attitude_bias_max, Z.attitude_bias_max, dt, (4,)),
-        w_bias=_u(ks[18], -Z.rate_bias_max, Z.rate_bias_max, dt, (3,)),
+        r_bias=U(-Z.range_bias_max, Z.range_bias_max),
+        a_bias=U(-Z.angle_bias_max, Z.angle_bias_max),
+        q_bias=U(-Z.attitude_bias_max, Z.attitude_bias_max, (4,)),
+        w_bias=U(-Z.rate_bias_max, Z.rate_bias_max, (3,)),
     )
 
 
-def sample_initial_state(key, cfg: EnvConfig, params: EpisodeParams) -> PhysState:
+def sample_initial_state(key, cfg: EnvConfig, params: EpisodeParams, U=None) -> PhysState:
     """Initial state at the start of the manoeuvre (before the open-loop burn), Table 3."""
     I = cfg.initial
     dt = params.site_A.dtype
-    ks = jax.random.split(key, 10)
-    deg = lambda lo_hi, k: jnp.deg2rad(_u(k, lo_hi[0], lo_hi[1], dt))  # noqa: E731
-    azi = lambda k: _u(k, -np.pi, np.pi, dt)  # noqa: E731
+    U = U if U is not None else _Uniforms(key, 12, dt)
+    deg = lambda lo_hi: jnp.deg2rad(U(lo_hi[0], lo_hi[1]))  # noqa: E731
+    azi = lambda: U(-np.pi, np.pi)  # noqa: E731
     r_at = params.site_A / vec.norm(params.site_A)
-    r_ts = cone_direction(r_at, deg(I.offset_angle_deg, ks[0]), azi(ks[1]))
-    rng = _u(ks[2], *I.range_m, dt)
+    r_ts = cone_direction(r_at, deg(I.offset_angle_deg), azi())
+    rng = U(*I.range_m)
     r_A = params.site_A + rng * r_ts
-    v_dir = cone_direction(-r_ts, deg(I.heading_error_deg, ks[3]), azi(ks[4]))
-    v_A = _u(ks[5], *I.speed_ms, dt) * v_dir
+    v_dir = cone_direction(-r_ts, deg(I.heading_error_deg), azi())
+    v_A = U(*I.speed_ms) * v_dir
     # attitude: body -Z within the attitude error of the line of sight (N = A at t = 0)
-    boresight_N = cone_direction(-r_ts, deg(I.attitude_error_deg, ks[6]), azi(ks[7]))
+    boresight_N = cone_direction(-r_ts, deg(I.attitude_error_deg), azi())
     z_B = -boresight_N
     e1, e2 = unit_orthogonal(z_B)
-    roll = azi(ks[8])
+    roll = azi()
     x_B = jnp.cos(roll) * e1 + jnp.sin(roll) * e2
     y_B = vec.cross(z_B, x_B)
     dcm_NB = jnp.stack([x_B, y_B, z_B], axis=-1)  # columns: body axes in N
     q_BN = quat.from_dcm(dcm_NB)
-    w_B = _u(ks[9], -I.body_rate_max_rads, I.body_rate_max_rads, dt, (3,))
+    w_B = U(-I.body_rate_max_rads, I.body_rate_max_rads, (3,))
     return PhysState(r_A=r_A, v_A=v_A, q_BN=q_BN, w_B=w_B, m=params.phys.m0,
                      q_AN=jnp.asarray([1.0, 0.0, 0.0, 0.0], dtype=dt), w_A=params.w_A0)

@@ -45,9 +45,20 @@ def seeker_truth(r_A, q_AN, site_A, dcm_SN) -> SeekerTruth:
     )
 
 
-def measure_seeker(key, truth: SeekerTruth, a_bias, r_bias, angle_noise_rad):
-    """Measured (theta_u, theta_v, range) with bias and Gaussian angle noise."""
-    n = jax.random.normal(key, (2,), dtype=truth.theta_u.dtype) * angle_noise_rad
+def gaussian_pair(key, dtype):
+    """Two independent N(0, 1) draws by Box-Muller from one uniform draw (one threefry call)."""
+    u = jax.random.uniform(key, (2,), dtype=dtype)
+    rad = jnp.sqrt(-2.0 * jnp.log(1.0 - u[0]))
+    return rad * jnp.cos(2 * jnp.pi * u[1]), rad * jnp.sin(2 * jnp.pi * u[1])
+
+
+def measure_seeker(key, truth: SeekerTruth, a_bias, r_bias, angle_noise_rad, noise=None):
+    """Measured (theta_u, theta_v, range) with bias and Gaussian angle noise.
+
+    ``noise``: optional pair of N(0, 1) draws to use instead of drawing from ``key``.
+    """
+    n = noise if noise is not None else gaussian_pair(key, truth.theta_u.dtype)
+    n = (n[0] * angle_noise_rad, n[1] * angle_noise_rad)
     return (truth.theta_u * (1.0 + a_bias) + n[0], truth.theta_v * (1.0 + a_bias) + n[1],
             truth.range_m * (1.0 + r_bias))
 
