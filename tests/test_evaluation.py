@@ -1,0 +1,86 @@
+"""Monte Carlo harness: causes under a null policy, statistics, Wilson interval, seeding, CLI."""
+
+import json
+
+import numpy as np
+import pytest
+
+from asteroid_gnc import cli
+from asteroid_gnc.env import CAUSES, Env
+from asteroid_gnc.evaluation import format_table, monte_carlo, summarize, wilson_interval
+from asteroid_gnc.policies import make_policy
+
+
+@pytest.fixture(scope="module")
+def env():
+    return Env("paper", dtype="float32")
+
+
+def test_null_policy_never_lands_and_every_episode_is_counted(env):
+    r = monte_carlo(env, make_policy("null", env), 24, seed=0, progress=False)
+    assert r["cause"].shape == (24,)
+    names = {CAUSES[c] for c in r["cause"]}
+    assert "landed" not in names and "running" not in names
+    assert names <= {"field_of_regard", "range_divergence", "time_limit"}
+    assert r["good_landing"].sum() == 0
+    # the only fuel burnt is the 10 s open-loop burn of two 1 N thrusters (one may be degraded)
+    burn = 2 * 1.0 * 10.0 / (225.0 * 9.8)
+    assert np.all(r["fuel_kg"] <= burn * (1 + 1e-4)) and np.all(r["fuel_kg"] >= 0.75 * burn * (1 - 1e-4))
+    s = summarize(r)
+    assert sum(s["causes"].values()) == 24 and s["good_landing_pct"] == 0.0
+
+
+def test_seed_fixes_results_and_episode_identity(env):
+    pol = make_policy("scripted", env)
+    a = monte_carlo(env, pol, 10, seed=3, progress=False)
+    b = monte_carlo(env, pol, 10, seed=3, progress=False)
+    c = monte_carlo(env, pol, 12, seed=3, progress=False)
+    for k in ("cause", "position_error_m", "fuel_kg", "param/a_m"):
+        assert np.array_equal(a[k], b[k])
+        assert np.array_equal(a[k], c[k][:10])  # episode i depends on (seed, i) only
+    d = monte_carlo(env, pol, 10, seed=4, progress=False)
+    assert not np.array_equal(a["param/a_m"], d["param/a_m"])
+
+
+def test_wilson_interval_known_values():
+    lo, hi = wilson_interval(95, 100)
+    assert abs(lo - 0.88829) < 1e-4 and abs(hi - 0.97847) < 1e-4
+    lo, hi = wilson_interval(0, 50)
+    assert lo == 0.0 and abs(hi - 0.07135) < 1e-4
+    assert wilson_interval(10, 10)[1] == 1.0
+
+
+def test_summary_statistics_of_hand_made_outcomes():
+    res = {
+        "cause": np.array([1, 1, 1, 2]),
+        "good_landing": np.array([True, True, False, False]),
+        "position_error_m": np.array([0.01, 0.03, 0.02, 50.0]),
+        "speed_ms": np.array([0.02, 0.04, 0.12, 0.3]),
+        "worst_rate_rads": np.array([0.001, -0.003, 0.002, 0.2]),
+        "fuel_kg": np.array([1.0, 2.0, 3.0, 0.5]),
+        "miss_aim_point_m": np.array([0.5, 1.0, 1.5, 60.0]),
+        "arrival_angle_rad": np.array([0.0, 0.1, 0.2, 1.0]),
+    }
+    s = summarize(res)
+    assert s["good_landing_pct"] == 50.0 and s["landed"] == 3
+    assert s["terminal_position_cm"]["mean"] == pytest.approx(2.0) and s["terminal_position_cm"]["max"] == 3.0
+    assert s["terminal_velocity_cms"]["std"] == pytest.approx(np.std([2.0, 4.0, 12.0]))
+    assert s["rotational_velocity_mrads"]["max"] == pytest.approx(3.0)
+    assert s["rotational_velocity_mrads"]["mean"] == pytest.approx(0.0, abs=1e-12)
+    assert s["fuel_kg"]["mean"] == pytest.approx(2.0)
+    assert s["causes"] == {"landed": 3, "rate_limit": 1}
+    assert "Good Landing" in format_table(s)
+
+
+def test_cli_evaluate_writes_json_and_rejects_bad_input(tmp_path, capsys):
+    out = tmp_path / "o.json"
+    rc = cli.main(["evaluate", "--policy", "null", "--episodes", "6", "--dtype", "float32", "--quiet",
+                   "--json", str(out)])
+    assert rc == 0
+    doc = json.loads(out.read_text())
+    assert doc["episodes"] == 6 and doc["policy"] == "null" and sum(doc["causes"].values()) == 6
+    assert "Good Landing" in capsys.readouterr().out
+    assert cli.main(["evaluate", "--set", "failure_probability=2", "--quiet"]) == 2
+    assert "failure_probability" in capsys.readouterr().err
+    assert cli.main(["evaluate", "--policy", "nope", "--episodes", "2", "--quiet", "--dtype", "float32"]) == 2
+    assert cli.main(["evaluate", "--preset", "mars", "--quiet"]) == 2

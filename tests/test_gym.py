@@ -1,0 +1,57 @@
+"""Gymnasium faces: env_checker, native VectorEnv with SAME_STEP autoreset."""
+
+import gymnasium
+import numpy as np
+from gymnasium.utils.env_checker import check_env
+from gymnasium.vector import AutoresetMode
+
+import asteroid_gnc  # noqa: F401  (registers the environment)
+from asteroid_gnc.env import CAUSES, LANDED
+from asteroid_gnc.gym import ENV_ID, AsteroidLandingVectorEnv
+
+
+def test_make_passes_env_checker():
+    env = gymnasium.make(ENV_ID, preset="paper")
+    check_env(env.unwrapped, skip_render_check=True)
+    obs, info = env.reset(seed=1)
+    assert obs.shape == (13,) and obs.dtype == np.float32
+    assert env.action_space.n == 12
+
+
+def test_gym_episode_reproducible_with_seed():
+    env = gymnasium.make(ENV_ID, preset="paper")
+    outs = []
+    for _ in range(2):
+        obs, _ = env.reset(seed=5)
+        traj = [obs]
+        for t in range(5):
+            obs, r, term, trunc, info = env.step(np.array([1, 1] + [0] * 10, dtype=np.int8))
+            traj.append(obs)
+        outs.append(np.stack(traj))
+    assert np.array_equal(outs[0], outs[1])
+
+
+def test_make_vec_gives_native_vector_env_with_same_step_autoreset():
+    venv = gymnasium.make_vec(ENV_ID, num_envs=4, preset="paper")
+    core = venv.unwrapped if hasattr(venv, "unwrapped") else venv
+    assert isinstance(core, AsteroidLandingVectorEnv)
+    assert venv.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+    obs, _ = venv.reset(seed=0)
+    assert obs.shape == (4, 13) and obs.dtype == np.float32
+    # spin the first spacecraft up with a torque pair (thrusters 1 and 4: pure +y torque) until
+    # the 0.1 rad/s rate limit ends its episode; the others coast
+    act = np.zeros((4, 12), dtype=np.int8)
+    act[0, [0, 3]] = 1
+    for t in range(60):
+        obs, r, term, trunc, info = venv.step(act)
+        if term[0]:
+            break
+    assert term[0], "rate limit never reached"
+    assert info["_final_obs"][0] and "final_obs" in info
+    assert CAUSES[int(info["final_info"]["cause"][0])] == "rate_limit"
+    assert info["final_info"]["cause"][0] != LANDED
+    # the returned observation is the first of a fresh episode, not the terminal one
+    assert not np.array_equal(obs[0], info["final_obs"][0])
+    state, _ = venv._carry
+    assert float(state.t[0]) == 10.0 and int(state.steps[0]) == 0
+    assert np.all(np.asarray(state.steps[1:]) == t + 1)
