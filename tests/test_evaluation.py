@@ -46,7 +46,7 @@ def test_wilson_interval_known_values():
     lo, hi = wilson_interval(95, 100)
     assert abs(lo - 0.88829) < 1e-4 and abs(hi - 0.97847) < 1e-4
     lo, hi = wilson_interval(0, 50)
-    assert abs(lo) < 1e-12 and abs(hi - 0.07135) < 1e-4
+    assert lo == 0.0 and abs(hi - 0.07135) < 1e-4
     assert wilson_interval(10, 10)[1] == 1.0
 
 
