@@ -117,6 +117,37 @@ class Env:
         """jit(step) for one episode, built once per env."""
         return self._cached("_j_step1", lambda: jax.jit(self.step))
 
+    PACKED_FIELDS = ("reward", "terminated", "truncated", "cause", "good_landing", "t_s", "position_error_m",
+                     "miss_aim_point_m", "arrival_angle_rad", "speed_ms", "max_rate_rads", "worst_rate_rads",
+                     "fuel_kg", "range_m") + tuple(f"reward/{n}" for n in REWARD_TERMS)
+
+    def step_packed(self, key, state, action, params):
+        """:meth:`step` with obs, reward, flags and info packed into one array (13 + 20 values).
+
+        One output array instead of ~30 cuts the Python dispatch cost of a single jitted call
+        (the Gymnasium face uses it); unpack with :meth:`unpack`.
+        """
+        state, obs, reward, term, trunc, info = self.step(key, state, action, params)
+        vals = [reward, term, trunc, info["cause"], info["good_landing"], info["t_s"]]
+        vals += [info[k] for k in self.PACKED_FIELDS[6:14]] + [info["reward_terms"][n] for n in REWARD_TERMS]
+        return state, jnp.concatenate([obs, jnp.stack([jnp.asarray(v, self.dtype) for v in vals])])
+
+    @property
+    def jit_step_packed(self):
+        """jit(step_packed), built once per env."""
+        return self._cached("_j_step_packed", lambda: jax.jit(self.step_packed))
+
+    def unpack(self, packed):
+        """(obs, reward, terminated, truncated, info) as NumPy values from a packed step output."""
+        packed = np.asarray(packed)
+        obs, rest = packed[:OBS_DIM], packed[OBS_DIM:]
+        info = {k: rest[i] for i, k in enumerate(self.PACKED_FIELDS)}
+        reward, term, trunc = float(info.pop("reward")), bool(info.pop("terminated")), bool(info.pop("truncated"))
+        info["cause"] = int(info["cause"])
+        info["good_landing"] = bool(info["good_landing"])
+        info["cause_name"] = CAUSES[info["cause"]]
+        return obs, reward, term, trunc, info
+
     def _cached(self, name, make):
         if name not in self.__dict__:
             self.__dict__[name] = make()

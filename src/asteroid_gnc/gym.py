@@ -60,7 +60,7 @@ class AsteroidLandingEnv(gymnasium.Env):
         self.observation_space = _obs_space()
         self.action_space = spaces.MultiBinary(self.core.n_thrusters)
         self._reset = jax.jit(lambda k: self.core.reset_autoreset(k))
-        self._step = jax.jit(lambda k, s, a, p: self.core.step(k, s, a, p))
+        self._step = self.core.jit_step_packed
         self._key = None
         self._state = None
 
@@ -78,9 +78,9 @@ class AsteroidLandingEnv(gymnasium.Env):
         if a.shape != (self.core.n_thrusters,):
             raise ValueError(f"action must have shape ({self.core.n_thrusters},), got {a.shape}")
         self._key, k = jax.random.split(self._key)
-        self._state, obs, r, term, trunc, info = self._step(k, self._state, jnp.asarray(a, self.core.dtype),
-                                                            self._params)
-        return np.asarray(obs, dtype=np.float32), float(r), bool(term), bool(trunc), _np_info(info)
+        self._state, packed = self._step(k, self._state, jnp.asarray(a, self.core.dtype), self._params)
+        obs, r, term, trunc, info = self.core.unpack(packed)
+        return obs.astype(np.float32), r, term, trunc, info
 
 
 class AsteroidLandingVectorEnv(gymnasium.vector.VectorEnv):
