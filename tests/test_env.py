@@ -206,3 +206,43 @@ def test_autoreset_draws_a_new_episode(env64):
     assert float(s2.t) == env64.config.initial.open_loop_burn_s and int(s2.steps) == 0 and not bool(s2.done)
     assert not np.array_equal(np.asarray(p2.site_A), np.asarray(params.site_A))
     assert not np.array_equal(np.asarray(obs2), np.asarray(info["final_obs"]))
+
+
+def test_field_of_regard_divergence_and_time_limit(env64):
+    keys, params, state, _ = _batch(env64, 1, 13)
+    p = jax.tree.map(lambda a: a[0], params)
+    s = jax.tree.map(lambda a: a[0], state)
+    step = env64.jit_step
+    # target 60 deg off the boresight: field of regard lost, penalized
+    dcm_NB0 = np.asarray(quat.to_dcm(s.q_BN0))
+    los_N = dcm_NB0 @ np.array([np.sin(np.radians(60)), 0.0, -np.cos(np.radians(60))])
+    off = s._replace(phys=s.phys._replace(r_A=p.site_A - 300.0 * jnp.asarray(los_N), v_A=jnp.zeros(3),
+                                          w_B=jnp.zeros(3)), min_range=jnp.asarray(300.0))
+    _, _, _, term, _, info = step(keys[0], off, jnp.zeros(12), p)
+    assert bool(term) and int(info["cause"]) == E.FOR
+    assert float(info["reward_terms"]["violation"]) == env64.config.reward.kappa
+    # range 151 m above its running minimum: divergence
+    div = _near_landing_state(env64, p, s, 500.0, 0.0)._replace(min_range=jnp.asarray(349.0))
+    div = div._replace(phys=div.phys._replace(r_A=p.site_A + 500.0 * jnp.asarray(dcm_NB0[:, 2])))  # on boresight
+    _, _, _, term, _, info = step(keys[0], div, jnp.zeros(12), p)
+    assert bool(term) and int(info["cause"]) == E.DIVERGE
+    # time limit: truncation, not termination, no penalty
+    late = s._replace(t=jnp.asarray(env64.config.task.time_limit_s - 3.0))
+    _, _, _, term, trunc, info = step(keys[0], late, jnp.zeros(12), p)
+    assert bool(trunc) and not bool(term) and int(info["cause"]) == E.TIME
+    assert float(info["reward_terms"]["violation"]) == 0.0
+
+
+def test_plane_landing_mode():
+    env = Env("paper", landing_mode="plane", target_offset_m=0.0)
+    keys, params, state, _ = _batch(env, 1, 14)
+    p = jax.tree.map(lambda a: a[0], params)
+    s = jax.tree.map(lambda a: a[0], state)
+    # 0.1 m above the tangent plane, 5 m sideways, descending at 4 cm/s: crosses within one step
+    e1 = np.cross(np.asarray(p.normal_A), [1.0, 0.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    r = p.site_A + 0.1 * p.normal_A + 5.0 * jnp.asarray(e1)
+    s = s._replace(phys=s.phys._replace(r_A=r, v_A=-0.04 * p.normal_A, w_B=jnp.zeros(3)), min_range=jnp.asarray(5.0))
+    _, _, _, term, _, info = env.jit_step(keys[0], s, jnp.zeros(12), p)
+    assert bool(term) and int(info["cause"]) == E.LANDED
+    assert abs(float(info["range_m"]) - 5.0) < 0.01
