@@ -66,9 +66,8 @@ def throughput(preset, grav, dtype, n, reps):
     rate = reps * CHUNK * n / (time.perf_counter() - t0)
     extra = ""
     if n == 1:
-        step = env.jit_step_packed
-        p1 = jax.tree.map(lambda a: a[0, 0], p)
-        s1 = jax.tree.map(lambda a: a[0, 0], s)
+        step = env.jit_step_flat
+        s1, p1, _ = env.jit_reset_flat(jax.random.PRNGKey(0))
         a1 = jnp.zeros(env.n_thrusters, env.dtype)
         k1 = jax.random.PRNGKey(1)
         jax.block_until_ready(step(k1, s1, a1, p1))
@@ -78,7 +77,7 @@ def throughput(preset, grav, dtype, n, reps):
             out = step(k1, s1, a1, p1)
             jax.block_until_ready(out)
             lat.append(time.perf_counter() - t)
-        extra = f" single_step_call_us={1e6 * np.median(lat):.0f} (jitted step_packed called from Python, median of 200)"
+        extra = f" single_step_call_us={1e6 * np.median(lat):.0f} (one jitted step_flat called from Python, as the Gymnasium Env does; median of 200)"
     cores = f"devices={d} ({'pmap, one XLA host device per core' if d > 1 else 'one device'})"
     print(f"env_throughput preset={preset} gravity={grav} dtype={dtype} N={n} env_steps_per_s={rate:.0f}"
           f"{extra} compile_s={compile_s:.1f} {cores}", flush=True)

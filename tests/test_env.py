@@ -246,3 +246,19 @@ def test_plane_landing_mode():
     _, _, _, term, _, info = env.jit_step(keys[0], s, jnp.zeros(12), p)
     assert bool(term) and int(info["cause"]) == E.LANDED
     assert abs(float(info["range_m"]) - 5.0) < 0.01
+
+
+def test_flat_and_packed_step_equal_the_plain_step():
+    env = Env("paper", dtype="float32")
+    sf, pf, obs_f = env.jit_reset_flat(jax.random.PRNGKey(21))
+    (s, p), obs = jax.jit(env.reset_autoreset)(jax.random.PRNGKey(21))
+    assert np.array_equal(np.asarray(obs_f), np.asarray(obs))
+    a = jnp.asarray([1, 1, 0, 0, 1, 0, 0, 0, 0, 0, 1, 1], jnp.float32)
+    s2, obs2, r2, te2, tr2, info2 = env.jit_step(jax.random.PRNGKey(3), s, a, p)
+    sf2, packed = env.jit_step_flat(jax.random.PRNGKey(3), sf, a, pf)
+    o, r, te, tr, info = env.unpack(packed)
+    assert np.array_equal(o, np.asarray(obs2)) and r == float(r2) and te == bool(te2) and tr == bool(tr2)
+    assert info["cause"] == int(info2["cause"]) and info["fuel_kg"] == float(info2["fuel_kg"])
+    s_back = env.unflatten_state(sf2)
+    for x, y in zip(jax.tree.leaves(s_back), jax.tree.leaves(s2)):
+        assert x.dtype == y.dtype and np.array_equal(np.asarray(x), np.asarray(y))

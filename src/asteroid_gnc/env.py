@@ -137,6 +137,47 @@ class Env:
         """jit(step_packed), built once per env."""
         return self._cached("_j_step_packed", lambda: jax.jit(self.step_packed))
 
+    def _flat_codec(self):
+        def make():
+            from jax.flatten_util import ravel_pytree
+
+            (s, p), _ = jax.eval_shape(self.reset_autoreset, jax.random.PRNGKey(0))
+            zeros = lambda t: jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), t)  # noqa: E731
+            return ravel_pytree(zeros(s))[1], ravel_pytree(zeros(p))[1]
+        return self._cached("_flat_codec_v", make)
+
+    @property
+    def jit_reset_flat(self):
+        """key -> (state_flat, params_flat, obs): a new episode with state and params as flat vectors."""
+        def make():
+            from jax.flatten_util import ravel_pytree
+
+            def f(key):
+                (s, p), obs = self.reset_autoreset(key)
+                return ravel_pytree(s)[0], ravel_pytree(p)[0], obs
+            return jax.jit(f)
+        return self._cached("_j_reset_flat", make)
+
+    @property
+    def jit_step_flat(self):
+        """(key, state_flat, action, params_flat) -> (state_flat, packed): :meth:`step_packed` on flat
+        vectors. Three small input arrays and two outputs instead of ~50 buffers make one call
+        from Python about twice as fast (the Gymnasium face uses it)."""
+        def make():
+            from jax.flatten_util import ravel_pytree
+
+            unr_s, unr_p = self._flat_codec()
+
+            def f(key, sf, action, pf):
+                st, packed = self.step_packed(key, unr_s(sf), action, unr_p(pf))
+                return ravel_pytree(st)[0], packed
+            return jax.jit(f)
+        return self._cached("_j_step_flat", make)
+
+    def unflatten_state(self, state_flat):
+        """EnvState from a flat state vector."""
+        return self._flat_codec()[0](state_flat)
+
     def unpack(self, packed):
         """(obs, reward, terminated, truncated, info) as NumPy values from a packed step output."""
         packed = np.asarray(packed)

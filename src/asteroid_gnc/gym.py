@@ -59,8 +59,8 @@ class AsteroidLandingEnv(gymnasium.Env):
         self.render_mode = None
         self.observation_space = _obs_space()
         self.action_space = spaces.MultiBinary(self.core.n_thrusters)
-        self._reset = jax.jit(lambda k: self.core.reset_autoreset(k))
-        self._step = self.core.jit_step_packed
+        self._reset = self.core.jit_reset_flat
+        self._step = self.core.jit_step_flat
         self._key = None
         self._state = None
 
@@ -68,7 +68,7 @@ class AsteroidLandingEnv(gymnasium.Env):
         super().reset(seed=seed)
         self._key = jax.random.PRNGKey(int(self.np_random.integers(0, 2**31 - 1)))
         self._key, k = jax.random.split(self._key)
-        (self._state, self._params), obs = self._reset(k)
+        self._state, self._params, obs = self._reset(k)
         return np.asarray(obs, dtype=np.float32), {"preset": self.core.config.preset}
 
     def step(self, action):
