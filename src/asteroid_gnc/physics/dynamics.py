@@ -30,7 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import asteroid, components as C, gravity, quaternion as quat, spacecraft
+from . import asteroid, components as C, gravity, quaternion as quat, spacecraft, vec
 
 
 class PhysState(NamedTuple):
@@ -276,7 +276,5 @@ def inertial_state(x: PhysState):
 
     Uses the state's ``w_A`` (the true asteroid rate in both spin models).
     """
-    from . import vec
-
     dcm_NA = quat.to_dcm(x.q_AN)
     return vec.matvec(dcm_NA, x.r_A), vec.matvec(dcm_NA, x.v_A + vec.cross(x.w_A, x.r_A))

@@ -60,7 +60,7 @@ def force_torque(thrust_N, directions, torque_arms, r_com_B):
 def mass_properties(m, m0, com0_B, tank_B, side_m):
     """Centre of mass r_com_B [m], inertia J [kg m^2] about it, and dJ/dm [m^2] at mass m [kg]."""
     dt = m.dtype
-    P = lambda x: vec.parallel_axis(x)  # noqa: E731
+    P = vec.parallel_axis
     burnt = m0 - m
     s = m0[..., None] * com0_B - burnt[..., None] * tank_B
     r_com = s / m[..., None]
