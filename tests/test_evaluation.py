@@ -74,11 +74,18 @@ def test_summary_statistics_of_hand_made_outcomes():
 
 def test_cli_evaluate_writes_json_and_rejects_bad_input(tmp_path, capsys):
     out = tmp_path / "o.json"
+    csv_path = tmp_path / "o.csv"
     rc = cli.main(["evaluate", "--policy", "null", "--episodes", "6", "--dtype", "float32", "--quiet",
-                   "--json", str(out)])
+                   "--json", str(out), "--csv", str(csv_path)])
     assert rc == 0
     doc = json.loads(out.read_text())
     assert doc["episodes"] == 6 and doc["policy"] == "null" and sum(doc["causes"].values()) == 6
+    import csv
+
+    rows = list(csv.DictReader(csv_path.open()))
+    assert len(rows) == 6 and {r["cause"] for r in rows} <= set(doc["causes"])
+    assert all(150.0 <= float(r["param/c_m"]) <= 300.0 for r in rows)
+    assert sum(int(r["good_landing"]) for r in rows) == 0
     assert "Good Landing" in capsys.readouterr().out
     assert cli.main(["evaluate", "--set", "failure_probability=2", "--quiet"]) == 2
     assert "failure_probability" in capsys.readouterr().err

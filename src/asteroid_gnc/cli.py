@@ -63,6 +63,10 @@ def cmd_evaluate(args) -> int:
     title = (f"policy={args.policy} preset={cfg.preset} episodes={args.episodes} seed={args.seed} "
              f"dtype={cfg.sim.dtype}  wall {res['wall_s']:.1f} s (compile included), {res['env_steps']} env-steps")
     print(format_table(s, title))
+    if args.csv:
+        from .evaluation import write_csv
+
+        write_csv(res, args.csv)
     if args.json:
         doc = {"policy": args.policy, "preset": cfg.preset, "episodes": args.episodes, "seed": args.seed,
                **{k: s[k] for k in ("good_landing_pct", "good_landing_ci95", "terminal_position_cm",
@@ -85,6 +89,7 @@ def main(argv=None) -> int:
     e.add_argument("--dtype", default="float64", choices=["float32", "float64"])
     e.add_argument("--set", action="append", metavar="FIELD=VALUE", help="config override (repeatable)")
     e.add_argument("--json", metavar="PATH", help="write the summary as JSON")
+    e.add_argument("--csv", metavar="PATH", help="write one row per episode (outcome and sampled parameters)")
     e.add_argument("--quiet", action="store_true", help="no progress bar")
     sub.add_parser("presets", help="list presets")
     sub.add_parser("fields", help="list config fields that --set accepts")

@@ -270,6 +270,23 @@ class Env:
             "range_m": dist,
         }
 
+    def truth(self, state: EnvState, params: EpisodeParams) -> dict:
+        """Ground truth for privileged (ideal-navigation) policies, asteroid frame A, SI units.
+
+        r_A, v_A; w_A, dw_A (asteroid rate and its derivative); g_A (gravity at r_A); srp_A;
+        q_BN, w_B, m; dcm_NA; site_A, normal_A; q_BN0 (attitude at the start).
+        """
+        x = state.phys
+        w_a, dw_a = dynamics.asteroid_rate(self.model, params.phys, state.t, x.w_A)
+        dcm_NA = quat.to_dcm(x.q_AN)
+        return {
+            "r_A": x.r_A, "v_A": x.v_A, "w_A": w_a, "dw_A": dw_a,
+            "g_A": dynamics.gravity_A(self.model, params.phys, x.r_A),
+            "srp_A": vec.matTvec(dcm_NA, params.phys.srp_N), "q_BN": x.q_BN, "w_B": x.w_B, "m": x.m,
+            "dcm_NA": dcm_NA, "site_A": params.site_A, "normal_A": params.normal_A, "q_BN0": state.q_BN0,
+            "thrust_max_N": params.phys.thrust_max_N,
+        }
+
     # ------------------------------------------------------------------ API
     def reset(self, key, params: EpisodeParams):
         """Start an episode: Table 3 initial state, the open-loop burn, first observation."""

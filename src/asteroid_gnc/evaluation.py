@@ -78,7 +78,10 @@ def monte_carlo(env: Env, policy, episodes: int, seed: int = 0, chunk: int = 64,
     def run_chunk(params, state, obs, pcarry, ret, ks, t_start):
         def body(c, i):
             state, obs, pcarry, ret = c
-            pcarry, act = policy.act(pcarry, obs)
+            if getattr(policy, "uses_truth", False):
+                pcarry, act = policy.act(pcarry, obs, jax.vmap(env.truth)(state, params))
+            else:
+                pcarry, act = policy.act(pcarry, obs)
             keys = jax.vmap(lambda k: jax.random.fold_in(k, t_start + i))(ks)
             state, obs, r, _, _, _ = jax.vmap(env.step)(keys, state, act, params)
             return (state, obs, pcarry, ret + r), None
@@ -122,6 +125,36 @@ def monte_carlo(env: Env, policy, episodes: int, seed: int = 0, chunk: int = 64,
     out["wall_s"] = wall
     out["env_steps"] = int(np.sum(out["steps"]))
     return out
+
+
+def per_episode_columns(results: dict) -> list[str]:
+    """Column names of the per-episode table (outcome first, then the sampled parameters)."""
+    return (["episode", "cause", "good_landing", "steps", "t_s", "return"] + list(METRICS)
+            + sorted(k for k in results if k.startswith("param/")))
+
+
+def write_csv(results: dict, path) -> None:
+    """One row per episode: outcome, terminal metrics and the episode's sampled parameters."""
+    import csv
+
+    cols = per_episode_columns(results)
+    n = len(results["cause"])
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(cols)
+        for i in range(n):
+            row = []
+            for c in cols:
+                if c == "episode":
+                    row.append(i)
+                elif c == "cause":
+                    row.append(CAUSES[int(results["cause"][i])])
+                elif c == "good_landing":
+                    row.append(int(bool(results["good_landing"][i])))
+                else:
+                    row.append(repr(float(results[c][i])) if np.issubdtype(np.asarray(results[c]).dtype, np.floating)
+                               else int(results[c][i]))
+            w.writerow(row)
 
 
 def wilson_interval(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:

@@ -226,6 +226,19 @@ def _rk4_c(model, k, t, xc, dt_s):
     return (r, v, _normalize_q(qb), wb, m, _normalize_q(qa), wa)
 
 
+def gravity_A(model: Model, params: PhysParams, r_A):
+    """Gravitational acceleration [m/s^2] at r_A (..., 3) for the model's field (array form)."""
+    k = _step_const(model, params, jnp.zeros_like(params.thrust_max_N))
+    return jnp.stack(_gravity_c(model, k, C.unstack(r_A)), axis=-1)
+
+
+def asteroid_rate(model: Model, params: PhysParams, t, w_A):
+    """(w_A, dw_A/dt) [rad/s, rad/s^2] for the model's spin model (array form)."""
+    k = _step_const(model, params, jnp.zeros_like(params.thrust_max_N))
+    w, dw = _asteroid_rate_c(model, k, t, C.unstack(w_A))
+    return jnp.stack(w, axis=-1), jnp.stack(dw, axis=-1)
+
+
 def derivatives(model: Model, params: PhysParams, t, x: PhysState, thrust_N) -> PhysState:
     """Time derivative of the state for actual thruster thrusts ``thrust_N`` (k,) [N]."""
     return _from_c(_deriv_c(model, _step_const(model, params, thrust_N), t, _to_c(x)))

@@ -8,9 +8,11 @@
 
 from __future__ import annotations
 
+from .classical import DRDVPolicy
 from .scripted import NullPolicy, ScriptedSeekerPolicy
 
 REGISTRY = {
+    "drdv": DRDVPolicy,
     "scripted": ScriptedSeekerPolicy,
     "null": NullPolicy,
 }
