@@ -287,6 +287,14 @@ class Env:
             "thrust_max_N": params.phys.thrust_max_N,
         }
 
+    def sensed(self, state: EnvState, params: EpisodeParams) -> dict:
+        """What the sensors read at this step (no ground truth): measured seeker angles [rad] and
+        range [m] (bias and noise included), biased dq and body rate [rad/s]. For classical
+        guidance in seeker-navigation mode."""
+        dq, w = sensors.measure_attitude(state.phys.q_BN, state.q_BN0, state.phys.w_B, params.q_bias, params.w_bias)
+        return {"theta_u": state.prev_meas[0], "theta_v": state.prev_meas[1],
+                "range_m": state.prev_meas[2] + self.config.task.target_offset_m, "dq": dq, "w_B": w}
+
     # ------------------------------------------------------------------ API
     def reset(self, key, params: EpisodeParams):
         """Start an episode: Table 3 initial state, the open-loop burn, first observation."""

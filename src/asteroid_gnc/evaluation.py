@@ -80,6 +80,8 @@ def monte_carlo(env: Env, policy, episodes: int, seed: int = 0, chunk: int = 64,
             state, obs, pcarry, ret = c
             if getattr(policy, "uses_truth", False):
                 pcarry, act = policy.act(pcarry, obs, jax.vmap(env.truth)(state, params))
+            elif getattr(policy, "uses_sensors", False):
+                pcarry, act = policy.act(pcarry, obs, jax.vmap(env.sensed)(state, params))
             else:
                 pcarry, act = policy.act(pcarry, obs)
             keys = jax.vmap(lambda k: jax.random.fold_in(k, t_start + i))(ks)

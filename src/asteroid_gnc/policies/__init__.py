@@ -8,11 +8,16 @@
 
 from __future__ import annotations
 
-from .classical import DRDVPolicy
+from functools import partial
+
+from .classical import ClassicalGuidance
 from .scripted import NullPolicy, ScriptedSeekerPolicy
 
 REGISTRY = {
-    "drdv": DRDVPolicy,
+    "drdv": partial(ClassicalGuidance, law="drdv", nav="ideal"),
+    "drdv-seeker": partial(ClassicalGuidance, law="drdv", nav="seeker"),
+    "zemzev": partial(ClassicalGuidance, law="zemzev", nav="ideal"),
+    "zemzev-seeker": partial(ClassicalGuidance, law="zemzev", nav="seeker"),
     "scripted": ScriptedSeekerPolicy,
     "null": NullPolicy,
 }
