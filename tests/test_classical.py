@@ -42,7 +42,7 @@ def test_drdv_mean_thrust_tracks_the_command():
     (body frame), within one pair impulse per axis."""
     env = Env("paper", **SIMPLE)
     pol = make_policy("drdv", env)
-    carry = pol.init(None, 1)
+    carry = pol.init(None, 1)["residual"]
     F_cmd = jnp.asarray([[0.7, -0.3, 1.2]], jnp.float64)  # [N]
     thrust = jnp.ones((1, 12))
     dirs = jnp.asarray(env.model.directions)
@@ -55,3 +55,24 @@ def test_drdv_mean_thrust_tracks_the_command():
     # the residual is bounded by one pair impulse, so the mean error is <= 2 N / n per axis
     np.testing.assert_allclose(mean_F, np.asarray(F_cmd[0]), atol=2.0 / n + 1e-9)
     assert np.all(np.abs(np.asarray(carry)) <= 2.0 * pol.period + 1e-9)
+
+
+def test_seeker_navigation_reconstructs_the_relative_position():
+    """Seeker mode, first step: the filter starts at p_S = -range * LOS, which (without bias and
+    noise) is the true spacecraft position relative to the target in the seeker frame."""
+    import jax
+
+    from asteroid_gnc.physics import quaternion as quat
+
+    env = Env("paper", **SIMPLE, angle_noise_rad=0.0)
+    pol = make_policy("drdv-seeker", env)
+    keys = jax.random.split(jax.random.PRNGKey(4), 3)
+    params = env.batch_sample_params(keys)
+    state, obs = env.batch_reset(keys, params)
+    sensed = jax.vmap(env.sensed)(state, params)
+    carry, fire = pol.act(pol.init(None, 3), obs, sensed)
+    x = state.phys
+    r_TM_N = jnp.einsum("nij,nj->ni", jax.vmap(quat.to_dcm)(x.q_AN), params.site_A - x.r_A)
+    p_true_S = -jnp.einsum("nji,nj->ni", jax.vmap(quat.to_dcm)(state.q_BN0), r_TM_N)
+    np.testing.assert_allclose(np.asarray(carry["p"]), np.asarray(p_true_S), rtol=1e-9, atol=1e-6)
+    assert fire.shape == (3, 12)
