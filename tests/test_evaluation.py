@@ -36,8 +36,9 @@ def test_seed_fixes_results_and_episode_identity(env):
     b = monte_carlo(env, pol, 10, seed=3, progress=False)
     c = monte_carlo(env, pol, 12, seed=3, progress=False)
     for k in ("cause", "position_error_m", "fuel_kg", "param/a_m"):
-        assert np.array_equal(a[k], b[k])
-        assert np.array_equal(a[k], c[k][:10])  # episode i depends on (seed, i) only
+        assert np.array_equal(a[k], b[k])  # same seed, same batch: bitwise
+    for k in ("param/a_m", "param/density_kgm3", "param/fail_thruster", "param/range_bias"):
+        assert np.array_equal(a[k], c[k][:10])  # episode i's draws depend on (seed, i) only
     d = monte_carlo(env, pol, 10, seed=4, progress=False)
     assert not np.array_equal(a["param/a_m"], d["param/a_m"])
 
@@ -91,3 +92,36 @@ def test_cli_evaluate_writes_json_and_rejects_bad_input(tmp_path, capsys):
     assert "failure_probability" in capsys.readouterr().err
     assert cli.main(["evaluate", "--policy", "nope", "--episodes", "2", "--quiet", "--dtype", "float32"]) == 2
     assert cli.main(["evaluate", "--preset", "mars", "--quiet"]) == 2
+
+
+def test_record_episode_matches_monte_carlo_and_figures(tmp_path):
+    """The recorded episode is episode 1 of the Monte Carlo. Batch size changes XLA's rounding, so
+    in float64 the two runs agree to ~1e-12 m (float32 amplifies such differences over an
+    episode; measured: 3 steps apart)."""
+    from asteroid_gnc.evaluation import record_episode
+    from asteroid_gnc.figures import plot_histograms, plot_trajectory
+
+    env = Env("paper", dtype="float64")
+    pol = make_policy("scripted", env)
+    res = monte_carlo(env, pol, 3, seed=2, progress=False)
+    rec = record_episode(env, pol, seed=2, episode=1)
+    assert len(rec["t_s"]) == res["steps"][1]
+    assert rec["cause"] == CAUSES[res["cause"][1]]
+    np.testing.assert_allclose(np.linalg.norm(rec["r_A"][-1] - rec["site_A"]), res["range_m"][1], rtol=1e-9)
+    p1 = plot_trajectory(rec, str(tmp_path / "traj.png"))
+    p2 = plot_histograms(res, str(tmp_path / "hist.png"))
+    for p in (p1, p2):
+        with open(p, "rb") as f:
+            assert f.read(8) == b"\x89PNG\r\n\x1a\n"
+
+
+def test_policy_from_file(env, tmp_path):
+    f = tmp_path / "mypol.py"
+    f.write_text("from asteroid_gnc.policies.scripted import NullPolicy\n\ndef build(env):\n    return NullPolicy(env)\n")
+    pol = make_policy(f"{f}:build", env)
+    r = monte_carlo(env, pol, 2, seed=0, progress=False)
+    assert r["good_landing"].sum() == 0
+    with pytest.raises(ValueError, match="has no"):
+        make_policy(f"{f}:nothing", env)
+    with pytest.raises(ValueError, match="does not exist"):
+        make_policy(str(tmp_path / "missing.py"), env)

@@ -63,6 +63,16 @@ def cmd_evaluate(args) -> int:
     title = (f"policy={args.policy} preset={cfg.preset} episodes={args.episodes} seed={args.seed} "
              f"dtype={cfg.sim.dtype}  wall {res['wall_s']:.1f} s (compile included), {res['env_steps']} env-steps")
     print(format_table(s, title))
+    if args.figures:
+        from .evaluation import record_episode
+        from .figures import plot_histograms, plot_trajectory
+
+        rec = record_episode(env, policy, seed=args.seed, episode=0)
+        p1 = plot_trajectory(rec, os.path.join(args.figures, "trajectory.png"),
+                             f"{args.policy} on {cfg.preset}: episode 0 of seed {args.seed} ({rec['cause']})")
+        p2 = plot_histograms(res, os.path.join(args.figures, "histograms.png"),
+                             f"{args.policy} on {cfg.preset}: {args.episodes} episodes")
+        print(f"figures: {p1}, {p2}")
     if args.csv:
         from .evaluation import write_csv
 
@@ -90,6 +100,7 @@ def main(argv=None) -> int:
     e.add_argument("--set", action="append", metavar="FIELD=VALUE", help="config override (repeatable)")
     e.add_argument("--json", metavar="PATH", help="write the summary as JSON")
     e.add_argument("--csv", metavar="PATH", help="write one row per episode (outcome and sampled parameters)")
+    e.add_argument("--figures", metavar="DIR", help="write trajectory.png and histograms.png")
     e.add_argument("--quiet", action="store_true", help="no progress bar")
     sub.add_parser("presets", help="list presets")
     sub.add_parser("fields", help="list config fields that --set accepts")

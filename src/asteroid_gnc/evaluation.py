@@ -53,11 +53,61 @@ def _merge_devices(tree):
     return jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:]), tree)
 
 
+def policy_act(env: Env, policy, pcarry, obs, state, params):
+    """One batched policy call; privileged policies also get ground truth or raw sensor readings."""
+    if getattr(policy, "uses_truth", False):
+        return policy.act(pcarry, obs, jax.vmap(env.truth)(state, params))
+    if getattr(policy, "uses_sensors", False):
+        return policy.act(pcarry, obs, jax.vmap(env.sensed)(state, params))
+    return policy.act(pcarry, obs)
+
+
+def record_episode(env: Env, policy, seed: int = 0, episode: int = 0) -> dict:
+    """Fly episode ``episode`` of ``seed`` (the same episode as in :func:`monte_carlo`) and return
+    its per-step history as NumPy arrays (truncated at the end of the episode)."""
+    from .physics import quaternion as quat
+    from .sensors import seeker_truth
+
+    k = jax.random.fold_in(jax.random.PRNGKey(seed), episode)
+    kp, kr, kpol, ks = jax.random.split(k, 4)
+    params = jax.vmap(env.sample_params)(kp[None])
+    state, obs = jax.vmap(env.reset)(kr[None], params)
+    pcarry = policy.init(kpol, 1)
+
+    def body(c, i):
+        state, obs, pcarry = c
+        pcarry, act = policy_act(env, policy, pcarry, obs, state, params)
+        keys = jax.random.fold_in(ks, i)[None]
+        new, obs2, r, _, _, info = jax.vmap(env.step)(keys, state, act, params)
+        x = new.phys
+        dcm_NB = quat.to_dcm(x.q_BN[0])
+        tr = seeker_truth(x.r_A[0], x.q_AN[0], params.site_A[0], quat.to_dcm(new.q_BN0[0]).T)
+        v_N = quat.to_dcm(x.q_AN[0]) @ x.v_A[0]  # velocity relative to the surface, N components
+        zb = dcm_NB[:, 2]
+        theta_bv = jnp.arccos(jnp.clip(zb @ v_N / jnp.maximum(jnp.linalg.norm(v_N), 1e-12), -1, 1))
+        rec = {"t_s": new.t[0], "r_A": x.r_A[0], "v_A": x.v_A[0], "w_B": x.w_B[0], "q_BN": x.q_BN[0],
+               "theta_u": tr.theta_u, "theta_v": tr.theta_v, "obs": obs[0], "thrust": act[0], "reward": r[0],
+               "theta_bv": theta_bv, "done_before": state.done[0], "mass_kg": x.m[0]}
+        return (new, obs2, pcarry), rec
+
+    (state, _, _), hist = jax.jit(lambda c: jax.lax.scan(body, c, jnp.arange(env.max_steps)))((state, obs, pcarry))
+    hist = {k: np.asarray(v) for k, v in hist.items()}
+    n = int(np.sum(~hist["done_before"]))
+    out = {k: v[:n] for k, v in hist.items() if k != "done_before"}
+    out["site_A"] = np.asarray(params.site_A[0])
+    out["axes_m"] = np.asarray(params.phys.axes_m[0])
+    out["cause"] = CAUSES[int(state.cause[0])]
+    return out
+
+
 def monte_carlo(env: Env, policy, episodes: int, seed: int = 0, chunk: int = 64, progress: bool = True,
                 label: str = "evaluate") -> dict:
     """Run ``episodes`` episodes of ``env`` under ``policy``; returns per-episode NumPy arrays.
 
-    Episode i is determined by (seed, i) alone, whatever the batch size or device count.
+    Episode i's random draws are determined by (seed, i) alone, whatever the batch size or device
+    count; its trajectory then agrees across batch sizes to rounding (XLA's vectorization changes
+    the last bits; in float64 final positions agree to ~1e-12 m, float32 amplifies it). The same
+    seed, episode count and device count give bitwise-identical results.
     Keys: ``cause`` (index into CAUSES), ``good_landing``, the terminal metrics, ``steps``,
     ``return``, ``wall_s``, ``env_steps`` and the sampled parameters under ``param/...``.
     """
@@ -78,12 +128,7 @@ def monte_carlo(env: Env, policy, episodes: int, seed: int = 0, chunk: int = 64,
     def run_chunk(params, state, obs, pcarry, ret, ks, t_start):
         def body(c, i):
             state, obs, pcarry, ret = c
-            if getattr(policy, "uses_truth", False):
-                pcarry, act = policy.act(pcarry, obs, jax.vmap(env.truth)(state, params))
-            elif getattr(policy, "uses_sensors", False):
-                pcarry, act = policy.act(pcarry, obs, jax.vmap(env.sensed)(state, params))
-            else:
-                pcarry, act = policy.act(pcarry, obs)
+            pcarry, act = policy_act(env, policy, pcarry, obs, state, params)
             keys = jax.vmap(lambda k: jax.random.fold_in(k, t_start + i))(ks)
             state, obs, r, _, _, _ = jax.vmap(env.step)(keys, state, act, params)
             return (state, obs, pcarry, ret + r), None

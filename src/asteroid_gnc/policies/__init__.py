@@ -23,8 +23,31 @@ REGISTRY = {
 }
 
 
+def _from_file(spec: str, env):
+    """``path/to/file.py[:factory]``: call ``factory(env)`` (default name ``make_policy``) from a file."""
+    import importlib.util
+    import os
+
+    path, _, attr = spec.partition(":")
+    attr = attr or "make_policy"
+    if not os.path.isfile(path):
+        raise ValueError(f"policy file {path!r} does not exist")
+    mod_spec = importlib.util.spec_from_file_location(f"_asteroid_gnc_policy_{abs(hash(path))}", path)
+    mod = importlib.util.module_from_spec(mod_spec)
+    mod_spec.loader.exec_module(mod)
+    factory = getattr(mod, attr, None)
+    if factory is None:
+        raise ValueError(f"policy file {path!r} has no {attr!r}")
+    pol = factory(env)
+    if not (hasattr(pol, "init") and hasattr(pol, "act")):
+        raise ValueError(f"{spec!r} did not return a policy with init(key, n) and act(carry, obs)")
+    return pol
+
+
 def make_policy(name: str, env):
-    """A registered policy by name (see ``REGISTRY``)."""
-    if name not in REGISTRY:
-        raise ValueError(f"unknown policy {name!r}; allowed: {', '.join(sorted(REGISTRY))}")
-    return REGISTRY[name](env)
+    """A registered policy by name (see ``REGISTRY``), or ``file.py[:factory]`` returning one."""
+    if name in REGISTRY:
+        return REGISTRY[name](env)
+    if name.split(":")[0].endswith(".py"):
+        return _from_file(name, env)
+    raise ValueError(f"unknown policy {name!r}; allowed: {', '.join(sorted(REGISTRY))}, or a file.py[:factory]")

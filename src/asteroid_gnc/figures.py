@@ -1,0 +1,89 @@
+"""Figures for Monte Carlo results (matplotlib, Agg backend; PNG files).
+
+* :func:`plot_trajectory`: one episode like the paper's Fig. 6: position in the asteroid frame,
+  velocity, attitude change, body rates, seeker angles, thrust, and the angle between body Z and
+  the velocity (Theta_BV).
+* :func:`plot_histograms`: terminal errors and fuel over the landed episodes.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_trajectory(rec: dict, path: str, title: str = "") -> str:
+    """Write the sample-trajectory figure of one recorded episode to ``path`` (PNG)."""
+    plt = _plt()
+    t = rec["t_s"]
+    fig, ax = plt.subplots(4, 2, figsize=(11, 12))
+    ax = ax.ravel()
+    lab = ("x", "y", "z")
+    for i in range(3):
+        ax[0].plot(t, rec["r_A"][:, i] - rec["site_A"][i], label=lab[i])
+        ax[1].plot(t, 100 * rec["v_A"][:, i], label=lab[i])
+        ax[3].plot(t, 1e3 * rec["w_B"][:, i], label=lab[i])
+    ax[0].set_ylabel("position from site, A frame [m]")
+    ax[1].set_ylabel("velocity, A frame [cm/s]")
+    for i, n in enumerate(("w", "x", "y", "z")):
+        ax[2].plot(t, rec["obs"][:, 6 + i], label=f"dq_{n} (measured)")
+    ax[2].set_ylabel("attitude change dq")
+    ax[3].set_ylabel("body rate [mrad/s]")
+    ax[4].plot(t, np.degrees(rec["theta_u"]), label="theta_u")
+    ax[4].plot(t, np.degrees(rec["theta_v"]), label="theta_v")
+    ax[4].set_ylabel("seeker angles (true) [deg]")
+    firing = rec["thrust"]
+    ax[5].imshow(firing.T, aspect="auto", interpolation="nearest", cmap="Greys",
+                 extent=[t[0], t[-1], firing.shape[1] + 0.5, 0.5])
+    ax[5].set_ylabel("thruster firing (1-12)")
+    ax[6].plot(t, np.degrees(rec["theta_bv"]))
+    ax[6].set_ylabel("Theta_BV: body Z to velocity [deg]")
+    ax[7].plot(t, np.linalg.norm(rec["r_A"] - rec["site_A"], axis=1))
+    ax[7].set_yscale("log")
+    ax[7].set_ylabel("range to site [m]")
+    for a in ax:
+        a.set_xlabel("t [s]")
+        if a.get_legend_handles_labels()[0]:
+            a.legend(fontsize=7)
+        a.grid(alpha=0.3)
+    fig.suptitle(title or f"sample trajectory ({rec['cause']})")
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def plot_histograms(results: dict, path: str, title: str = "") -> str:
+    """Histograms of terminal position, speed, worst rate and fuel over the landed episodes."""
+    from .env import LANDED
+
+    plt = _plt()
+    landed = np.asarray(results["cause"]) == LANDED
+    items = [("position_error_m", 100, "terminal position [cm]"), ("speed_ms", 100, "terminal velocity [cm/s]"),
+             ("max_rate_rads", 1e3, "worst-axis |rate| [mrad/s]"), ("fuel_kg", 1, "fuel [kg]"),
+             ("miss_aim_point_m", 100, "miss from aim point [cm]"), ("arrival_angle_rad", 180 / np.pi,
+                                                                     "arrival angle [deg]")]
+    fig, ax = plt.subplots(2, 3, figsize=(12, 6))
+    for a, (k, s, lab) in zip(ax.ravel(), items):
+        x = np.asarray(results[k])[landed] * s
+        if x.size:
+            a.hist(x, bins=40)
+        a.set_xlabel(lab)
+        a.grid(alpha=0.3)
+    fig.suptitle(title or f"{int(landed.sum())} landed of {landed.size}")
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
