@@ -22,6 +22,15 @@ def _plt():
     return plt
 
 
+def _save(plt, fig, path: str, title: str) -> str:
+    fig.suptitle(title)
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
 def plot_trajectory(rec: dict, path: str, title: str = "") -> str:
     """Write the sample-trajectory figure of one recorded episode to ``path`` (PNG)."""
     plt = _plt()
@@ -56,12 +65,7 @@ def plot_trajectory(rec: dict, path: str, title: str = "") -> str:
         if a.get_legend_handles_labels()[0]:
             a.legend(fontsize=7)
         a.grid(alpha=0.3)
-    fig.suptitle(title or f"sample trajectory ({rec['cause']})")
-    fig.tight_layout()
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path, title or f"sample trajectory ({rec['cause']})")
 
 
 def plot_histograms(results: dict, path: str, title: str = "") -> str:
@@ -81,9 +85,4 @@ def plot_histograms(results: dict, path: str, title: str = "") -> str:
             a.hist(x, bins=40)
         a.set_xlabel(lab)
         a.grid(alpha=0.3)
-    fig.suptitle(title or f"{int(landed.sum())} landed of {landed.size}")
-    fig.tight_layout()
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path, title or f"{int(landed.sum())} landed of {landed.size}")
