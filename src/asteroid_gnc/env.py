@@ -311,7 +311,8 @@ class Env:
         t0 = jnp.zeros((), self.dtype)
         t, x, _ = self._propagate(t0, x0, thrust, params, n_burn)
         _, meas = self._measure(None, x, q_BN0, params, (z[2], z[3]))
-        obs = self._obs(meas, meas0, max(I.open_loop_burn_s, 1e-9), x, q_BN0, params)
+        period0 = I.open_loop_burn_s if I.open_loop_burn_s > 0 else self.config.sim.guidance_period_s
+        obs = self._obs(meas, meas0, period0, x, q_BN0, params)
         rng = vec.norm(params.site_A - x.r_A)
         state = EnvState(phys=x, t=t, steps=jnp.zeros((), jnp.int32), q_BN0=q_BN0, prev_meas=meas,
                          min_range=jnp.minimum(rng, vec.norm(params.site_A - x0.r_A)),
