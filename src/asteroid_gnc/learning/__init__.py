@@ -1,0 +1,1 @@
+"""Learning: advantage estimation and observation normalisation for the PPO meta-learner."""

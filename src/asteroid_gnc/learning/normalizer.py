@@ -1,0 +1,42 @@
+"""Running observation statistics (parallel Welford / Chan et al. update), saved with a policy.
+
+normalize(o) = clip((o - mean) / sqrt(var + eps), -clip, clip).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+
+
+class RunningStats(NamedTuple):
+    count: jnp.ndarray  # () number of samples seen
+    mean: jnp.ndarray  # (d,)
+    m2: jnp.ndarray  # (d,) sum of squared deviations
+
+
+def init(dim: int, dtype=jnp.float32) -> RunningStats:
+    return RunningStats(jnp.zeros((), dtype), jnp.zeros((dim,), dtype), jnp.zeros((dim,), dtype))
+
+
+def update(stats: RunningStats, batch) -> RunningStats:
+    """Merge a batch (..., d) into the statistics (Chan, Golub & LeVeque's pairwise formula)."""
+    x = batch.reshape(-1, batch.shape[-1]).astype(stats.mean.dtype)
+    n_b = jnp.asarray(x.shape[0], stats.count.dtype)
+    mean_b = jnp.mean(x, axis=0)
+    m2_b = jnp.sum((x - mean_b) ** 2, axis=0)
+    n = stats.count + n_b
+    delta = mean_b - stats.mean
+    mean = stats.mean + delta * (n_b / jnp.maximum(n, 1.0))
+    m2 = stats.m2 + m2_b + delta**2 * (stats.count * n_b / jnp.maximum(n, 1.0))
+    return RunningStats(n, mean, m2)
+
+
+def variance(stats: RunningStats):
+    """Population variance (ones before any sample, so normalisation is the identity)."""
+    return jnp.where(stats.count > 0, stats.m2 / jnp.maximum(stats.count, 1.0), 1.0)
+
+
+def normalize(stats: RunningStats, obs, eps: float = 1e-8, clip: float = 10.0):
+    return jnp.clip((obs - stats.mean) / jnp.sqrt(variance(stats) + eps), -clip, clip)
