@@ -1,0 +1,62 @@
+"""Table 6 networks: sizes, hidden-state reset on the right step, Gaussian log-prob and entropy."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from scipy import stats
+
+from asteroid_gnc.learning.networks import ActorCritic, count_params, gaussian_entropy, gaussian_log_prob, sizes
+
+
+def test_table6_sizes_and_parameter_count():
+    assert sizes(13, 12) == (130, 125, 120)
+    assert sizes(13, 12, value=True) == (130, 25, 5)
+    ac = ActorCritic(jax.random.PRNGKey(0))
+    # policy: Linear 13->130, GRU 130->125 (W_ih 3h x in, W_hh 3h x h, bias 3h, bias_n h), 125->120, 120->12
+    gru_p = 3 * 125 * 130 + 3 * 125 * 125 + 3 * 125 + 125
+    assert count_params(ac.policy) == (13 * 130 + 130) + gru_p + (125 * 120 + 120) + (120 * 12 + 12) == 114517
+    gru_v = 3 * 25 * 130 + 3 * 25 * 25 + 3 * 25 + 25
+    assert count_params(ac.value) == (13 * 130 + 130) + gru_v + (25 * 5 + 5) + (5 * 1 + 1) == 13681
+    assert count_params(ac) == 114517 + 13681 + 12
+
+
+def test_hidden_state_resets_on_the_first_step_of_an_episode():
+    ac = ActorCritic(jax.random.PRNGKey(1))
+    obs = jax.random.normal(jax.random.PRNGKey(2), (6, 13))
+    reset = jnp.asarray([True, False, False, True, False, False])  # two episodes of 3 steps
+
+    def run(h0):
+        h, outs = h0, []
+        for t in range(6):
+            h, y = ac.policy.step(h, obs[t], reset[t])
+            outs.append(y)
+        return jnp.stack(outs)
+
+    h_junk = jnp.ones(ac.policy.hidden_size) * 0.7
+    a = run(jnp.zeros(ac.policy.hidden_size))
+    b = run(h_junk)  # whatever came before, step 0 resets it
+    np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=0)
+    # the second episode's outputs equal a fresh episode on its observations
+    h, fresh = jnp.ones(ac.policy.hidden_size), []
+    for t in range(3, 6):
+        h, y = ac.policy.step(h, obs[t], t == 3)
+        fresh.append(y)
+    np.testing.assert_allclose(np.asarray(a[3:]), np.asarray(jnp.stack(fresh)), atol=0)
+    # and without the reset at step 3 they would differ (the state carries information)
+    h, carried = jnp.zeros(ac.policy.hidden_size), []
+    for t in range(6):
+        h, y = ac.policy.step(h, obs[t], t == 0)
+        carried.append(y)
+    assert not np.allclose(np.asarray(a[3:]), np.asarray(jnp.stack(carried)[3:]))
+
+
+def test_gaussian_log_prob_and_entropy_match_scipy():
+    rng = np.random.default_rng(0)
+    mean = rng.normal(size=(5, 12))
+    log_std = rng.normal(scale=0.3, size=12)
+    x = rng.normal(size=(5, 12))
+    lp = np.asarray(gaussian_log_prob(jnp.asarray(x), jnp.asarray(mean), jnp.asarray(log_std)))
+    ref = stats.norm.logpdf(x, mean, np.exp(log_std)).sum(-1)
+    np.testing.assert_allclose(lp, ref, rtol=1e-10)
+    ent = float(gaussian_entropy(jnp.asarray(log_std)))
+    np.testing.assert_allclose(ent, stats.norm.entropy(0, np.exp(log_std)).sum(), rtol=1e-12)
