@@ -1,38 +1,6 @@
 """The asteroid close-proximity landing environment: functional core (gymnax / Brax style).
 
-Env card
---------
-**Task.** A 6-DOF, 12-thruster spacecraft starts 0.8-1.0 km from a landing site on a randomly
-generated, tumbling, uniform-density ellipsoidal asteroid and must come to rest at distance d
-(default 10 m) from the site, seeing only a biased, noisy stabilized seeker (two angles + LIDAR
-range) and biased attitude / rate sensors. Every episode has its own asteroid (size, density, spin,
-nutation), SRP, spacecraft mass, centre-of-mass offset, failed thruster and sensor biases.
-(Gaudet, Linares & Furfaro, AAS 19-628.)
-
-**Action space.** 12 on/off thruster commands (1 = fire, nominal 1 N each), held for the 6 s
-guidance period (three 2 s RK4 steps).
-
-**Observation space.** 13 values (Eq. obs), each divided by :data:`OBS_SCALE`:
-theta_u, theta_v [rad]; their rates [rad/s, /1e-3]; v_error = v_ref - v_c [m/s, /0.1];
-t_go = r/v_c [s, /1000]; dq (4) attitude change since the start; w (3) [rad/s, /0.01].
-r is the measured range adjusted by d, v_c its finite-difference closing velocity,
-v_ref = v0 (1 - exp(-t_go/tau)). When v_c <= 1 mm/s, t_go is capped at the time limit; r is clipped
-at 0, so no value is ever NaN or infinite.
-
-**Rewards** (Eq. reward_func, Table 7), each term in ``info["reward_terms"]``:
-velocity = alpha |v_error|, seeker = beta ||(theta_u, theta_v)||, effort = gamma ||cmd||,
-progress = eta, landing = zeta if good landing, violation = kappa on a constraint violation.
-Shaping terms use the ground-truth geometry (the critic may see truth; the policy does not).
-
-**Starting state.** Table 3 initial conditions, then a 10 s open-loop burn of thrusters 11 and 12
-(push along -Z toward the target) before the first observation.
-
-**Episode termination.** ``landed``: true range to the site reaches d (checked every 2 s RK4 step;
-``landing_mode="plane"``: height above the site's tangent plane reaches d); ``rate_limit``: any
-|w_i| > 0.1 rad/s; ``field_of_regard``: |theta_u| or |theta_v| > 45 deg or target behind the
-platform; ``range_divergence``: range 150 m above its running minimum; ``numerical``: the state went
-non-finite (the last finite state is kept). Truncation: ``time_limit`` at 5000 s. Good landing:
-landed with | |r - r_site| - d | < 1 m, speed < 0.1 m/s and every |w_i| < 0.025 rad/s.
+See :class:`Env` for the env card.
 """
 
 from __future__ import annotations
@@ -76,7 +44,42 @@ class EnvState(NamedTuple):
 
 
 class Env:
-    """Batched-by-vmap functional environment. See the module docstring (env card)."""
+    """Batched-by-vmap functional environment (gymnax / Brax style).
+
+    Env card
+    --------
+    **Task.** A 6-DOF, 12-thruster spacecraft starts 0.8-1.0 km from a landing site on a randomly
+    generated, tumbling, uniform-density ellipsoidal asteroid and must come to rest at distance d
+    (default 10 m) from the site, seeing only a biased, noisy stabilized seeker (two angles + LIDAR
+    range) and biased attitude / rate sensors. Every episode has its own asteroid (size, density, spin,
+    nutation), SRP, spacecraft mass, centre-of-mass offset, failed thruster and sensor biases.
+    (Gaudet, Linares & Furfaro, AAS 19-628.)
+
+    **Action space.** 12 on/off thruster commands (1 = fire, nominal 1 N each), held for the 6 s
+    guidance period (three 2 s RK4 steps).
+
+    **Observation space.** 13 values (Eq. obs), each divided by :data:`OBS_SCALE`:
+    theta_u, theta_v [rad]; their rates [rad/s, /1e-3]; v_error = v_ref - v_c [m/s, /0.1];
+    t_go = r/v_c [s, /1000]; dq (4) attitude change since the start; w (3) [rad/s, /0.01].
+    r is the measured range adjusted by d, v_c its finite-difference closing velocity,
+    v_ref = v0 (1 - exp(-t_go/tau)). When v_c <= 1 mm/s, t_go is capped at the time limit; r is clipped
+    at 0, so no value is ever NaN or infinite.
+
+    **Rewards** (Eq. reward_func, Table 7), each term in ``info["reward_terms"]``:
+    velocity = alpha |v_error|, seeker = beta ||(theta_u, theta_v)||, effort = gamma ||cmd||,
+    progress = eta, landing = zeta if good landing, violation = kappa on a constraint violation.
+    Shaping terms use the ground-truth geometry (the critic may see truth; the policy does not).
+
+    **Starting state.** Table 3 initial conditions, then a 10 s open-loop burn of thrusters 11 and 12
+    (push along -Z toward the target) before the first observation.
+
+    **Episode termination.** ``landed``: true range to the site reaches d (checked every 2 s RK4 step;
+    ``landing_mode="plane"``: height above the site's tangent plane reaches d); ``rate_limit``: any
+    |w_i| > 0.1 rad/s; ``field_of_regard``: |theta_u| or |theta_v| > 45 deg or target behind the
+    platform; ``range_divergence``: range 150 m above its running minimum; ``numerical``: the state went
+    non-finite (the last finite state is kept). Truncation: ``time_limit`` at 5000 s. Good landing:
+    landed with | |r - r_site| - d | < 1 m, speed < 0.1 m/s and every |w_i| < 0.025 rad/s.
+    """
 
     def __init__(self, config: EnvConfig | str | None = None, **overrides):
         if config is None or isinstance(config, str):
