@@ -343,8 +343,7 @@ class Env:
         cause = jnp.select(
             [~finite, landed, rate_bad, for_bad, div_bad, t >= T.time_limit_s - 1e-9],
             [NUMERICAL, LANDED, RATE, FOR, DIVERGE, TIME], RUNNING).astype(jnp.int32)
-        good = ((cause == LANDED) & (m["position_error_m"] < T.good_position_m) & (m["speed_ms"] < T.good_speed_ms)
-                & (m["max_rate_rads"] < T.good_rate_rads))
+        good = self._good_landing(cause, m)
         violation = (cause == RATE) | (cause == FOR) | (cause == DIVERGE) | (cause == NUMERICAL)
         v_err, s_err = self._truth_shaping(x, truth, params)
         terms = {
@@ -372,11 +371,14 @@ class Env:
                 "t_s": new.t, **self.metrics(new.phys, params)}
         return new, obs, reward, new.done & (new.cause != TIME), new.done & (new.cause == TIME), info
 
-    def _good(self, state: EnvState, params):
+    def _good_landing(self, cause, m):
+        """Landed with position error, speed and every body rate inside the landing limits."""
         T = self.config.task
-        m = self.metrics(state.phys, params)
-        return ((state.cause == LANDED) & (m["position_error_m"] < T.good_position_m)
-                & (m["speed_ms"] < T.good_speed_ms) & (m["max_rate_rads"] < T.good_rate_rads))
+        return ((cause == LANDED) & (m["position_error_m"] < T.good_position_m) & (m["speed_ms"] < T.good_speed_ms)
+                & (m["max_rate_rads"] < T.good_rate_rads))
+
+    def _good(self, state: EnvState, params):
+        return self._good_landing(state.cause, self.metrics(state.phys, params))
 
     # ------------------------------------------------------------------ auto-reset (training)
     def reset_autoreset(self, key):
