@@ -31,8 +31,8 @@ def main():
     ap.add_argument("--episodes", type=int, default=5000)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-    print(f"| policy | case | good landing % [95% CI] | fuel kg (mean) | position cm (mean / max) "
-          f"| speed cm/s (mean / max) | arrival angle deg (mean) | causes | wall s |")
+    print("| policy | case | good landing % [95% CI] | fuel kg (mean) | position cm (mean / max) "
+          "| speed cm/s (mean / max) | arrival angle deg (mean) | causes | wall s |")
     print("|---|---|---|---|---|---|---|---|---|")
     for pol in POLICIES:
         for name, over in CASES:

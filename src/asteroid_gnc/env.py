@@ -228,14 +228,18 @@ class Env:
         meas = jnp.stack([tu, tv, rng - self.config.task.target_offset_m])
         return truth, meas
 
+    def _t_go_v_ref(self, r_adj, v_c):
+        """t_go = r/v_c (Eq. tgo), capped at the time limit and for v_c <= 1 mm/s, and
+        v_ref = v0 (1 - exp(-t_go/tau)) (Eq. vref); r_adj is clipped at 0."""
+        R, cap = self.config.reward, self.config.task.time_limit_s
+        r_adj = jnp.maximum(r_adj, 0.0)
+        t_go = jnp.where(v_c > _VC_MIN, jnp.minimum(r_adj / jnp.maximum(v_c, _VC_MIN), cap), cap)
+        return t_go, R.v0_ms * (1.0 - jnp.exp(-t_go / R.tau_s))
+
     def _obs(self, meas, prev_meas, period_s, x, q_BN0, params):
-        R = self.config.reward
         rates = (meas[:2] - prev_meas[:2]) / period_s
-        r_adj = jnp.maximum(meas[2], 0.0)
         v_c = -(meas[2] - prev_meas[2]) / period_s
-        t_go = jnp.where(v_c > _VC_MIN, jnp.minimum(r_adj / jnp.maximum(v_c, _VC_MIN), self.config.task.time_limit_s),
-                         self.config.task.time_limit_s)
-        v_ref = R.v0_ms * (1.0 - jnp.exp(-t_go / R.tau_s))
+        t_go, v_ref = self._t_go_v_ref(meas[2], v_c)
         dq, w = sensors.measure_attitude(x.q_BN, q_BN0, x.w_B, params.q_bias, params.w_bias)
         raw = jnp.concatenate([meas[:2], rates, jnp.stack([v_ref - v_c, t_go]), dq, w])
         obs = raw / jnp.asarray(OBS_SCALE, dtype=self.dtype)
@@ -244,14 +248,11 @@ class Env:
 
     def _truth_shaping(self, x, truth, params):
         """Ground-truth v_error and s_error for the shaping rewards."""
-        R = self.config.reward
         r_TM = params.site_A - x.r_A
         rng = vec.norm(r_TM)
         v_c = vec.dot(r_TM, x.v_A) / jnp.maximum(rng, 1e-9)
-        r_adj = jnp.maximum(rng - self.config.task.target_offset_m, 0.0)
-        t_go = jnp.where(v_c > _VC_MIN, jnp.minimum(r_adj / jnp.maximum(v_c, _VC_MIN), self.config.task.time_limit_s),
-                         self.config.task.time_limit_s)
-        v_err = R.v0_ms * (1.0 - jnp.exp(-t_go / R.tau_s)) - v_c
+        _, v_ref = self._t_go_v_ref(rng - self.config.task.target_offset_m, v_c)
+        v_err = v_ref - v_c
         s_err = jnp.sqrt(truth.theta_u**2 + truth.theta_v**2)
         return v_err, s_err
 

@@ -30,7 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import asteroid, components as C, gravity, quaternion as quat, spacecraft, vec
+from . import asteroid, components as C, gravity, spacecraft
 
 
 class PhysState(NamedTuple):
@@ -270,24 +270,3 @@ def rk4_steps(model: Model, params: PhysParams, t, x: PhysState, thrust_N, dt_s,
     stopped = jnp.zeros(jnp.shape(t), bool)
     (t, xc, stopped), _ = jax.lax.scan(body, (t, xc, stopped), None, length=n)
     return t, _from_c(xc), stopped
-
-
-def propagate(model: Model, params: PhysParams, t0, x0: PhysState, thrust_N, dt_s, n_steps: int):
-    """``n_steps`` RK4 steps with constant thrust by ``lax.scan``; returns (t, x, history)."""
-
-    def body(carry, _):
-        t, x = carry
-        xn = rk4_step(model, params, t, x, thrust_N, dt_s)
-        return (t + dt_s, xn), xn
-
-    (t, x), hist = jax.lax.scan(body, (t0, x0), None, length=n_steps)
-    return t, x, hist
-
-
-def inertial_state(x: PhysState):
-    """Spacecraft position and velocity in N [m, m/s]: r_N = C_NA r_A, v_N = C_NA (v_A + w_A x r_A).
-
-    Uses the state's ``w_A`` (the true asteroid rate in both spin models).
-    """
-    dcm_NA = quat.to_dcm(x.q_AN)
-    return vec.matvec(dcm_NA, x.r_A), vec.matvec(dcm_NA, x.v_A + vec.cross(x.w_A, x.r_A))

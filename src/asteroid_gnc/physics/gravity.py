@@ -88,24 +88,28 @@ def carlson_rf(x, y, z):
     return (1.0 + (e2 / 24.0 - 0.1 - 3.0 / 44.0 * e3) * e2 + e3 / 14.0) / jnp.sqrt(ave)
 
 
-def confocal_lambda(r, axes, newton_steps: int | None = None):
-    """Largest root lambda >= 0 of sum_i x_i^2/(a_i^2 + l) = 1 (0 inside the ellipsoid) [m^2].
+def _confocal_lambda_c(x, y, z, a2, b2, c2):
+    """Largest root lambda >= 0 of x^2/(a2+l) + y^2/(b2+l) + z^2/(c2+l) = 1 (0 inside) [m^2].
 
     Newton's method from l0 = max(|r|^2 - a^2, 0): f(l) = sum x_i^2/(a_i^2+l) - 1 is convex and
-    decreasing and f(l0) >= 0, so the iterates rise monotonically to the root.
+    decreasing and f(l0) >= 0, so the iterates rise monotonically to the root (12 steps in float64,
+    8 in float32).
     """
-    a2 = jnp.broadcast_to(jnp.asarray(axes, dtype=r.dtype) ** 2, r.shape)
-    x2 = r * r
-    r2 = jnp.sum(x2, axis=-1)
-    inside = jnp.sum(x2 / a2, axis=-1) <= 1.0
-    lam = jnp.maximum(r2 - jnp.max(a2, axis=-1), 0.0)
-    n = newton_steps if newton_steps is not None else (12 if r.dtype == jnp.float64 else 8)
+    n = 12 if jnp.result_type(x) == jnp.float64 else 8
+    lam = jnp.maximum(x * x + y * y + z * z - a2, 0.0)
+    inside = x * x / a2 + y * y / b2 + z * z / c2 <= 1.0
     for _ in range(n):
-        t = x2 / (a2 + lam[..., None])
-        f = jnp.sum(t, axis=-1) - 1.0
-        fp = -jnp.sum(t / (a2 + lam[..., None]), axis=-1)
+        tx, ty, tz = x * x / (a2 + lam), y * y / (b2 + lam), z * z / (c2 + lam)
+        f = tx + ty + tz - 1.0
+        fp = -(tx / (a2 + lam) + ty / (b2 + lam) + tz / (c2 + lam))
         lam = jnp.maximum(lam - f / jnp.where(fp < 0, fp, -1.0), 0.0)  # >= 0 keeps inside points finite
     return jnp.where(inside, 0.0, lam)
+
+
+def confocal_lambda(r, axes):
+    """Confocal root for points r (..., 3) and semi-axes (..., 3) [m]; see :func:`_confocal_lambda_c`."""
+    a2 = jnp.broadcast_to(jnp.asarray(axes, dtype=r.dtype) ** 2, r.shape)
+    return _confocal_lambda_c(r[..., 0], r[..., 1], r[..., 2], a2[..., 0], a2[..., 1], a2[..., 2])
 
 
 def _prolate_lambda(x2, rho2, a2, c2):
@@ -167,26 +171,20 @@ def ellipsoid_acceleration_prolate(r, axes, mu):
     axes = jnp.asarray(axes, dtype=r.dtype)
     a2 = axes[..., 0] ** 2
     c2 = axes[..., 2] ** 2
-    x2 = r[..., 0] ** 2
-    rho2 = r[..., 1] ** 2 + r[..., 2] ** 2
     gx, gy, gz = prolate_components(r[..., 0], r[..., 1], r[..., 2], a2, c2, jnp.asarray(mu, dtype=r.dtype))
     return jnp.stack([gx, gy, gz], axis=-1)
 
 
+def _rd_triplet(A, B, C):
+    """(R_D(B,C,A), R_D(A,C,B), R_D(A,B,C)): the three integrals of the triaxial field."""
+    return carlson_rd(B, C, A), carlson_rd(A, C, B), carlson_rd(A, B, C)
+
+
 def general_components(x, y, z, a2, b2, c2, mu):
     """Component form of the triaxial field (Carlson R_D), element-wise; see module docstring."""
-    dt = jnp.result_type(x)
-    n = 12 if dt == jnp.float64 else 8
-    lam = jnp.maximum(x * x + y * y + z * z - a2, 0.0)
-    inside = x * x / a2 + y * y / b2 + z * z / c2 <= 1.0
-    for _ in range(n):
-        tx, ty, tz = x * x / (a2 + lam), y * y / (b2 + lam), z * z / (c2 + lam)
-        f = tx + ty + tz - 1.0
-        fp = -(tx / (a2 + lam) + ty / (b2 + lam) + tz / (c2 + lam))
-        lam = jnp.maximum(lam - f / jnp.where(fp < 0, fp, -1.0), 0.0)  # >= 0 keeps inside points finite
-    lam = jnp.where(inside, 0.0, lam)
-    A, B, C = a2 + lam, b2 + lam, c2 + lam
-    return (-mu * x * carlson_rd(B, C, A), -mu * y * carlson_rd(A, C, B), -mu * z * carlson_rd(A, B, C))
+    lam = _confocal_lambda_c(x, y, z, a2, b2, c2)
+    kx, ky, kz = _rd_triplet(a2 + lam, b2 + lam, c2 + lam)
+    return -mu * x * kx, -mu * y * ky, -mu * z * kz
 
 
 def point_mass_components(x, y, z, mu):
@@ -198,13 +196,10 @@ def point_mass_components(x, y, z, mu):
 
 def ellipsoid_acceleration_general(r, axes, mu):
     """Acceleration [m/s^2] of a homogeneous triaxial ellipsoid a >= b >= c (Carlson R_D form)."""
-    axes = jnp.asarray(axes, dtype=r.dtype)
-    axes_b = jnp.broadcast_to(axes, r.shape)
-    lam = confocal_lambda(r, axes_b)
-    s = axes_b**2 + lam[..., None]
-    A, B, C = s[..., 0], s[..., 1], s[..., 2]
-    k = jnp.stack([carlson_rd(B, C, A), carlson_rd(A, C, B), carlson_rd(A, B, C)], axis=-1)
-    return -jnp.asarray(mu, dtype=r.dtype)[..., None] * r * k
+    a2 = jnp.broadcast_to(jnp.asarray(axes, dtype=r.dtype) ** 2, r.shape)
+    g = general_components(r[..., 0], r[..., 1], r[..., 2], a2[..., 0], a2[..., 1], a2[..., 2],
+                           jnp.asarray(mu, dtype=r.dtype))
+    return jnp.stack(g, axis=-1)
 
 
 def _is_concrete(x) -> bool:
@@ -250,7 +245,7 @@ def ellipsoid_potential(r, axes, mu):
     lam = confocal_lambda(r, axes)
     s = axes**2 + lam[..., None]
     A, B, C = s[..., 0], s[..., 1], s[..., 2]
-    rd = jnp.stack([carlson_rd(B, C, A), carlson_rd(A, C, B), carlson_rd(A, B, C)], axis=-1)
+    rd = jnp.stack(_rd_triplet(A, B, C), axis=-1)
     mu = jnp.asarray(mu, dtype=r.dtype)
     return 1.5 * mu * carlson_rf(A, B, C) - 0.5 * mu * jnp.sum(r * r * rd, axis=-1)
 
@@ -261,12 +256,6 @@ def point_mass_acceleration(r, mu):
     mu = jnp.asarray(mu, dtype=r.dtype)
     r2 = jnp.sum(r * r, axis=-1)
     return -(mu / (r2 * jnp.sqrt(r2)))[..., None] * r
-
-
-def point_mass_potential(r, mu):
-    """U = mu / |r| [m^2/s^2]."""
-    r = jnp.asarray(r)
-    return jnp.asarray(mu, dtype=r.dtype) / jnp.sqrt(jnp.sum(r * r, axis=-1))
 
 
 G_SI = 6.674e-11  # gravitational constant [m^3 kg^-1 s^-2]

@@ -65,12 +65,6 @@ def to_dcm(q):
     )
 
 
-def from_axis_angle(axis, angle):
-    """Quaternion of a rotation by ``angle`` [rad] about the unit vector ``axis``."""
-    half = 0.5 * angle
-    return jnp.concatenate([jnp.cos(half)[..., None], jnp.sin(half)[..., None] * axis], axis=-1)
-
-
 def from_dcm(m):
     """Quaternion (scalar >= 0) of a rotation matrix R (inverse of :func:`to_dcm`).
 
