@@ -1,4 +1,4 @@
-"""Command line: ``asteroid-gnc [evaluate|presets|fields] ...``.
+"""Command line: ``asteroid-gnc [evaluate|train|plot-training|presets|fields] ...``.
 
 With no sub-command it runs the built-in default job: the scripted seeker policy flying a short
 batched Monte Carlo of preset ``paper`` and printing its results table.
@@ -88,11 +88,73 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
+def _split_sets(items):
+    """--set items -> (PPO config overrides, environment overrides); PPO fields may be prefixed 'ppo.'."""
+    from .learning.config import field_names as ppo_fields
+
+    sets = _parse_sets(items)
+    ppo, env = {}, {}
+    names = set(ppo_fields())
+    for k, v in sets.items():
+        if k.startswith("ppo."):
+            k = k[4:]
+            if k not in names:
+                raise ValueError(f"unknown PPO config field {k!r}; allowed: {', '.join(sorted(names))}")
+            ppo[k] = v
+        elif k in names and "." not in k:
+            ppo[k] = v
+        else:
+            env[k] = v
+    return ppo, env
+
+
+def cmd_train(args) -> int:
+    _setup_jax("float32")
+    from .config import make_config, with_overrides
+    from .learning.checkpoint import CheckpointError
+    from .learning.config import PPOConfig
+    from .learning.train import Trainer
+
+    try:
+        ppo_sets, env_sets = _split_sets(args.set)
+        kw = dict(ppo_sets, arch=args.arch, preset=args.preset)
+        if args.total_env_steps is not None:
+            kw["total_env_steps"] = args.total_env_steps
+        if args.seed is not None:
+            kw["seed"] = args.seed
+        cfg = PPOConfig().replace(**kw)
+        with_overrides(make_config(cfg.preset), env_sets)  # validate the environment overrides here
+        tr = Trainer(args.run, cfg, env_sets, resume=args.resume, progress=not args.quiet)
+    except (ValueError, CheckpointError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(f"training {cfg.arch} on {cfg.preset} -> {args.run} (total {tr.cfg.total_env_steps:,} env-steps, "
+          f"{tr.learner.n_devices} devices, {tr.learner.steps_per_update:,} env-steps per update)", file=sys.stderr)
+    last = tr.run()
+    if last:
+        print(json.dumps({k: last[k] for k in ("updates", "env_steps", "episodes", "wall_s", "good_landing")
+                          if k in last}))
+    return 0
+
+
+def cmd_plot_training(args) -> int:
+    from .figures import plot_training
+
+    try:
+        paths = plot_training(args.run, args.out)
+    except (OSError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print("figures: " + ", ".join(paths))
+    return 0
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="asteroid-gnc", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="cmd")
     e = sub.add_parser("evaluate", help="Monte Carlo of a policy, printing the paper's results table")
-    e.add_argument("--policy", default="scripted", help="registered policy name (default: scripted)")
+    e.add_argument("--policy", default="scripted",
+                   help="registered or shipped policy name, a policy/checkpoint .npz, or file.py[:factory]")
     e.add_argument("--preset", default="paper")
     e.add_argument("--episodes", type=int, default=200)
     e.add_argument("--seed", type=int, default=0)
@@ -102,6 +164,19 @@ def main(argv=None) -> int:
     e.add_argument("--csv", metavar="PATH", help="write one row per episode (outcome and sampled parameters)")
     e.add_argument("--figures", metavar="DIR", help="write trajectory.png and histograms.png")
     e.add_argument("--quiet", action="store_true", help="no progress bar")
+    t = sub.add_parser("train", help="train a recurrent PPO policy (checkpoints, logs, resume)")
+    t.add_argument("--preset", default="paper-train")
+    t.add_argument("--arch", default="paper", choices=["paper", "compact", "mlp"])
+    t.add_argument("--run", required=True, metavar="DIR", help="run folder (checkpoint, logs, policy)")
+    t.add_argument("--resume", action="store_true", help="continue the run in DIR from its checkpoint")
+    t.add_argument("--total-env-steps", type=int, default=None)
+    t.add_argument("--seed", type=int, default=None)
+    t.add_argument("--set", action="append", metavar="FIELD=VALUE",
+                   help="PPO (ppo.FIELD or a PPOConfig name) or environment override (repeatable)")
+    t.add_argument("--quiet", action="store_true", help="no progress line")
+    pt = sub.add_parser("plot-training", help="learning curves of a run (the paper's Figs. 3-5)")
+    pt.add_argument("run", metavar="DIR")
+    pt.add_argument("--out", default=None, metavar="DIR", help="output folder (default: the run folder)")
     sub.add_parser("presets", help="list presets")
     sub.add_parser("fields", help="list config fields that --set accepts")
     args = p.parse_args(argv)
@@ -117,6 +192,10 @@ def main(argv=None) -> int:
 
         print("\n".join(field_names()))
         return 0
+    if args.cmd == "train":
+        return cmd_train(args)
+    if args.cmd == "plot-training":
+        return cmd_plot_training(args)
     if args.episodes < 1:
         print("error: --episodes must be >= 1", file=sys.stderr)
         return 2

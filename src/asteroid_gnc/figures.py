@@ -86,3 +86,67 @@ def plot_histograms(results: dict, path: str, title: str = "") -> str:
         a.set_xlabel(lab)
         a.grid(alpha=0.3)
     return _save(plt, fig, path, title or f"{int(landed.sum())} landed of {landed.size}")
+
+
+def read_log(run_dir: str) -> list[dict]:
+    """Rows of ``run_dir/log.jsonl``."""
+    import json
+
+    path = os.path.join(run_dir, "log.jsonl")
+    if not os.path.isfile(path):
+        raise ValueError(f"{path}: no training log")
+    with open(path) as f:
+        rows = [json.loads(ln) for ln in f if ln.strip()]
+    if not rows:
+        raise ValueError(f"{path}: empty training log")
+    return rows
+
+
+def plot_training(run_dir: str, out_dir: str | None = None) -> list[str]:
+    """The paper's learning curves (Figs. 3-5) from a run's log: episode reward statistics per
+    update, terminal position and terminal speed of landed episodes, and the greedy test's
+    good-landing rate against env-steps. Returns the written paths."""
+    import numpy as np
+
+    plt = _plt()
+    rows = read_log(run_dir)
+    out_dir = out_dir or run_dir
+    os.makedirs(out_dir, exist_ok=True)
+    steps = np.array([r["env_steps"] for r in rows]) / 1e6
+
+    def col(k):
+        return np.array([r.get(k, np.nan) for r in rows], float)
+
+    fig, ax = plt.subplots(2, 2, figsize=(11, 7.5))
+    a = ax[0, 0]
+    a.plot(steps, col("episode_return"), label="mean")
+    a.fill_between(steps, col("episode_return") - col("episode_return_std"),
+                   col("episode_return") + col("episode_return_std"), alpha=0.25, label="+- 1 std")
+    a.plot(steps, col("episode_return_min"), lw=0.5, label="min")
+    a.plot(steps, col("episode_return_max"), lw=0.5, label="max")
+    a.set(xlabel="env-steps [M]", ylabel="episode reward", title="Rewards (Fig. 3)")
+    a.legend(fontsize=7)
+    a = ax[0, 1]
+    a.semilogy(steps, col("miss_landed_m"), label="mean")
+    a.semilogy(steps, col("miss_landed_max_m"), lw=0.5, label="max")
+    a.axhline(1.0, color="k", ls=":", lw=0.8)
+    a.set(xlabel="env-steps [M]", ylabel="terminal position error [m]", title="Terminal position (Fig. 4)")
+    a.legend(fontsize=7)
+    a = ax[1, 0]
+    a.semilogy(steps, col("speed_landed_ms"), label="mean")
+    a.semilogy(steps, col("speed_landed_max_ms"), lw=0.5, label="max")
+    a.axhline(0.1, color="k", ls=":", lw=0.8)
+    a.set(xlabel="env-steps [M]", ylabel="terminal speed [m/s]", title="Terminal velocity (Fig. 5)")
+    a.legend(fontsize=7)
+    a = ax[1, 1]
+    a.plot(steps, 100 * col("good_landing"), lw=0.6, label="training episodes (stochastic)")
+    t = ~np.isnan(col("test/good_landing"))
+    if t.any():
+        a.plot(steps[t], 100 * col("test/good_landing")[t], "o-", ms=3, label="greedy test, preset paper")
+    a.set(xlabel="env-steps [M]", ylabel="good landing [%]", ylim=(0, 101), title="Good landing")
+    a.legend(fontsize=7)
+    fig.tight_layout()
+    p1 = os.path.join(out_dir, "training.png")
+    fig.savefig(p1, dpi=110)
+    plt.close(fig)
+    return [p1]

@@ -12,6 +12,12 @@ and the value network 13,681. Weights: Xavier-normal, zero biases (the reference
 
 The hidden state is reset to zero *before* the cell on the step where ``reset`` is true, i.e. on
 the first step of an episode (see :meth:`RecurrentMLP.step`).
+
+Architectures (``ARCHS``): ``paper`` (Table 6), ``compact`` (a GRU policy of <= 16,000 parameters,
+13 -> 48 -> GRU 40 -> 48 -> 12 = 13,948, the paper's "64 KB" claim) and ``mlp`` (Table 6 widths with
+layer 2 a tanh Linear instead of a GRU: the non-recurrent comparison). The value network is the
+Table 6 recurrent one in every architecture (it is used only in training) and has one output per
+reward stream (shaping and terminal, each with its own discount).
 """
 
 from __future__ import annotations
@@ -39,16 +45,24 @@ def _xavier_linear(key, n_in, n_out, dtype):
 
 
 class RecurrentMLP(eqx.Module):
-    """Linear-tanh -> GRU -> Linear-tanh -> Linear, one time step at a time."""
+    """Linear-tanh -> GRU -> Linear-tanh -> Linear, one time step at a time
+    (``recurrent=False``: layer 2 is a tanh Linear and the hidden state is a dummy of size 1)."""
 
     l1: eqx.nn.Linear
-    gru: eqx.nn.GRUCell
+    gru: eqx.Module
     l3: eqx.nn.Linear
     out: eqx.nn.Linear
+    recurrent: bool = eqx.field(static=True)
 
-    def __init__(self, key, n_in, n1, n2, n3, n_out, dtype=jnp.float32):
+    def __init__(self, key, n_in, n1, n2, n3, n_out, dtype=jnp.float32, recurrent: bool = True):
         k1, k2, k3, k4 = jax.random.split(key, 4)
+        self.recurrent = recurrent
         self.l1 = _xavier_linear(k1, n_in, n1, dtype)
+        self.l3 = _xavier_linear(k3, n2, n3, dtype)
+        self.out = _xavier_linear(k4, n3, n_out, dtype)
+        if not recurrent:
+            self.gru = _xavier_linear(k2, n1, n2, dtype)
+            return
         gru = eqx.nn.GRUCell(n1, n2, key=k2, dtype=dtype)
         kw1, kw2 = jax.random.split(k2)
         gru = eqx.tree_at(lambda g: g.weight_ih, gru, math.sqrt(2.0 / (n1 + n2)) *
@@ -56,31 +70,50 @@ class RecurrentMLP(eqx.Module):
         gru = eqx.tree_at(lambda g: g.weight_hh, gru, math.sqrt(2.0 / (2 * n2)) *
                           jax.random.normal(kw2, gru.weight_hh.shape, dtype))
         self.gru = gru
-        self.l3 = _xavier_linear(k3, n2, n3, dtype)
-        self.out = _xavier_linear(k4, n3, n_out, dtype)
 
     @property
     def hidden_size(self) -> int:
-        return self.gru.hidden_size
+        return self.gru.hidden_size if self.recurrent else 1
 
     def step(self, h, obs, reset):
         """One step for one episode: h (n2,), obs (n_in,), reset () bool -> (h_new, output)."""
         h = jnp.where(reset, jnp.zeros_like(h), h)
-        h = self.gru(jnp.tanh(self.l1(obs)), h)
-        return h, self.out(jnp.tanh(self.l3(h)))
+        x = jnp.tanh(self.l1(obs))
+        if self.recurrent:
+            h = self.gru(x, h)
+            y = h
+        else:
+            y = jnp.tanh(self.gru(x))
+        return h, self.out(jnp.tanh(self.l3(y)))
+
+
+ARCHS = ("paper", "compact", "mlp")
+
+
+def policy_sizes(arch: str, obs_dim: int, act_dim: int) -> tuple[tuple[int, int, int], bool]:
+    """((n1, n2, n3), recurrent) of the policy network for an architecture name."""
+    if arch == "paper":
+        return sizes(obs_dim, act_dim), True
+    if arch == "compact":
+        return (48, 40, 48), True
+    if arch == "mlp":
+        return sizes(obs_dim, act_dim), False
+    raise ValueError(f"unknown architecture {arch!r}; allowed: {', '.join(ARCHS)}")
 
 
 class ActorCritic(eqx.Module):
-    """Separate recurrent policy and value networks (Table 6) and the policy's log-std."""
+    """Separate policy and recurrent value networks (Table 6) and the policy's log-std."""
 
     policy: RecurrentMLP
     value: RecurrentMLP
     log_std: jax.Array
 
-    def __init__(self, key, obs_dim: int = 13, act_dim: int = 12, init_std: float = 1.0, dtype=jnp.float32):
+    def __init__(self, key, obs_dim: int = 13, act_dim: int = 12, init_std: float = 1.0, dtype=jnp.float32,
+                 arch: str = "paper", value_outputs: int = 1):
         kp, kv = jax.random.split(key)
-        self.policy = RecurrentMLP(kp, obs_dim, *sizes(obs_dim, act_dim), act_dim, dtype)
-        self.value = RecurrentMLP(kv, obs_dim, *sizes(obs_dim, act_dim, value=True), 1, dtype)
+        (n1, n2, n3), recurrent = policy_sizes(arch, obs_dim, act_dim)
+        self.policy = RecurrentMLP(kp, obs_dim, n1, n2, n3, act_dim, dtype, recurrent=recurrent)
+        self.value = RecurrentMLP(kv, obs_dim, *sizes(obs_dim, act_dim, value=True), value_outputs, dtype)
         self.log_std = jnp.full((act_dim,), math.log(init_std), dtype)
 
     def initial_state(self, n: int):

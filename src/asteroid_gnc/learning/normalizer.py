@@ -25,7 +25,13 @@ def update(stats: RunningStats, batch) -> RunningStats:
     x = batch.reshape(-1, batch.shape[-1]).astype(stats.mean.dtype)
     n_b = jnp.asarray(x.shape[0], stats.count.dtype)
     mean_b = jnp.mean(x, axis=0)
-    m2_b = jnp.sum((x - mean_b) ** 2, axis=0)
+    return merge(stats, n_b, mean_b, jnp.sum((x - mean_b) ** 2, axis=0))
+
+
+def merge(stats: RunningStats, n_b, mean_b, m2_b) -> RunningStats:
+    """Merge the statistics (count n_b, mean mean_b, summed squared deviations m2_b) of a batch:
+    mean = mean_a + delta n_b / n, M2 = M2_a + M2_b + delta^2 n_a n_b / n (Chan et al. 1979)."""
+    n_b = jnp.asarray(n_b, stats.count.dtype)
     n = stats.count + n_b
     delta = mean_b - stats.mean
     mean = stats.mean + delta * (n_b / jnp.maximum(n, 1.0))

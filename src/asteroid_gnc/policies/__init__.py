@@ -45,9 +45,15 @@ def _from_file(spec: str, env):
 
 
 def make_policy(name: str, env):
-    """A registered policy by name (see ``REGISTRY``), or ``file.py[:factory]`` returning one."""
+    """A registered policy by name (see ``REGISTRY``), a shipped trained policy (``paper``, ...),
+    a policy file or training checkpoint (``.npz``), or ``file.py[:factory]`` returning one."""
+    from .trained import TrainedPolicy, shipped_names
+
     if name in REGISTRY:
         return REGISTRY[name](env)
     if name.split(":")[0].endswith(".py"):
         return _from_file(name, env)
-    raise ValueError(f"unknown policy {name!r}; allowed: {', '.join(sorted(REGISTRY))}, or a file.py[:factory]")
+    if name.endswith(".npz") or name in shipped_names():
+        return TrainedPolicy(name, env)
+    raise ValueError(f"unknown policy {name!r}; allowed: {', '.join(sorted(REGISTRY) + shipped_names())}, "
+                     "a policy or checkpoint .npz, or a file.py[:factory]")

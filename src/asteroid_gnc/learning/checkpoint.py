@@ -1,0 +1,119 @@
+"""Checkpoints and policy files: NumPy ``.npz`` arrays plus JSON metadata, loaded without pickle.
+
+* A **checkpoint** (``kind = "checkpoint"``) holds the whole :class:`~.ppo.TrainState`: parameters,
+  both Adam states, PRNG keys, the observation normaliser, the running episodes, counters, and the
+  clip; its metadata holds the package version, the PPO and environment configs and their hash.
+  Resuming from it continues bitwise-identically.
+* A **policy file** (``kind = "policy"``) holds only what flying needs: the policy network's
+  weights, log-std and the normaliser, with metadata (architecture, sizes, preset, training
+  counters, machine); :mod:`asteroid_gnc.runtime` reads it with NumPy alone.
+
+Both are written atomically: to a temporary file in the same folder, flushed and fsynced, then
+renamed over the target, so a kill at any moment leaves the previous file intact.
+The metadata lives inside the ``.npz`` (array ``__meta__``, UTF-8 JSON bytes); policy files also
+get a human-readable ``.json`` copy beside them.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import tempfile
+
+import numpy as np
+
+FORMAT_VERSION = 1
+META_KEY = "__meta__"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint or policy file that cannot be used (missing, wrong kind, version or shapes)."""
+
+
+def _package_version() -> str:
+    from .. import __version__
+
+    return __version__
+
+
+def atomic_write_bytes(path: str, data: bytes) -> None:
+    """Write ``data`` to ``path`` via a temporary file and ``os.replace`` (atomic on POSIX)."""
+    d = os.path.dirname(os.path.abspath(path))
+    os.makedirs(d, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=d)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def save_arrays(path: str, arrays: dict, meta: dict) -> None:
+    """Atomically write ``arrays`` (name -> array) and ``meta`` (JSON) to one ``.npz``."""
+    meta = dict(meta, format_version=FORMAT_VERSION, package_version=_package_version())
+    buf = io.BytesIO()
+    payload = {k: np.asarray(v) for k, v in arrays.items()}
+    if META_KEY in payload:
+        raise ValueError(f"array name {META_KEY!r} is reserved")
+    payload[META_KEY] = np.frombuffer(json.dumps(meta, sort_keys=True).encode(), dtype=np.uint8)
+    np.savez(buf, **payload)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def load_arrays(path: str, kind: str | None = None) -> tuple[dict, dict]:
+    """(arrays, meta) of a file written by :func:`save_arrays`; checks the format and ``kind``."""
+    if not os.path.isfile(path):
+        raise CheckpointError(f"{path}: no such file")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except Exception as e:  # zipfile / format errors
+        raise CheckpointError(f"{path}: not a readable .npz file ({e})") from None
+    if META_KEY not in arrays:
+        raise CheckpointError(f"{path}: no metadata: not an asteroid_gnc checkpoint or policy file")
+    try:
+        meta = json.loads(arrays.pop(META_KEY).tobytes().decode())
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise CheckpointError(f"{path}: corrupt metadata ({e})") from None
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise CheckpointError(f"{path}: format version {meta.get('format_version')!r}, this package reads "
+                              f"{FORMAT_VERSION}")
+    if kind is not None and meta.get("kind") != kind:
+        raise CheckpointError(f"{path}: is a {meta.get('kind')!r} file, expected a {kind!r} file")
+    return arrays, meta
+
+
+def tree_to_arrays(tree) -> dict:
+    """Flatten a JAX pytree to {path string: NumPy array}."""
+    import jax
+
+    leaves = jax.tree_util.tree_flatten_with_path(tree)[0]
+    return {jax.tree_util.keystr(p): np.asarray(v) for p, v in leaves}
+
+
+def arrays_to_tree(arrays: dict, template, path: str = "<file>"):
+    """Rebuild a pytree shaped like ``template`` from :func:`tree_to_arrays` output, checking that
+    the names, shapes and dtypes agree exactly."""
+    import jax
+
+    leaves, treedef = jax.tree_util.tree_flatten_with_path(template)
+    names = [jax.tree_util.keystr(p) for p, _ in leaves]
+    missing = [n for n in names if n not in arrays]
+    extra = [n for n in arrays if n not in set(names)]
+    if missing or extra:
+        raise CheckpointError(f"{path}: arrays do not match this architecture/config: missing {missing[:5]}"
+                              f"{' ...' if len(missing) > 5 else ''}, unexpected {extra[:5]}{' ...' if len(extra) > 5 else ''}")
+    out = []
+    for (p, ref), n in zip(leaves, names):
+        a = arrays[n]
+        ref = np.asarray(ref)
+        if a.shape != ref.shape or a.dtype != ref.dtype:
+            raise CheckpointError(f"{path}: {n} has shape {a.shape} {a.dtype}, expected {ref.shape} {ref.dtype}")
+        out.append(a)
+    return jax.tree_util.tree_unflatten(treedef, out)

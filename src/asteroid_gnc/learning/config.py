@@ -1,0 +1,143 @@
+"""Hyperparameters of the recurrent PPO meta-learner, one frozen dataclass.
+
+Defaults come from the paper first, then the authors' reference code
+(``shared/notes/paper-notes.md``), then what trained fastest in wall time on a 2-core machine; the
+comment beside each field says which, and why where it departs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass
+
+from .networks import ARCHS
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """PPO with the clipped objective, KL-servoed clip and truncated BPTT (see ``learning.ppo``)."""
+
+    arch: str = "paper"
+    """Policy network: ``paper`` (Table 6), ``compact`` (<= 16k-parameter GRU) or ``mlp`` (no GRU)."""
+    preset: str = "paper-train"
+    """Environment preset trained on (the paper trains with point-mass gravity)."""
+    n_envs: int = 256
+    """Episodes run in parallel (the paper: 30 per update; more, shorter rollouts use both cores)."""
+    rollout_steps: int = 120
+    """Guidance steps per environment per update (episodes continue across updates)."""
+    bptt_chunk: int = 60
+    """Truncated-BPTT length [steps], from hidden states stored in the rollout (reference code: 60)."""
+    epochs: int = 4
+    """Passes over each batch (reference code: 20; BPTT cost makes fewer, larger-lr passes faster)."""
+    minibatches: int = 4
+    """Minibatches per epoch, drawn over (episode, chunk) sequences."""
+    lr_policy: float = 3e-4
+    """Adam learning rate of the policy network and log-std."""
+    lr_value: float = 1e-3
+    """Adam learning rate of the value network (reference code ~1.8e-3)."""
+    max_grad_norm: float = 1.0
+    """Global gradient-norm clip, per network."""
+    gamma_shaping: float = 0.95
+    """Discount of the shaping reward stream (reference code: 0.95)."""
+    gamma_terminal: float = 0.995
+    """Discount of the terminal (landing bonus / violation) stream (reference code: 0.995)."""
+    advantage: str = "mc"
+    """``mc``: discounted return - V as in the paper (bootstrapped where a rollout cuts an episode); ``gae``."""
+    gae_lambda: float = 0.95
+    """lambda of GAE (used when ``advantage = "gae"``)."""
+    kl_target: float = 1e-3
+    """Target KL between successive policies; the clip epsilon is servoed toward it (reference code)."""
+    clip_init: float = 0.1
+    """Initial clip epsilon (reference code)."""
+    clip_min: float = 0.01
+    """Lower bound of the servoed clip epsilon."""
+    clip_max: float = 0.5
+    """Upper bound of the servoed clip epsilon."""
+    clip_factor: float = 1.5
+    """Clip *= factor when KL < target/2, /= factor when KL > 2 target."""
+    kl_stop: float = 4.0
+    """Stop the epochs of an update once a minibatch's KL exceeds kl_stop * kl_target."""
+    init_std: float = 1.0
+    """Initial exploration standard deviation of the Gaussian (fire where the sample > 0)."""
+    value_coef: float = 1.0
+    """Weight of the value loss (separate networks, so it only scales the value gradient)."""
+    normalize_obs: bool = True
+    """Scale observations by running mean and variance (saved with the policy)."""
+    total_env_steps: int = 20_000_000
+    """Training budget in guidance steps (the issue's target: >= 99 % good landing within 20 M)."""
+    seed: int = 0
+    """Seed of initialisation, rollouts and minibatching."""
+    devices: int = 0
+    """Host devices used data-parallel (0: all local devices; the CLI makes two CPU devices)."""
+    checkpoint_every: int = 20
+    """Updates between checkpoints (and one at exit)."""
+    test_every: int = 25
+    """Updates between greedy tests (0: never)."""
+    test_preset: str = "paper"
+    """Preset of the periodic greedy test (ellipsoid gravity, as the final Monte Carlo)."""
+    test_episodes: int = 256
+    """Episodes per periodic greedy test."""
+    test_seed: int = 987_654
+    """Seed of the periodic test (held out: the final evaluation uses other seeds)."""
+
+    def __post_init__(self):
+        def bad(name, why):
+            return ValueError(f"ppo.{name} = {getattr(self, name)!r}: {why}")
+
+        if self.arch not in ARCHS:
+            raise bad("arch", f"allowed: {', '.join(ARCHS)}")
+        if self.advantage not in ("mc", "gae"):
+            raise bad("advantage", "allowed: mc, gae")
+        for n in ("n_envs", "rollout_steps", "bptt_chunk", "epochs", "minibatches", "total_env_steps",
+                  "checkpoint_every", "test_episodes"):
+            v = getattr(self, n)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+                raise bad(n, "must be a positive integer")
+        for n in ("test_every", "devices", "seed", "test_seed"):
+            v = getattr(self, n)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+                raise bad(n, "must be a non-negative integer")
+        if self.rollout_steps % self.bptt_chunk:
+            raise bad("bptt_chunk", f"must divide rollout_steps = {self.rollout_steps}")
+        for n in ("lr_policy", "lr_value", "max_grad_norm", "kl_target", "clip_init", "clip_min", "clip_max",
+                  "init_std", "value_coef"):
+            v = getattr(self, n)
+            if not (isinstance(v, (int, float)) and v > 0 and v < float("inf")):
+                raise bad(n, "must be a finite number > 0")
+        for n in ("gamma_shaping", "gamma_terminal", "gae_lambda"):
+            v = getattr(self, n)
+            if not (isinstance(v, (int, float)) and 0 <= v <= 1):
+                raise bad(n, "must be in [0, 1]")
+        if not self.clip_min <= self.clip_init <= self.clip_max:
+            raise bad("clip_init", f"must lie in [clip_min, clip_max] = [{self.clip_min}, {self.clip_max}]")
+        if not (self.clip_factor > 1 and self.kl_stop > 1):
+            raise ValueError("ppo.clip_factor and ppo.kl_stop must be > 1")
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "PPOConfig":
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(d) - names
+        if unknown:
+            raise ValueError(f"unknown PPO config fields: {', '.join(sorted(unknown))}")
+        return cls(**d)
+
+    def replace(self, **kw) -> "PPOConfig":
+        names = {f.name for f in dataclasses.fields(self)}
+        for k in kw:
+            if k not in names:
+                raise ValueError(f"unknown PPO config field {k!r}; allowed: {', '.join(sorted(names))}")
+        return dataclasses.replace(self, **kw)
+
+
+def config_hash(d: dict) -> str:
+    """Short SHA-256 of a JSON-serialisable config (sorted keys)."""
+    return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def field_names() -> list[str]:
+    return [f.name for f in dataclasses.fields(PPOConfig)]

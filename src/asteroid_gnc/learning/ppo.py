@@ -1,0 +1,385 @@
+"""Recurrent PPO meta-learner (paper, "RL Overview" and "Guidance Law Optimization").
+
+One update = one rollout of ``n_envs`` auto-resetting episodes for ``rollout_steps`` guidance steps
+(a ``lax.scan`` over a vmapped environment and policy, hidden states stored at every step), then
+``epochs`` passes of minibatched, clipped-objective gradient steps over (episode, chunk)
+sequences of ``bptt_chunk`` steps, each re-run from the hidden state stored at its start
+(truncated BPTT). Everything in an update is one jitted, ``pmap``-ed function: the episodes are
+split across host devices and gradients averaged (``lax.pmean``), so both CPU cores work.
+
+Policy: diagonal Gaussian u ~ N(mu(o), diag(std^2)) with a learned state-independent log-std; a
+thruster fires where u_i > 0 (greedy: where mu_i > 0). Objective (Schulman et al. 2017):
+
+    L = -E[min(rho A, clip(rho, 1 - eps, 1 + eps) A)],  rho = pi(u|o) / pi_old(u|o)
+
+with eps servoed after each update toward a target KL, KL ~ 1/2 E[(log pi - log pi_old)^2]
+(eps *= 1.5 when KL < target/2, /= 1.5 when KL > 2 target, kept in [0.01, 0.5]); the epochs stop
+early once a minibatch's KL exceeds 4 x target (the reference code's servo). Two reward streams
+(shaping: velocity, seeker, effort, progress; terminal: landing bonus, violation) each have their
+own discount and value output; A = sum over streams of (discounted return - V) as in the paper
+(or GAE(lambda)), normalised over the batch. Value loss: 1/2 E[(V - R)^2] summed over streams.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import optax
+
+from ..config import make_config, with_overrides
+from ..env import CAUSES, LANDED, REWARD_TERMS, Env
+from . import normalizer as nz
+from .config import PPOConfig
+from .networks import ActorCritic, gaussian_log_prob
+from .returns import discounted_returns, gae
+
+AXIS = "devices"
+SHAPING_TERMS = ("velocity", "seeker", "effort", "progress")
+TERMINAL_TERMS = ("landing", "violation")
+
+
+class TrainState(NamedTuple):
+    """Everything an update needs; every leaf has a leading device axis (params replicated)."""
+
+    params: Any  # array part of the ActorCritic (eqx.partition)
+    opt_policy: Any  # Adam state of (policy, log_std)
+    opt_value: Any  # Adam state of the value network
+    obs_stats: nz.RunningStats
+    clip: jax.Array  # () servoed clip epsilon
+    key: jax.Array  # per-device PRNG key
+    env_carry: Any  # (EnvState, EpisodeParams) of the running episodes
+    obs: jax.Array  # (n, 13) raw observation to act on next
+    first: jax.Array  # (n,) bool: obs is an episode's first
+    h_policy: jax.Array  # (n, H) policy hidden state before the next step
+    h_value: jax.Array  # (n, Hv)
+    ep_terms: jax.Array  # (n, 6) running per-episode sums of each reward term
+    ep_len: jax.Array  # (n,) steps so far in the running episode
+    updates: jax.Array  # () int32
+    env_steps: jax.Array  # () int32 guidance steps simulated so far (all devices)
+    episodes: jax.Array  # () int32 episodes finished so far (all devices)
+
+
+def _parts(params):
+    """(policy part, value part) of the parameter tree for the two optimizers."""
+    return (params.policy, params.log_std), params.value
+
+
+def _join(params, pol_part, val_part):
+    return eqx.tree_at(lambda p: (p.policy, p.log_std, p.value), params, (pol_part[0], pol_part[1], val_part))
+
+
+def _scale_obs(cfg: PPOConfig, stats, obs):
+    return nz.normalize(stats, obs) if cfg.normalize_obs else obs
+
+
+class Learner:
+    """Builds the networks, optimizers and the jitted update for one PPO config.
+
+    ``env_overrides``: ``{"field": value}`` applied to the training preset (``--set``).
+    """
+
+    def __init__(self, cfg: PPOConfig, env_overrides: dict | None = None):
+        self.cfg = cfg
+        env_cfg = make_config(cfg.preset)
+        if env_overrides:
+            env_cfg = with_overrides(env_cfg, env_overrides)
+        if env_cfg.sim.dtype != "float32":
+            raise ValueError("training runs in float32: use sim.dtype=float32 for the training preset")
+        self.env_config = env_cfg
+        self.env = Env(env_cfg)
+        n_dev = jax.local_device_count()
+        self.n_devices = cfg.devices or n_dev
+        if self.n_devices > n_dev:
+            raise ValueError(f"ppo.devices = {cfg.devices} but only {n_dev} local devices")
+        if cfg.n_envs % self.n_devices:
+            raise ValueError(f"ppo.n_envs = {cfg.n_envs} must be a multiple of the device count {self.n_devices}")
+        self.n_local = cfg.n_envs // self.n_devices
+        self.n_seq = self.n_local * (cfg.rollout_steps // cfg.bptt_chunk)
+        if self.n_seq % cfg.minibatches:
+            raise ValueError(f"ppo.minibatches = {cfg.minibatches} must divide the {self.n_seq} sequences per device "
+                             f"(n_envs / devices x rollout_steps / bptt_chunk)")
+        model = ActorCritic(jax.random.PRNGKey(cfg.seed), obs_dim=13, act_dim=self.env.n_thrusters,
+                            init_std=cfg.init_std, arch=cfg.arch, value_outputs=2)
+        self.params0, self.static = eqx.partition(model, eqx.is_array)
+        self.opt_policy = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(cfg.lr_policy))
+        self.opt_value = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(cfg.lr_value))
+        self.steps_per_update = cfg.n_envs * cfg.rollout_steps
+        devices = jax.local_devices()[: self.n_devices]
+        self._p_update = jax.pmap(self._update_local, axis_name=AXIS, devices=devices)
+        self._p_init = jax.pmap(self._init_local, axis_name=AXIS, devices=devices)
+
+    def model(self, params):
+        return eqx.combine(params, self.static)
+
+    # ------------------------------------------------------------------ state
+    def _init_local(self, key):
+        cfg, n = self.cfg, self.n_local
+        k_env, k_next = jax.random.split(key)
+        env_carry, obs = jax.vmap(self.env.reset_autoreset)(jax.random.split(k_env, n))
+        pol_part, val_part = _parts(self.params0)
+        model = self.model(self.params0)
+        return TrainState(
+            params=self.params0, opt_policy=self.opt_policy.init(pol_part), opt_value=self.opt_value.init(val_part),
+            obs_stats=nz.init(obs.shape[-1]), clip=jnp.asarray(cfg.clip_init, jnp.float32), key=k_next,
+            env_carry=env_carry, obs=obs, first=jnp.ones((n,), bool),
+            h_policy=jnp.zeros((n, model.policy.hidden_size), jnp.float32),
+            h_value=jnp.zeros((n, model.value.hidden_size), jnp.float32),
+            ep_terms=jnp.zeros((n, len(REWARD_TERMS)), jnp.float32), ep_len=jnp.zeros((n,), jnp.int32),
+            updates=jnp.zeros((), jnp.int32), env_steps=jnp.zeros((), jnp.int32), episodes=jnp.zeros((), jnp.int32))
+
+    def init_state(self) -> TrainState:
+        """A fresh training state (networks from ``seed``, episodes drawn from it too)."""
+        keys = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(self.cfg.seed), 1), self.n_devices)
+        return self._p_init(keys)
+
+    def update(self, ts: TrainState):
+        """One PPO update (rollout + epochs) on all devices -> (new state, metrics dict of scalars)."""
+        ts, metrics = self._p_update(ts)
+        return ts, jax.tree.map(lambda a: a[0], metrics)
+
+    # ------------------------------------------------------------------ rollout
+    def _rollout(self, ts: TrainState, key):
+        cfg, env, n = self.cfg, self.env, self.n_local
+        model = self.model(ts.params)
+        std = jnp.exp(model.log_std)
+        step_policy = jax.vmap(model.policy.step)
+        step_value = jax.vmap(model.value.step)
+        i_shape = [REWARD_TERMS.index(t) for t in SHAPING_TERMS]
+        i_term = [REWARD_TERMS.index(t) for t in TERMINAL_TERMS]
+
+        def body(c, k):
+            env_carry, obs, first, h_p, h_v, ep_terms, ep_len = c
+            k_act, k_env = jax.random.split(k)
+            o_n = _scale_obs(cfg, ts.obs_stats, obs)
+            h_p2, mean = step_policy(h_p, o_n, first)
+            h_v2, v = step_value(h_v, o_n, first)
+            u = mean + std * jax.random.normal(k_act, mean.shape, mean.dtype)
+            logp = gaussian_log_prob(u, mean, model.log_std)
+            env_carry, obs2, _, term, trunc, info = jax.vmap(env.step_autoreset)(
+                jax.random.split(k_env, n), env_carry, (u > 0).astype(jnp.float32))
+            done = term | trunc
+            _, v_final = step_value(h_v2, _scale_obs(cfg, ts.obs_stats, info["final_obs"]), jnp.zeros((n,), bool))
+            terms = jnp.stack([info["reward_terms"][t] for t in REWARD_TERMS], -1)
+            ep_terms2, ep_len2 = ep_terms + terms, ep_len + 1
+            out = {
+                "obs_raw": obs, "obs": o_n, "first": first, "u": u, "logp": logp, "v": v, "v_final": v_final,
+                "r": jnp.stack([terms[:, i_shape].sum(-1), terms[:, i_term].sum(-1)], -1),
+                "done": done, "trunc": trunc, "h_p": h_p, "h_v": h_v,
+                "ep_terms": ep_terms2, "ep_len": ep_len2, "good": info["good_landing"], "cause": info["cause"],
+                "miss": info["position_error_m"], "speed": info["speed_ms"], "fuel": info["fuel_kg"],
+                "fire": jnp.mean(u > 0, -1),
+            }
+            ep_terms2 = jnp.where(done[:, None], 0.0, ep_terms2)
+            ep_len2 = jnp.where(done, 0, ep_len2)
+            return (env_carry, obs2, done, h_p2, h_v2, ep_terms2, ep_len2), out
+
+        c0 = (ts.env_carry, ts.obs, ts.first, ts.h_policy, ts.h_value, ts.ep_terms, ts.ep_len)
+        c, traj = jax.lax.scan(body, c0, jax.random.split(key, cfg.rollout_steps))
+        env_carry, obs, first, h_p, h_v, ep_terms, ep_len = c
+        _, v_last = step_value(h_v, _scale_obs(cfg, ts.obs_stats, obs), first)
+        ts = ts._replace(env_carry=env_carry, obs=obs, first=first, h_policy=h_p, h_value=h_v,
+                         ep_terms=ep_terms, ep_len=ep_len)
+        return ts, traj, v_last
+
+    def advantages(self, traj, v_last):
+        """(advantages (T, n), returns (T, n, 2)) from a rollout, per the config's estimator."""
+        cfg = self.cfg
+        advs, rets = [], []
+        for s, gamma in enumerate((cfg.gamma_shaping, cfg.gamma_terminal)):
+            r, v, vf = traj["r"][..., s], traj["v"][..., s], traj["v_final"][..., s]
+            if cfg.advantage == "gae":
+                a, g = gae(r, v, traj["done"], v_last[:, s], gamma, cfg.gae_lambda, traj["trunc"], vf)
+            else:
+                g = discounted_returns(r, traj["done"], v_last[:, s], gamma, traj["trunc"], vf)
+                a = g - v
+            advs.append(a)
+            rets.append(g)
+        return advs[0] + advs[1], jnp.stack(rets, -1)
+
+    # ------------------------------------------------------------------ loss
+    def sequences(self, traj, adv, ret):
+        """Time-major (T, n, ...) rollout -> (n_seq, C, ...) sequences and their start hidden states."""
+        C, T = self.cfg.bptt_chunk, self.cfg.rollout_steps
+        K = T // C
+
+        def seq(a):  # (T, n, ...) -> (K * n, C, ...)
+            a = a.reshape((K, C) + a.shape[1:])
+            a = jnp.swapaxes(a, 1, 2)
+            return a.reshape((-1, C) + a.shape[3:])
+
+        data = {k: seq(traj[k]) for k in ("obs", "first", "u", "logp")}
+        data["adv"], data["ret"] = seq(adv), seq(ret)
+        data["h_p0"] = traj["h_p"][::C].reshape((-1,) + traj["h_p"].shape[2:])
+        data["h_v0"] = traj["h_v"][::C].reshape((-1,) + traj["h_v"].shape[2:])
+        return data
+
+    def forward_sequences(self, params, data):
+        """Re-run both networks over (B, C) sequences from their stored start states -> (mean, value)."""
+        model = self.model(params)
+
+        def one(h_p0, h_v0, obs, first):
+            def f(c, x):
+                hp, hv = c
+                o, fr = x
+                hp, mean = model.policy.step(hp, o, fr)
+                hv, v = model.value.step(hv, o, fr)
+                return (hp, hv), (mean, v)
+
+            _, out = jax.lax.scan(f, (h_p0, h_v0), (obs, first))
+            return out
+
+        return jax.vmap(one)(data["h_p0"], data["h_v0"], data["obs"], data["first"])
+
+    def loss(self, params, data, clip):
+        """Clipped PPO objective + value loss on a minibatch of sequences -> (loss, aux)."""
+        mean, v = self.forward_sequences(params, data)
+        logp = gaussian_log_prob(data["u"], mean, params.log_std)
+        dlogp = logp - data["logp"]
+        ratio = jnp.exp(dlogp)
+        adv = data["adv"]
+        pg = -jnp.mean(jnp.minimum(ratio * adv, jnp.clip(ratio, 1.0 - clip, 1.0 + clip) * adv))
+        vloss = 0.5 * jnp.mean(jnp.sum((v - data["ret"]) ** 2, -1))
+        kl = 0.5 * jnp.mean(dlogp**2)
+        clipped = jnp.mean(jnp.abs(ratio - 1.0) > clip)
+        return pg + self.cfg.value_coef * vloss, {"pg_loss": pg, "value_loss": vloss, "kl": kl, "clip_frac": clipped}
+
+    # ------------------------------------------------------------------ update
+    def _update_local(self, ts: TrainState):
+        cfg = self.cfg
+        key, k_roll, k_perm = jax.random.split(ts.key, 3)
+        ts = ts._replace(key=key)
+        obs_stats = ts.obs_stats
+        ts, traj, v_last = self._rollout(ts, k_roll)
+        adv, ret = self.advantages(traj, v_last)
+        a_mean = jax.lax.pmean(jnp.mean(adv), AXIS)
+        a_var = jax.lax.pmean(jnp.mean((adv - a_mean) ** 2), AXIS)
+        adv_n = (adv - a_mean) / (jnp.sqrt(a_var) + 1e-8)
+        data = self.sequences(traj, adv_n, ret)
+
+        M, B = cfg.minibatches, self.n_seq // cfg.minibatches
+        perms = jax.vmap(lambda k: jax.random.permutation(k, self.n_seq))(jax.random.split(k_perm, cfg.epochs))
+        idx = perms.reshape(cfg.epochs * M, B)
+        grad_fn = jax.value_and_grad(self.loss, has_aux=True)
+        kl_stop = cfg.kl_stop * cfg.kl_target
+
+        def mb_step(c, ix):
+            params, opt_p, opt_v, stopped = c
+            mb = jax.tree.map(lambda a: a[ix], data)
+            (_, aux), grads = grad_fn(params, mb, ts.clip)
+            grads = jax.lax.pmean(grads, AXIS)
+            aux = jax.lax.pmean(aux, AXIS)
+            stopped = stopped | (aux["kl"] > kl_stop)
+            g_p, g_v = _parts(grads)
+            p_p, p_v = _parts(params)
+            up_p, opt_p2 = self.opt_policy.update(g_p, opt_p, p_p)
+            up_v, opt_v2 = self.opt_value.update(g_v, opt_v, p_v)
+            new = _join(params, optax.apply_updates(p_p, up_p), optax.apply_updates(p_v, up_v))
+            keep = lambda a, b: jax.tree.map(lambda x, y: jnp.where(stopped, x, y), a, b)  # noqa: E731
+            params, opt_p, opt_v = keep(params, new), keep(opt_p, opt_p2), keep(opt_v, opt_v2)
+            return (params, opt_p, opt_v, stopped), dict(aux, applied=~stopped)
+
+        c0 = (ts.params, ts.opt_policy, ts.opt_value, jnp.zeros((), bool))
+        (params, opt_p, opt_v, _), mb_aux = jax.lax.scan(mb_step, c0, idx)
+
+        # KL of the whole update on the whole batch, for the servo and the log
+        mean_new, _ = self.forward_sequences(params, data)
+        dlogp = gaussian_log_prob(data["u"], mean_new, params.log_std) - data["logp"]
+        kl = jax.lax.pmean(0.5 * jnp.mean(dlogp**2), AXIS)
+        f = cfg.clip_factor
+        clip = jnp.where(kl < 0.5 * cfg.kl_target, ts.clip * f, jnp.where(kl > 2.0 * cfg.kl_target, ts.clip / f, ts.clip))
+        clip = jnp.clip(clip, cfg.clip_min, cfg.clip_max)
+
+        # observation statistics of this rollout (all devices) for the next one
+        x = traj["obs_raw"].reshape(-1, traj["obs_raw"].shape[-1])
+        n_b = jax.lax.psum(jnp.asarray(x.shape[0], jnp.float32), AXIS)
+        mean_b = jax.lax.psum(jnp.sum(x, 0), AXIS) / n_b
+        m2_b = jax.lax.psum(jnp.sum((x - mean_b) ** 2, 0), AXIS)
+        obs_stats = nz.merge(obs_stats, n_b, mean_b, m2_b)
+
+        metrics = self._metrics(traj, mb_aux, kl, ts.clip, params, adv, ret)
+        n_done = jax.lax.psum(jnp.sum(traj["done"]), AXIS).astype(jnp.int32)
+        ts = ts._replace(params=params, opt_policy=opt_p, opt_value=opt_v, obs_stats=obs_stats, clip=clip,
+                         updates=ts.updates + 1, env_steps=ts.env_steps + self.steps_per_update,
+                         episodes=ts.episodes + n_done)
+        metrics.update(updates=ts.updates, env_steps=ts.env_steps, episodes=ts.episodes, clip_next=clip)
+        return ts, metrics
+
+    def _metrics(self, traj, mb_aux, kl, clip, params, adv, ret):
+        psum = lambda a: jax.lax.psum(a, AXIS)  # noqa: E731
+        done = traj["done"]
+        n_done = psum(jnp.sum(done))
+        denom = jnp.maximum(n_done, 1)
+
+        def ep_mean(a):
+            return psum(jnp.sum(jnp.where(done, a, 0.0))) / denom
+
+        landed = done & (traj["cause"] == LANDED)
+        n_landed = psum(jnp.sum(landed))
+        m = {
+            "episodes_done": n_done, "good_landing": ep_mean(traj["good"].astype(jnp.float32)),
+            "landed": n_landed / denom,
+            "miss_landed_m": psum(jnp.sum(jnp.where(landed, traj["miss"], 0.0))) / jnp.maximum(n_landed, 1),
+            "speed_landed_ms": psum(jnp.sum(jnp.where(landed, traj["speed"], 0.0))) / jnp.maximum(n_landed, 1),
+            "fuel_landed_kg": psum(jnp.sum(jnp.where(landed, traj["fuel"], 0.0))) / jnp.maximum(n_landed, 1),
+            "episode_length": ep_mean(traj["ep_len"].astype(jnp.float32)),
+            "episode_return": ep_mean(jnp.sum(traj["ep_terms"], -1)),
+            "step_reward": jax.lax.pmean(jnp.mean(jnp.sum(traj["r"], -1)), AXIS),
+            "kl": kl, "clip": clip, "std": jnp.mean(jnp.exp(params.log_std)),
+            "fire_fraction": jax.lax.pmean(jnp.mean(traj["fire"]), AXIS),
+            "pg_loss": jnp.mean(mb_aux["pg_loss"]), "value_loss": jnp.mean(mb_aux["value_loss"]),
+            "clip_frac": jnp.mean(mb_aux["clip_frac"]), "epochs_done": jnp.mean(mb_aux["applied"]) * self.cfg.epochs,
+        }
+        ret_ep = jnp.sum(traj["ep_terms"], -1)
+        big = jnp.asarray(1e30, jnp.float32)
+        m["episode_return_min"] = jax.lax.pmin(jnp.min(jnp.where(done, ret_ep, big)), AXIS)
+        m["episode_return_max"] = jax.lax.pmax(jnp.max(jnp.where(done, ret_ep, -big)), AXIS)
+        m["episode_return_std"] = jnp.sqrt(jnp.maximum(ep_mean(ret_ep**2) - m["episode_return"] ** 2, 0.0))
+        m["miss_landed_max_m"] = jax.lax.pmax(jnp.max(jnp.where(landed, traj["miss"], 0.0)), AXIS)
+        m["speed_landed_max_ms"] = jax.lax.pmax(jnp.max(jnp.where(landed, traj["speed"], 0.0)), AXIS)
+        for i, t in enumerate(REWARD_TERMS):
+            m[f"reward/{t}"] = ep_mean(traj["ep_terms"][..., i])
+        for i, c in enumerate(CAUSES[1:], start=1):
+            m[f"cause/{c}"] = psum(jnp.sum(done & (traj["cause"] == i)))
+        v = traj["v"]
+        ev = 1.0 - jnp.var(ret - v) / jnp.maximum(jnp.var(ret), 1e-8)
+        m["explained_variance"] = jax.lax.pmean(ev, AXIS)
+        return m
+
+    # ------------------------------------------------------------------ export
+    def host_params(self, ts: TrainState):
+        """(params, obs_stats) of device 0, as used by the greedy policy."""
+        first = lambda t: jax.tree.map(lambda a: a[0], t)  # noqa: E731
+        return first(ts.params), first(ts.obs_stats)
+
+
+def greedy_test_fn(env: Env, static, normalize_obs: bool = True):
+    """jit(f(params, obs_stats, seed, episodes_index)) -> per-episode outcome of the greedy policy
+    (fire where the mean > 0) on ``env``; episode i's draws come from fold_in(PRNGKey(seed), i)
+    split four ways, exactly as in :func:`asteroid_gnc.evaluation.monte_carlo`."""
+
+    def run(params, obs_stats, seed, index):
+        model = eqx.combine(params, static)
+        ep_keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.PRNGKey(seed), i))(index)
+        kp, kr, _, ks = jax.vmap(lambda k: tuple(jax.random.split(k, 4)))(ep_keys)
+        p = jax.vmap(env.sample_params)(kp)
+        state, obs = jax.vmap(env.reset)(kr, p)
+        h = jnp.zeros((index.shape[0], model.policy.hidden_size), jnp.float32)
+        step_policy = jax.vmap(model.policy.step)
+
+        def body(c, i):
+            state, obs, h = c
+            o = obs.astype(jnp.float32)
+            o = nz.normalize(obs_stats, o) if normalize_obs else o
+            h, mean = step_policy(h, o, jnp.zeros(o.shape[:1], bool))
+            keys = jax.vmap(lambda k: jax.random.fold_in(k, i))(ks)
+            state, obs, _, _, _, _ = jax.vmap(env.step)(keys, state, (mean > 0).astype(env.dtype), p)
+            return (state, obs, h), None
+
+        (state, _, _), _ = jax.lax.scan(body, (state, obs, h), jnp.arange(env.max_steps))
+        m = jax.vmap(env.metrics)(state.phys, p)
+        return {"good_landing": jax.vmap(env._good)(state, p), "cause": state.cause, **m}
+
+    return jax.jit(run)

@@ -1,0 +1,233 @@
+"""The training loop: updates, logs, periodic greedy tests, atomic checkpoints, exact resume.
+
+A run folder holds:
+
+* ``checkpoint.npz`` - the whole training state (see :mod:`.checkpoint`), rewritten atomically
+  every ``checkpoint_every`` updates and at exit (also on SIGINT / SIGTERM, after the running update);
+* ``policy.npz`` + ``policy.json`` - the greedy policy of the last checkpoint, flyable with
+  ``asteroid-gnc evaluate --policy runs/NAME/policy.npz``;
+* ``log.jsonl`` - one row per update (every reward term, terminal miss and speed, good-landing rate,
+  KL, clip, std, losses, env-steps, wall time; ``test/*`` fields on test updates);
+* ``tb/`` - the same scalars as TensorBoard event files (``tensorboard --logdir runs``).
+
+``--resume`` reloads the checkpoint, drops log rows written after it (they are recomputed
+identically) and continues: N updates, stop, resume, M updates give the same parameters, bit for
+bit, as N + M in one go.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import signal
+import sys
+import time
+
+import jax
+import numpy as np
+
+from ..env import CAUSES, Env
+from ..config import make_config
+from . import checkpoint as ck
+from .config import PPOConfig, config_hash
+from .networks import count_params
+from .ppo import Learner, TrainState, greedy_test_fn
+
+RESUME_FREE = ("total_env_steps", "checkpoint_every", "test_every", "test_episodes")  # may change on resume
+
+
+def _machine() -> str:
+    return f"{platform.machine()} {os.cpu_count()} CPU cores, {platform.system()}, jax {jax.__version__} " \
+           f"({jax.default_backend()}, {jax.local_device_count()} devices)"
+
+
+def run_config(cfg: PPOConfig, env_overrides: dict) -> dict:
+    return {"ppo": cfg.to_dict(), "env_overrides": dict(sorted((env_overrides or {}).items()))}
+
+
+def resume_hash(cfg: PPOConfig, env_overrides: dict) -> str:
+    d = run_config(cfg, env_overrides)
+    d["ppo"] = {k: v for k, v in d["ppo"].items() if k not in RESUME_FREE}
+    return config_hash(d)
+
+
+class Trainer:
+    """Owns a run folder; ``run()`` trains to ``cfg.total_env_steps``."""
+
+    def __init__(self, run_dir: str, cfg: PPOConfig, env_overrides: dict | None = None, resume: bool = False,
+                 progress: bool = True, tensorboard: bool = True):
+        self.run_dir, self.progress = run_dir, progress
+        self.ckpt_path = os.path.join(run_dir, "checkpoint.npz")
+        self.log_path = os.path.join(run_dir, "log.jsonl")
+        env_overrides = dict(env_overrides or {})
+        if resume:
+            if not os.path.isfile(self.ckpt_path):
+                raise ck.CheckpointError(f"--resume: {self.ckpt_path} does not exist")
+            _, meta = ck.load_arrays(self.ckpt_path, kind="checkpoint")
+            saved = PPOConfig.from_dict(meta["run_config"]["ppo"])
+            saved_env = meta["run_config"]["env_overrides"]
+            # the budget and cadences may change; everything else must be the saved run's
+            free = {k: getattr(cfg, k) for k in RESUME_FREE}
+            if env_overrides and env_overrides != saved_env:
+                raise ValueError(f"--resume: env overrides {env_overrides} differ from the run's {saved_env}")
+            cfg_given = cfg
+            cfg = saved.replace(**free)
+            diff = {k: (getattr(cfg_given, k), getattr(saved, k)) for k in saved.to_dict()
+                    if k not in RESUME_FREE and getattr(cfg_given, k) != getattr(saved, k)
+                    and getattr(cfg_given, k) != getattr(PPOConfig(), k)}
+            if diff:
+                raise ValueError(f"--resume: settings differ from the saved run (given, saved): {diff}")
+            env_overrides = saved_env
+        elif os.path.exists(self.ckpt_path):
+            raise ValueError(f"{self.ckpt_path} exists: pass --resume to continue that run, or use another --run")
+        self.cfg, self.env_overrides = cfg, env_overrides
+        self.learner = Learner(cfg, env_overrides)
+        self.test_env = Env(make_config(cfg.test_preset, dtype="float32"))
+        self._test = greedy_test_fn(self.test_env, self.learner.static, cfg.normalize_obs)
+        self.wall_s = 0.0
+        if resume:
+            self.state, meta = self.load_checkpoint(self.ckpt_path)
+            self.wall_s = float(meta["wall_s"])
+            self._truncate_log(int(meta["updates"]))
+        else:
+            os.makedirs(run_dir, exist_ok=True)
+            self.state = self.learner.init_state()
+            with open(os.path.join(run_dir, "config.json"), "w") as f:
+                json.dump(run_config(cfg, env_overrides), f, indent=1, sort_keys=True)
+            open(self.log_path, "w").close()
+        self.tb = None
+        if tensorboard:
+            try:
+                from tensorboardX import SummaryWriter
+
+                self.tb = SummaryWriter(os.path.join(run_dir, "tb"))
+            except ImportError:
+                print("tensorboardX not installed: no TensorBoard events (JSONL log still written)", file=sys.stderr)
+
+    # ------------------------------------------------------------------ files
+    def meta(self) -> dict:
+        ts = self.state
+        L = self.learner
+        return {
+            "kind": "checkpoint", "run_config": run_config(self.cfg, self.env_overrides),
+            "resume_hash": resume_hash(self.cfg, self.env_overrides), "env_preset": self.cfg.preset,
+            "arch": self.cfg.arch, "n_devices": L.n_devices, "updates": int(ts.updates[0]),
+            "env_steps": int(ts.env_steps[0]), "episodes": int(ts.episodes[0]), "wall_s": self.wall_s,
+            "policy_params": count_params(L.model(L.host_params(ts)[0]).policy), "machine": _machine(),
+        }
+
+    def save_checkpoint(self):
+        ck.save_arrays(self.ckpt_path, ck.tree_to_arrays(self.state), self.meta())
+        self.export_policy(os.path.join(self.run_dir, "policy"))
+
+    def load_checkpoint(self, path):
+        arrays, meta = ck.load_arrays(path, kind="checkpoint")
+        if meta.get("n_devices") != self.learner.n_devices:
+            raise ck.CheckpointError(f"{path}: saved with {meta.get('n_devices')} devices, this process has "
+                                     f"{self.learner.n_devices} (set ppo.devices / XLA host device count to match)")
+        if meta.get("resume_hash") != resume_hash(self.cfg, self.env_overrides):
+            raise ck.CheckpointError(f"{path}: config hash differs from this run's config")
+        template = self.learner.init_state()
+        state = ck.arrays_to_tree(arrays, template, path)
+        devices = jax.local_devices()[: self.learner.n_devices]
+        state = jax.tree.map(lambda a: jax.device_put_sharded(list(a), devices), state)
+        return TrainState(*state), meta
+
+    def export_policy(self, prefix: str, extra: dict | None = None):
+        """Write ``prefix.npz`` + ``prefix.json``: the greedy policy of the current state."""
+        from ..policies.trained import save_policy
+
+        params, stats = self.learner.host_params(self.state)
+        m = self.meta()
+        info = {k: m[k] for k in ("env_preset", "updates", "env_steps", "episodes", "wall_s", "machine")}
+        info["ppo"] = self.cfg.to_dict()
+        info["env_overrides"] = self.env_overrides
+        info.update(extra or {})
+        save_policy(prefix, self.learner.model(params), stats, self.cfg.arch, self.cfg.normalize_obs, info)
+
+    def _truncate_log(self, updates: int):
+        if not os.path.isfile(self.log_path):
+            return
+        with open(self.log_path) as f:
+            rows = [ln for ln in f if ln.strip() and json.loads(ln)["updates"] <= updates]
+        tmp = self.log_path + ".tmp"
+        with open(tmp, "w") as f:
+            f.writelines(rows)
+        os.replace(tmp, self.log_path)
+
+    # ------------------------------------------------------------------ test
+    def greedy_test(self) -> dict:
+        params, stats = self.learner.host_params(self.state)
+        out = self._test(params, stats, self.cfg.test_seed, np.arange(self.cfg.test_episodes))
+        out = jax.device_get(out)
+        good = np.asarray(out["good_landing"])
+        cause = np.asarray(out["cause"])
+        landed = cause == CAUSES.index("landed")
+        row = {"test/good_landing": float(np.mean(good)), "test/landed": float(np.mean(landed)),
+               "test/episodes": int(good.size)}
+        for k in ("position_error_m", "speed_ms", "fuel_kg", "max_rate_rads"):
+            v = np.asarray(out[k])[landed]
+            row[f"test/{k}_mean"] = float(np.mean(v)) if v.size else float("nan")
+            row[f"test/{k}_max"] = float(np.max(v)) if v.size else float("nan")
+        for i, c in enumerate(CAUSES[1:], start=1):
+            row[f"test/cause/{c}"] = int(np.sum(cause == i))
+        return row
+
+    # ------------------------------------------------------------------ loop
+    def run(self) -> dict:
+        cfg = self.cfg
+        stop = {"flag": False}
+
+        def handler(signum, frame):
+            stop["flag"] = True
+
+        old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+        last = {}
+        try:
+            t_prev = time.perf_counter()
+            start_steps = int(self.state.env_steps[0])
+            t_start = t_prev
+            while int(self.state.env_steps[0]) < cfg.total_env_steps and not stop["flag"]:
+                self.state, m = self.learner.update(self.state)
+                m = {k: (float(v) if np.ndim(v) == 0 else v) for k, v in jax.device_get(m).items()}
+                u = int(m["updates"])
+                if cfg.test_every and u % cfg.test_every == 0:
+                    m.update(self.greedy_test())
+                now = time.perf_counter()
+                self.wall_s += now - t_prev
+                t_prev = now
+                m["wall_s"] = self.wall_s
+                for k in ("updates", "env_steps", "episodes"):
+                    m[k] = int(m[k])
+                self._log(m)
+                last = m
+                if u % cfg.checkpoint_every == 0:
+                    self.save_checkpoint()
+                if self.progress:
+                    rate = (int(m["env_steps"]) - start_steps) / max(now - t_start, 1e-9)
+                    eta = (cfg.total_env_steps - int(m["env_steps"])) / max(rate, 1e-9)
+                    test = f" test {100 * m['test/good_landing']:.1f}%" if "test/good_landing" in m else ""
+                    sys.stderr.write(
+                        f"\rupd {u} ep {m['episodes']} steps {m['env_steps'] / 1e6:.2f}M {rate:,.0f}/s "
+                        f"good {100 * m['good_landing']:.1f}%{test} R {m['episode_return']:.1f} kl {m['kl']:.1e} "
+                        f"clip {m['clip']:.3f} std {m['std']:.3f} eta {eta / 60:.0f}m   ")
+                    sys.stderr.flush()
+        finally:
+            for s, h in old.items():
+                signal.signal(s, h)
+            self.save_checkpoint()
+            if self.progress:
+                sys.stderr.write("\n")
+            if self.tb is not None:
+                self.tb.flush()
+        return last
+
+    def _log(self, m: dict):
+        with open(self.log_path, "a") as f:
+            f.write(json.dumps(m, sort_keys=True) + "\n")
+        if self.tb is not None:
+            step = int(m["env_steps"])
+            for k, v in m.items():
+                if k not in ("updates", "env_steps") and isinstance(v, float) and np.isfinite(v):
+                    self.tb.add_scalar(k, v, step)

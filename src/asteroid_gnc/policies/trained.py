@@ -1,0 +1,127 @@
+"""Trained recurrent policies: policy files (``.npz`` + ``.json``) and the harness interface.
+
+A policy file holds the policy network's arrays under Equinox paths (``l1.weight``, ``gru.weight_ih``,
+...), ``log_std``, and the observation normaliser (``obs_count``, ``obs_mean``, ``obs_m2``), plus
+metadata (architecture, layer sizes, parameter count, training counters, machine). It is flown
+greedily: thruster i fires where the Gaussian mean mu_i(o) > 0.
+
+``load(path_or_name, env)`` accepts a policy file, a training checkpoint (``checkpoint.npz``) or
+the name of a shipped policy (``paper``, ``compact``, ... in this folder).
+"""
+
+from __future__ import annotations
+
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..learning import checkpoint as ck
+from ..learning import normalizer as nz
+from ..learning.networks import ARCHS, RecurrentMLP, count_params, policy_sizes
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+def shipped_path(name: str) -> str:
+    return os.path.join(HERE, f"{name}.npz")
+
+
+def shipped_names() -> list[str]:
+    return sorted(f[:-4] for f in os.listdir(HERE) if f.endswith(".npz"))
+
+
+def save_policy(prefix: str, model, obs_stats, arch: str, normalize_obs: bool, info: dict) -> None:
+    """Write ``prefix.npz`` (float32 arrays + embedded metadata) and ``prefix.json`` (the metadata)."""
+    import json
+
+    net = model.policy
+    arrays = {f"policy{k}": np.asarray(v, np.float32) for k, v in ck.tree_to_arrays(net).items()}
+    arrays["log_std"] = np.asarray(model.log_std, np.float32)
+    arrays["obs_count"] = np.asarray(obs_stats.count, np.float32)
+    arrays["obs_mean"] = np.asarray(obs_stats.mean, np.float32)
+    arrays["obs_m2"] = np.asarray(obs_stats.m2, np.float32)
+    (n1, n2, n3), recurrent = policy_sizes(arch, 13, int(model.log_std.shape[0]))
+    meta = {"kind": "policy", "arch": arch, "obs_dim": 13, "act_dim": int(model.log_std.shape[0]),
+            "sizes": [n1, n2, n3], "recurrent": recurrent, "normalize_obs": bool(normalize_obs),
+            "policy_params": count_params(net), "weights_bytes_f32": int(sum(a.size for k, a in arrays.items()
+                                                                           if k.startswith("policy")) * 4),
+            **info}
+    ck.save_arrays(prefix + ".npz", arrays, meta)
+    from ..learning.checkpoint import atomic_write_bytes
+
+    atomic_write_bytes(prefix + ".json", (json.dumps(meta, indent=1, sort_keys=True) + "\n").encode())
+
+
+def _policy_from_checkpoint(path: str):
+    arrays, meta = ck.load_arrays(path, kind="checkpoint")
+    arch = meta["arch"]
+    pre = ".params.policy"
+    pol = {k[len(pre):]: v[0] for k, v in arrays.items() if k.startswith(pre)}
+    out = {f"policy{k}": v for k, v in pol.items()}
+    out["log_std"] = arrays[".params.log_std"][0]
+    out["obs_count"] = arrays[".obs_stats.count"][0]
+    out["obs_mean"] = arrays[".obs_stats.mean"][0]
+    out["obs_m2"] = arrays[".obs_stats.m2"][0]
+    info = {"kind": "policy", "arch": arch, "obs_dim": 13, "act_dim": int(out["log_std"].shape[0]),
+            "normalize_obs": bool(meta["run_config"]["ppo"]["normalize_obs"]), "updates": meta["updates"],
+            "env_steps": meta["env_steps"], "env_preset": meta["env_preset"]}
+    return out, info
+
+
+def read_policy(path: str):
+    """(network, normaliser RunningStats, metadata) from a policy file or a checkpoint, checked."""
+    if not os.path.sep in path and not path.endswith(".npz") and path in shipped_names():
+        path = shipped_path(path)
+    if not os.path.isfile(path):
+        raise ck.CheckpointError(f"{path}: no such policy file (shipped policies: {', '.join(shipped_names()) or 'none'})")
+    _, meta = ck.load_arrays(path)
+    if meta.get("kind") == "checkpoint":
+        arrays, meta = _policy_from_checkpoint(path)
+    else:
+        arrays, meta = ck.load_arrays(path, kind="policy")
+    arch = meta.get("arch")
+    if arch not in ARCHS:
+        raise ck.CheckpointError(f"{path}: unknown architecture {arch!r}")
+    if meta.get("obs_dim") != 13:
+        raise ck.CheckpointError(f"{path}: observation size {meta.get('obs_dim')}, this package's is 13")
+    act_dim = int(meta.get("act_dim", 0))
+    (n1, n2, n3), recurrent = policy_sizes(arch, 13, act_dim)
+    template = RecurrentMLP(jax.random.PRNGKey(0), 13, n1, n2, n3, act_dim, jnp.float32, recurrent=recurrent)
+    import equinox as eqx
+
+    params_t, static = eqx.partition(template, eqx.is_array)
+    pol = {k[len("policy"):]: v for k, v in arrays.items() if k.startswith("policy")}
+    params = ck.arrays_to_tree(pol, params_t, path)
+    for k, shape in (("log_std", (act_dim,)), ("obs_mean", (13,)), ("obs_m2", (13,)), ("obs_count", ())):
+        if k not in arrays or arrays[k].shape != shape:
+            raise ck.CheckpointError(f"{path}: {k} missing or not of shape {shape}")
+    for k, a in arrays.items():
+        if not np.all(np.isfinite(a)):
+            raise ck.CheckpointError(f"{path}: {k} holds non-finite values")
+    stats = nz.RunningStats(jnp.asarray(arrays["obs_count"]), jnp.asarray(arrays["obs_mean"]), jnp.asarray(arrays["obs_m2"]))
+    return eqx.combine(params, static), stats, meta
+
+
+class TrainedPolicy:
+    """A trained policy flown greedily through the batched harness interface (init / act)."""
+
+    def __init__(self, path: str, env=None):
+        self.net, self.obs_stats, self.meta = read_policy(path)
+        self.path = path
+        self.normalize_obs = bool(self.meta.get("normalize_obs", True))
+        if env is not None and env.n_thrusters != int(self.meta["act_dim"]):
+            raise ValueError(f"{path}: policy has {self.meta['act_dim']} outputs, env has {env.n_thrusters} thrusters")
+
+    def init(self, key, n: int):
+        """Zero hidden states (n, H): every episode starts fresh."""
+        return jnp.zeros((n, self.net.hidden_size), jnp.float32)
+
+    def act(self, carry, obs):
+        """obs (n, 13) -> (carry, thrusters (n, 12) in {0, 1}); fire where the mean > 0."""
+        o = obs.astype(jnp.float32)
+        if self.normalize_obs:
+            o = nz.normalize(self.obs_stats, o)
+        h, mean = jax.vmap(self.net.step)(carry, o, jnp.zeros(o.shape[:1], bool))
+        return h, (mean > 0).astype(obs.dtype)
