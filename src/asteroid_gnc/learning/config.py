@@ -61,6 +61,10 @@ class PPOConfig:
     """Stop the epochs of an update once a minibatch's KL exceeds kl_stop * kl_target."""
     init_std: float = 1.0
     """Initial exploration standard deviation of the Gaussian (fire where the sample > 0)."""
+    value_scale: float = 10.0
+    """V = value_scale x network output and the value loss is taken on returns / value_scale, so the
+    tanh value network works at O(1) (returns here reach -50 .. +10; without it the 5-unit output
+    layer needs thousands of Adam steps just to reach the scale, and explained variance stays ~0)."""
     value_coef: float = 1.0
     """Weight of the value loss (separate networks, so it only scales the value gradient)."""
     normalize_obs: bool = True
@@ -102,7 +106,7 @@ class PPOConfig:
         if self.rollout_steps % self.bptt_chunk:
             raise bad("bptt_chunk", f"must divide rollout_steps = {self.rollout_steps}")
         for n in ("lr_policy", "lr_value", "max_grad_norm", "kl_target", "clip_init", "clip_min", "clip_max",
-                  "init_std", "value_coef"):
+                  "init_std", "value_coef", "value_scale"):
             v = getattr(self, n)
             if not (isinstance(v, (int, float)) and v > 0 and v < float("inf")):
                 raise bad(n, "must be a finite number > 0")

@@ -17,7 +17,8 @@ with eps servoed after each update toward a target KL, KL ~ 1/2 E[(log pi - log 
 early once a minibatch's KL exceeds 4 x target (the reference code's servo). Two reward streams
 (shaping: velocity, seeker, effort, progress; terminal: landing bonus, violation) each have their
 own discount and value output; A = sum over streams of (discounted return - V) as in the paper
-(or GAE(lambda)), normalised over the batch. Value loss: 1/2 E[(V - R)^2] summed over streams.
+(or GAE(lambda)), normalised over the batch. Value loss: 1/2 E[(V - R)^2] summed over streams, with
+V = value_scale x network output and the loss taken in units of value_scale.
 """
 
 from __future__ import annotations
@@ -73,6 +74,14 @@ def _join(params, pol_part, val_part):
 
 def _scale_obs(cfg: PPOConfig, stats, obs):
     return nz.normalize(stats, obs) if cfg.normalize_obs else obs
+
+
+def servo_clip(cfg: PPOConfig, clip, kl):
+    """The reference code's KL servo: eps * f if KL < target/2, eps / f if KL > 2 target, else eps;
+    kept in [clip_min, clip_max]."""
+    f = cfg.clip_factor
+    clip = jnp.where(kl < 0.5 * cfg.kl_target, clip * f, jnp.where(kl > 2.0 * cfg.kl_target, clip / f, clip))
+    return jnp.clip(clip, cfg.clip_min, cfg.clip_max)
 
 
 class Learner:
@@ -156,12 +165,14 @@ class Learner:
             o_n = _scale_obs(cfg, ts.obs_stats, obs)
             h_p2, mean = step_policy(h_p, o_n, first)
             h_v2, v = step_value(h_v, o_n, first)
+            v = cfg.value_scale * v
             u = mean + std * jax.random.normal(k_act, mean.shape, mean.dtype)
             logp = gaussian_log_prob(u, mean, model.log_std)
             env_carry, obs2, _, term, trunc, info = jax.vmap(env.step_autoreset)(
                 jax.random.split(k_env, n), env_carry, (u > 0).astype(jnp.float32))
             done = term | trunc
             _, v_final = step_value(h_v2, _scale_obs(cfg, ts.obs_stats, info["final_obs"]), jnp.zeros((n,), bool))
+            v_final = cfg.value_scale * v_final
             terms = jnp.stack([info["reward_terms"][t] for t in REWARD_TERMS], -1)
             ep_terms2, ep_len2 = ep_terms + terms, ep_len + 1
             out = {
@@ -180,6 +191,7 @@ class Learner:
         c, traj = jax.lax.scan(body, c0, jax.random.split(key, cfg.rollout_steps))
         env_carry, obs, first, h_p, h_v, ep_terms, ep_len = c
         _, v_last = step_value(h_v, _scale_obs(cfg, ts.obs_stats, obs), first)
+        v_last = cfg.value_scale * v_last
         ts = ts._replace(env_carry=env_carry, obs=obs, first=first, h_policy=h_p, h_value=h_v,
                          ep_terms=ep_terms, ep_len=ep_len)
         return ts, traj, v_last
@@ -241,7 +253,7 @@ class Learner:
         ratio = jnp.exp(dlogp)
         adv = data["adv"]
         pg = -jnp.mean(jnp.minimum(ratio * adv, jnp.clip(ratio, 1.0 - clip, 1.0 + clip) * adv))
-        vloss = 0.5 * jnp.mean(jnp.sum((v - data["ret"]) ** 2, -1))
+        vloss = 0.5 * jnp.mean(jnp.sum((v - data["ret"] / self.cfg.value_scale) ** 2, -1))
         kl = 0.5 * jnp.mean(dlogp**2)
         clipped = jnp.mean(jnp.abs(ratio - 1.0) > clip)
         return pg + self.cfg.value_coef * vloss, {"pg_loss": pg, "value_loss": vloss, "kl": kl, "clip_frac": clipped}
@@ -288,9 +300,7 @@ class Learner:
         mean_new, _ = self.forward_sequences(params, data)
         dlogp = gaussian_log_prob(data["u"], mean_new, params.log_std) - data["logp"]
         kl = jax.lax.pmean(0.5 * jnp.mean(dlogp**2), AXIS)
-        f = cfg.clip_factor
-        clip = jnp.where(kl < 0.5 * cfg.kl_target, ts.clip * f, jnp.where(kl > 2.0 * cfg.kl_target, ts.clip / f, ts.clip))
-        clip = jnp.clip(clip, cfg.clip_min, cfg.clip_max)
+        clip = servo_clip(cfg, ts.clip, kl)
 
         # observation statistics of this rollout (all devices) for the next one
         x = traj["obs_raw"].reshape(-1, traj["obs_raw"].shape[-1])

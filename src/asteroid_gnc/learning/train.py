@@ -129,9 +129,7 @@ class Trainer:
         if meta.get("resume_hash") != resume_hash(self.cfg, self.env_overrides):
             raise ck.CheckpointError(f"{path}: config hash differs from this run's config")
         template = self.learner.init_state()
-        state = ck.arrays_to_tree(arrays, template, path)
-        devices = jax.local_devices()[: self.learner.n_devices]
-        state = jax.tree.map(lambda a: jax.device_put_sharded(list(a), devices), state)
+        state = ck.arrays_to_tree(arrays, template, path)  # NumPy arrays with the leading device axis
         return TrainState(*state), meta
 
     def export_policy(self, prefix: str, extra: dict | None = None):

@@ -1,0 +1,178 @@
+"""PPO learner: KL servo, chunked BPTT from stored states, checkpoints, exact resume, policy files."""
+
+import json
+import os
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from asteroid_gnc.learning import checkpoint as ck
+from asteroid_gnc.learning.config import PPOConfig
+from asteroid_gnc.learning.networks import gaussian_log_prob
+from asteroid_gnc.learning.ppo import Learner, servo_clip
+
+SMALL = dict(arch="compact", n_envs=8, rollout_steps=60, bptt_chunk=20, minibatches=4, epochs=2, test_every=0)
+
+
+@pytest.fixture(scope="module")
+def learner():
+    return Learner(PPOConfig(**SMALL))
+
+
+def test_kl_servo_moves_clip_the_right_way():
+    cfg = PPOConfig(kl_target=1e-3, clip_factor=1.5, clip_min=0.01, clip_max=0.5)
+    assert float(servo_clip(cfg, 0.1, 1e-4)) == pytest.approx(0.15)  # KL < target/2: loosen
+    assert float(servo_clip(cfg, 0.1, 3e-3)) == pytest.approx(0.1 / 1.5)  # KL > 2 target: tighten
+    assert float(servo_clip(cfg, 0.1, 1e-3)) == pytest.approx(0.1)  # in the band: keep
+    assert float(servo_clip(cfg, 0.45, 0.0)) == pytest.approx(0.5)  # bounded above
+    assert float(servo_clip(cfg, 0.012, 1.0)) == pytest.approx(0.01)  # and below
+
+
+def test_config_rejects_bad_values():
+    with pytest.raises(ValueError, match="bptt_chunk"):
+        PPOConfig(rollout_steps=100, bptt_chunk=30)
+    with pytest.raises(ValueError, match="arch"):
+        PPOConfig(arch="transformer")
+    with pytest.raises(ValueError, match="lr_policy"):
+        PPOConfig(lr_policy=-1.0)
+    with pytest.raises(ValueError, match="unknown PPO config field"):
+        PPOConfig().replace(learning_rate=1e-3)
+
+
+def _rollout(learner):
+    ts = learner.init_state()
+    roll = jax.pmap(learner._rollout, axis_name="devices")
+    keys = jax.random.split(jax.random.PRNGKey(3), learner.n_devices)
+    ts2, traj, v_last = roll(ts, keys)
+    first = lambda t: jax.tree.map(lambda a: a[0], t)  # noqa: E731
+    return first(ts), first(traj), first(v_last)
+
+
+def test_chunked_bptt_from_stored_states_reproduces_the_rollout(learner):
+    """Re-running each 20-step chunk from the hidden state stored at its start gives the rollout's own
+    log-probabilities and values (so the PPO ratio is 1 before the first step), across episode resets."""
+    ts, traj, v_last = _rollout(learner)
+    assert int(np.sum(traj["done"])) >= 1  # the rollout crosses at least one episode boundary
+    adv, ret = learner.advantages(traj, v_last)
+    data = learner.sequences(traj, adv, ret)
+    mean, v = learner.forward_sequences(ts.params, data)
+    logp = gaussian_log_prob(data["u"], mean, ts.params.log_std)
+    np.testing.assert_allclose(np.asarray(logp), np.asarray(data["logp"]), atol=2e-5)
+    v_roll = learner.sequences(dict(traj, obs=traj["v"]), adv, ret)["obs"]
+    np.testing.assert_allclose(np.asarray(v) * learner.cfg.value_scale, np.asarray(v_roll), atol=2e-5)
+
+
+def test_one_chunk_gradient_equals_full_sequence_bptt():
+    """With bptt_chunk = rollout_steps, the minibatch loss gradient equals an independent full-sequence
+    BPTT written here with a plain Python loop over time."""
+    L = Learner(PPOConfig(**dict(SMALL, rollout_steps=20, bptt_chunk=20, minibatches=1)))
+    ts, traj, v_last = _rollout(L)
+    adv, ret = L.advantages(traj, v_last)
+    data = L.sequences(traj, adv, ret)
+    clip = 0.2
+    g_chunked = jax.grad(lambda p: L.loss(p, data, clip)[0])(ts.params)
+
+    def full_loss(params):
+        model = L.model(params)
+        h_p, h_v = ts.h_policy, ts.h_value  # the state the rollout started from
+        lp, vs = [], []
+        for t in range(20):
+            h_p, mu = jax.vmap(model.policy.step)(h_p, traj["obs"][t], traj["first"][t])
+            h_v, v = jax.vmap(model.value.step)(h_v, traj["obs"][t], traj["first"][t])
+            lp.append(gaussian_log_prob(traj["u"][t], mu, params.log_std))
+            vs.append(v)
+        lp, vs = jnp.stack(lp), jnp.stack(vs)
+        ratio = jnp.exp(lp - traj["logp"])
+        pg = -jnp.mean(jnp.minimum(ratio * adv, jnp.clip(ratio, 1 - clip, 1 + clip) * adv))
+        vl = 0.5 * jnp.mean(jnp.sum((vs - ret / L.cfg.value_scale) ** 2, -1))
+        return pg + L.cfg.value_coef * vl
+
+    g_full = jax.grad(full_loss)(ts.params)
+    # float32: summation order differs between the two, so compare each leaf to 1e-3 of its scale
+    for a, b in zip(jax.tree.leaves(g_chunked), jax.tree.leaves(g_full)):
+        a, b = np.asarray(a), np.asarray(b)
+        assert np.max(np.abs(a - b)) <= 1e-3 * np.max(np.abs(b)) + 1e-9
+
+
+def _trainer(run, total, resume=False, **kw):
+    from asteroid_gnc.learning.train import Trainer
+
+    cfg = PPOConfig(**dict(SMALL, checkpoint_every=2, total_env_steps=total, **kw))
+    return Trainer(str(run), cfg, resume=resume, progress=False, tensorboard=False)
+
+
+def test_resume_is_bitwise_identical_and_errors_are_clear(tmp_path):
+    per = 8 * 60
+    a = _trainer(tmp_path / "a", 5 * per)
+    a.run()
+    b = _trainer(tmp_path / "b", 3 * per)
+    b.run()
+    b2 = _trainer(tmp_path / "b", 5 * per, resume=True)
+    assert int(b2.state.updates[0]) == 3
+    b2.run()
+    arr_a, meta_a = ck.load_arrays(str(tmp_path / "a" / "checkpoint.npz"), kind="checkpoint")
+    arr_b, meta_b = ck.load_arrays(str(tmp_path / "b" / "checkpoint.npz"), kind="checkpoint")
+    assert meta_a["updates"] == meta_b["updates"] == 5
+    assert set(arr_a) == set(arr_b)
+    for k in arr_a:
+        np.testing.assert_array_equal(arr_a[k], arr_b[k], err_msg=k)
+    # the log has one row per update, none duplicated by the resume
+    rows = [json.loads(x) for x in open(tmp_path / "b" / "log.jsonl")]
+    assert [r["updates"] for r in rows] == [1, 2, 3, 4, 5]
+
+    # a run folder that already holds a checkpoint is not overwritten without --resume
+    with pytest.raises(ValueError, match="--resume"):
+        _trainer(tmp_path / "a", 6 * per)
+    # the wrong architecture for this checkpoint
+    with pytest.raises(ValueError, match="differ"):
+        _trainer(tmp_path / "a", 6 * per, resume=True, **{"epochs": 3})
+    # tampered format version
+    arrays, meta = ck.load_arrays(str(tmp_path / "a" / "checkpoint.npz"))
+    meta["format_version"] = 99
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, **arrays, __meta__=np.frombuffer(json.dumps(meta).encode(), np.uint8))
+    with pytest.raises(ck.CheckpointError, match="format version"):
+        ck.load_arrays(str(bad))
+    # a shape that does not match the template
+    arrays2 = dict(arrays)
+    k = next(k for k in arrays2 if k.endswith("l1.weight"))
+    arrays2[k] = arrays2[k][..., :-1]
+    with pytest.raises(ck.CheckpointError, match="shape"):
+        ck.arrays_to_tree(arrays2, a.learner.init_state())
+    # not an npz at all
+    junk = tmp_path / "junk.npz"
+    junk.write_bytes(b"not a zip")
+    with pytest.raises(ck.CheckpointError, match="readable"):
+        ck.load_arrays(str(junk))
+
+
+def test_policy_file_flies_in_the_harness_like_the_greedy_test(tmp_path):
+    """The exported policy file, flown by the Monte Carlo harness, gives exactly the outcomes of the
+    trainer's own greedy test for the same seed (two independent code paths)."""
+    from asteroid_gnc.env import Env
+    from asteroid_gnc.evaluation import monte_carlo
+    from asteroid_gnc.learning.ppo import greedy_test_fn
+    from asteroid_gnc.policies import make_policy
+
+    tr = _trainer(tmp_path / "p", 2 * 8 * 60)
+    tr.run()
+    env = Env("paper", dtype="float32")
+    pol = make_policy(str(tmp_path / "p" / "policy.npz"), env)
+    res = monte_carlo(env, pol, 8, seed=5, progress=False)
+    params, stats = tr.learner.host_params(tr.state)
+    out = greedy_test_fn(env, tr.learner.static)(params, stats, 5, np.arange(8))
+    np.testing.assert_array_equal(res["cause"], np.asarray(out["cause"]))
+    np.testing.assert_allclose(res["fuel_kg"], np.asarray(out["fuel_kg"]), rtol=1e-5)
+    # the checkpoint itself is a flyable policy too, with the same network
+    pol2 = make_policy(str(tmp_path / "p" / "checkpoint.npz"), env)
+    for x, y in zip(jax.tree.leaves(eqx.filter(pol.net, eqx.is_array)), jax.tree.leaves(eqx.filter(pol2.net, eqx.is_array))):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    meta = json.load(open(tmp_path / "p" / "policy.json"))
+    assert meta["arch"] == "compact" and meta["policy_params"] == 13948 and meta["updates"] == 2
+    with pytest.raises(ValueError, match="no such policy"):
+        make_policy(str(tmp_path / "missing.npz"), env)
+    os.remove(tmp_path / "p" / "policy.json")  # the .npz carries its own metadata
+    make_policy(str(tmp_path / "p" / "policy.npz"), env)
