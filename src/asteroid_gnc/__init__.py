@@ -17,12 +17,18 @@ def enable_x64() -> None:
     jax.config.update("jax_enable_x64", True)
 
 
+ENV_ID = "asteroid_gnc/AsteroidLanding-v0"
+
+
 def _register_gymnasium() -> None:
+    # by entry-point strings, so importing the package (e.g. asteroid_gnc.runtime) does not import JAX
     try:
-        from .gym import register
+        import gymnasium
     except ImportError:  # gymnasium missing: the functional core still works
         return
-    register()
+    if ENV_ID not in gymnasium.registry:
+        gymnasium.register(id=ENV_ID, entry_point="asteroid_gnc.gym:AsteroidLandingEnv",
+                           vector_entry_point="asteroid_gnc.gym:AsteroidLandingVectorEnv", disable_env_checker=False)
 
 
 _register_gymnasium()

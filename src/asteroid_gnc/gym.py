@@ -137,12 +137,7 @@ class AsteroidLandingVectorEnv(gymnasium.vector.VectorEnv):
 
 
 def register() -> None:
-    """Register ``asteroid_gnc/AsteroidLanding-v0`` with Gymnasium (idempotent)."""
-    if ENV_ID in gymnasium.registry:
-        return
-    gymnasium.register(
-        id=ENV_ID,
-        entry_point="asteroid_gnc.gym:AsteroidLandingEnv",
-        vector_entry_point="asteroid_gnc.gym:AsteroidLandingVectorEnv",
-        disable_env_checker=False,
-    )
+    """Register ``asteroid_gnc/AsteroidLanding-v0`` with Gymnasium (idempotent; done on import)."""
+    from . import _register_gymnasium
+
+    _register_gymnasium()

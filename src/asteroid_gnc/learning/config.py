@@ -47,10 +47,12 @@ class PPOConfig:
     """``mc``: discounted return - V as in the paper (bootstrapped where a rollout cuts an episode); ``gae``."""
     gae_lambda: float = 0.95
     """lambda of GAE (used when ``advantage = "gae"``)."""
-    kl_target: float = 1e-3
-    """Target KL between successive policies; the clip epsilon is servoed toward it (reference code)."""
-    clip_init: float = 0.1
-    """Initial clip epsilon (reference code)."""
+    kl_target: float = 1e-2
+    """Target KL between successive policies; the clip epsilon is servoed toward it. The reference code's
+    1e-3 suits its ~3,900 small updates; with ~650 updates in 20 M env-steps, 1e-3 held the policy near
+    random for millions of steps (fire fraction 0.50 after 4 M), 1e-2 learned to land (see docs/learning.md)."""
+    clip_init: float = 0.2
+    """Initial clip epsilon (the reference code starts at 0.1; the servo moves it within a few updates)."""
     clip_min: float = 0.01
     """Lower bound of the servoed clip epsilon."""
     clip_max: float = 0.5

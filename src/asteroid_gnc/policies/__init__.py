@@ -44,9 +44,10 @@ def _from_file(spec: str, env):
     return pol
 
 
-def make_policy(name: str, env):
+def make_policy(name: str, env, mode: str = "greedy"):
     """A registered policy by name (see ``REGISTRY``), a shipped trained policy (``paper``, ...),
-    a policy file or training checkpoint (``.npz``), or ``file.py[:factory]`` returning one."""
+    a policy file or training checkpoint (``.npz``), or ``file.py[:factory]`` returning one.
+    ``mode`` (trained policies): ``greedy`` (fire where the mean > 0) or ``sample``."""
     from .trained import TrainedPolicy, shipped_names
 
     if name in REGISTRY:
@@ -54,6 +55,6 @@ def make_policy(name: str, env):
     if name.split(":")[0].endswith(".py"):
         return _from_file(name, env)
     if name.endswith(".npz") or name in shipped_names():
-        return TrainedPolicy(name, env)
+        return TrainedPolicy(name, env, mode=mode)
     raise ValueError(f"unknown policy {name!r}; allowed: {', '.join(sorted(REGISTRY) + shipped_names())}, "
                      "a policy or checkpoint .npz, or a file.py[:factory]")

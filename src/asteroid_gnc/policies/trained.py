@@ -101,27 +101,45 @@ def read_policy(path: str):
         if not np.all(np.isfinite(a)):
             raise ck.CheckpointError(f"{path}: {k} holds non-finite values")
     stats = nz.RunningStats(jnp.asarray(arrays["obs_count"]), jnp.asarray(arrays["obs_mean"]), jnp.asarray(arrays["obs_m2"]))
+    meta = dict(meta, log_std=np.asarray(arrays["log_std"]).tolist())
     return eqx.combine(params, static), stats, meta
 
 
-class TrainedPolicy:
-    """A trained policy flown greedily through the batched harness interface (init / act)."""
+MODES = ("greedy", "sample")
 
-    def __init__(self, path: str, env=None):
+
+class TrainedPolicy:
+    """A trained policy flown through the batched harness interface (init / act).
+
+    ``mode="greedy"``: thruster i fires where the Gaussian mean mu_i > 0 (the paper's test);
+    ``mode="sample"``: where mu_i + std_i n_i > 0, n ~ N(0, 1) from the episode's policy key (the
+    distribution the policy was trained as; reproducible from the seed).
+    """
+
+    def __init__(self, path: str, env=None, mode: str = "greedy"):
+        if mode not in MODES:
+            raise ValueError(f"policy mode must be one of {MODES}, got {mode!r}")
         self.net, self.obs_stats, self.meta = read_policy(path)
-        self.path = path
+        self.path, self.mode = path, mode
         self.normalize_obs = bool(self.meta.get("normalize_obs", True))
+        self.log_std = jnp.asarray(self.meta["log_std"], jnp.float32)
         if env is not None and env.n_thrusters != int(self.meta["act_dim"]):
             raise ValueError(f"{path}: policy has {self.meta['act_dim']} outputs, env has {env.n_thrusters} thrusters")
 
     def init(self, key, n: int):
-        """Zero hidden states (n, H): every episode starts fresh."""
-        return jnp.zeros((n, self.net.hidden_size), jnp.float32)
+        """Zero hidden states (n, H) (every episode starts fresh) and, for sampling, n keys."""
+        return jnp.zeros((n, self.net.hidden_size), jnp.float32), jax.random.split(key, n)
 
     def act(self, carry, obs):
-        """obs (n, 13) -> (carry, thrusters (n, 12) in {0, 1}); fire where the mean > 0."""
+        """obs (n, 13) -> (carry, thrusters (n, 12) in {0, 1})."""
+        h, keys = carry
         o = obs.astype(jnp.float32)
         if self.normalize_obs:
             o = nz.normalize(self.obs_stats, o)
-        h, mean = jax.vmap(self.net.step)(carry, o, jnp.zeros(o.shape[:1], bool))
-        return h, (mean > 0).astype(obs.dtype)
+        h, mean = jax.vmap(self.net.step)(h, o, jnp.zeros(o.shape[:1], bool))
+        if self.mode == "sample":
+            ks = jax.vmap(jax.random.split)(keys)
+            keys = ks[:, 0]
+            noise = jax.vmap(lambda k: jax.random.normal(k, mean.shape[1:], jnp.float32))(ks[:, 1])
+            mean = mean + jnp.exp(self.log_std) * noise
+        return (h, keys), (mean > 0).astype(obs.dtype)

@@ -1,0 +1,141 @@
+"""Flight-style policy runtime: NumPy only (importing this module does not import JAX).
+
+Loads a policy file written by training (``.npz`` + embedded JSON metadata, no pickle) and steps
+one spacecraft, one 6 s guidance period at a time::
+
+    rt = PolicyRuntime.load("paper")           # a shipped name or a path to a policy .npz
+    rt.reset()                                 # new episode: hidden state = 0
+    thrusters = rt.step(obs)                   # obs: the 13 scaled observations -> 12 bools
+
+Observation contract (``asteroid_gnc.env``): theta_u, theta_v [rad]; their rates [rad/s] / 1e-3;
+v_error [m/s] / 0.1; t_go [s] / 1000; dq (4, attitude change since the seeker was stabilized);
+w (3) [rad/s] / 0.01; in that order. The runtime applies the training normaliser
+(o - mean) / sqrt(var + 1e-8), clipped to +-10, then the network
+(Linear-tanh, GRU, Linear-tanh, Linear), and fires thruster i where the output mean_i > 0
+(``mode="greedy"``) or where mean_i + std_i * n_i > 0 with n_i drawn from its own seeded
+``numpy.random.Generator`` (``mode="sample"``, the training distribution).
+
+The GRU state carries what the policy has inferred about this asteroid, thruster failure and
+sensor biases; after a computer restart mid-approach call :meth:`reset` (the policy re-adapts
+from scratch, as at the start of an episode) or restore a saved :attr:`hidden`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import zipfile
+
+import numpy as np
+
+_HERE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "policies")
+FORMAT_VERSION = 1
+
+
+def _load(path: str):
+    if os.sep not in path and not path.endswith(".npz"):
+        path = os.path.join(_HERE, f"{path}.npz")
+    if not os.path.isfile(path):
+        raise ValueError(f"{path}: no such policy file")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except (OSError, ValueError, zipfile.BadZipFile) as e:
+        raise ValueError(f"{path}: not a readable .npz policy file ({e})") from None
+    if "__meta__" not in arrays:
+        raise ValueError(f"{path}: no metadata: not an asteroid_gnc policy file")
+    meta = json.loads(arrays.pop("__meta__").tobytes().decode())
+    if meta.get("format_version") != FORMAT_VERSION or meta.get("kind") != "policy":
+        raise ValueError(f"{path}: not a version-{FORMAT_VERSION} policy file "
+                         f"(kind {meta.get('kind')!r}, version {meta.get('format_version')!r})")
+    return path, arrays, meta
+
+
+def _sigmoid(x):
+    return 1.0 / (1.0 + np.exp(-x))
+
+
+class PolicyRuntime:
+    """One spacecraft's policy: float32 NumPy weights, a hidden state, a step per guidance period."""
+
+    def __init__(self, arrays: dict, meta: dict, mode: str = "greedy", seed: int = 0, name: str = "policy"):
+        if mode not in ("greedy", "sample"):
+            raise ValueError(f"mode must be 'greedy' or 'sample', got {mode!r}")
+        self.meta, self.mode, self.name = meta, mode, name
+        f32 = lambda k: np.ascontiguousarray(arrays[k], np.float32)  # noqa: E731
+        try:
+            self.w1, self.b1 = f32("policy.l1.weight"), f32("policy.l1.bias")
+            self.w3, self.b3 = f32("policy.l3.weight"), f32("policy.l3.bias")
+            self.wo, self.bo = f32("policy.out.weight"), f32("policy.out.bias")
+            self.recurrent = bool(meta["recurrent"])
+            if self.recurrent:
+                self.w_ih, self.w_hh = f32("policy.gru.weight_ih"), f32("policy.gru.weight_hh")
+                self.b_ih, self.b_n = f32("policy.gru.bias"), f32("policy.gru.bias_n")
+            else:
+                self.w2, self.b2 = f32("policy.gru.weight"), f32("policy.gru.bias")
+            self.std = np.exp(f32("log_std"))
+            count = float(arrays["obs_count"])
+            self.obs_mean = f32("obs_mean")
+            var = f32("obs_m2") / max(count, 1.0) if count > 0 else np.ones(13, np.float32)
+            self.obs_inv_std = (1.0 / np.sqrt(var + 1e-8)).astype(np.float32)
+        except KeyError as e:
+            raise ValueError(f"{name}: policy file lacks array {e}") from None
+        if not bool(meta.get("normalize_obs", True)):
+            self.obs_mean[:] = 0.0
+            self.obs_inv_std[:] = 1.0
+        n1, n2, n3 = meta["sizes"]
+        act = int(meta["act_dim"])
+        want = {"w1": (n1, 13), "w3": (n3, n2), "wo": (act, n3), "std": (act,), "obs_mean": (13,)}
+        if self.recurrent:
+            want.update(w_ih=(3 * n2, n1), w_hh=(3 * n2, n2))
+        for k, shape in want.items():
+            if getattr(self, k).shape != shape:
+                raise ValueError(f"{name}: {k} has shape {getattr(self, k).shape}, metadata says {shape}")
+        self.hidden_size = n2
+        self.rng = np.random.default_rng(seed)
+        self.hidden = np.zeros(n2, np.float32)
+
+    @classmethod
+    def load(cls, path: str, mode: str = "greedy", seed: int = 0) -> "PolicyRuntime":
+        """A policy file path, or a shipped policy name (``paper``, ``compact``, ...)."""
+        path, arrays, meta = _load(path)
+        return cls(arrays, meta, mode, seed, name=path)
+
+    @property
+    def weights_bytes(self) -> int:
+        """Bytes of the network's float32 weights and biases (normaliser and log-std excluded)."""
+        names = ["w1", "b1", "w3", "b3", "wo", "bo"] + (["w_ih", "w_hh", "b_ih", "b_n"] if self.recurrent else ["w2", "b2"])
+        return int(sum(getattr(self, k).nbytes for k in names))
+
+    def reset(self) -> None:
+        """Start of an episode (or after a restart): zero hidden state."""
+        self.hidden = np.zeros(self.hidden_size, np.float32)
+
+    def mean(self, obs) -> np.ndarray:
+        """Advance the hidden state on one observation; return the Gaussian mean (12,)."""
+        o = np.asarray(obs, np.float32)
+        if o.shape != (13,) or not np.all(np.isfinite(o)):
+            raise ValueError(f"observation must be 13 finite values, got shape {o.shape}")
+        o = np.clip((o - self.obs_mean) * self.obs_inv_std, -10.0, 10.0)
+        x = np.tanh(self.w1 @ o + self.b1)
+        if self.recurrent:
+            h = self.hidden
+            gi = self.w_ih @ x + self.b_ih
+            gh = self.w_hh @ h
+            n2 = self.hidden_size
+            r = _sigmoid(gi[:n2] + gh[:n2])
+            z = _sigmoid(gi[n2:2 * n2] + gh[n2:2 * n2])
+            nn = np.tanh(gi[2 * n2:] + r * (gh[2 * n2:] + self.b_n))
+            h = nn + z * (h - nn)
+            self.hidden = h.astype(np.float32)
+            y = self.hidden
+        else:
+            y = np.tanh(self.w2 @ x + self.b2)
+        return self.wo @ np.tanh(self.w3 @ y + self.b3) + self.bo
+
+    def step(self, obs) -> np.ndarray:
+        """One guidance step: obs (13,) -> thruster commands (12,) bool."""
+        mu = self.mean(obs)
+        if self.mode == "sample":
+            mu = mu + self.std * self.rng.standard_normal(mu.shape).astype(np.float32)
+        return mu > 0
