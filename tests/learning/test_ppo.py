@@ -176,3 +176,20 @@ def test_policy_file_flies_in_the_harness_like_the_greedy_test(tmp_path):
         make_policy(str(tmp_path / "missing.npz"), env)
     os.remove(tmp_path / "p" / "policy.json")  # the .npz carries its own metadata
     make_policy(str(tmp_path / "p" / "policy.npz"), env)
+
+
+def test_short_training_run_learns_to_stop_tumbling():
+    """Seeded, deterministic: 12 updates of the compact policy on paper-train. The random initial
+    policy trips the 0.1 rad/s rate limit within ~30 steps (reward -50); PPO learns to stop that,
+    so the mean reward per step of the last two updates beats the first update's by >= 0.3
+    (measured: -1.49 -> -0.78) and episodes last over 1.5x longer (measured 27 -> 114 steps)."""
+    L = Learner(PPOConfig(arch="compact", n_envs=64, rollout_steps=60, bptt_chunk=30, minibatches=4, epochs=4,
+                          test_every=0, seed=0))
+    ts = L.init_state()
+    rows = []
+    for _ in range(12):
+        ts, m = L.update(ts)
+        rows.append({k: float(v) for k, v in m.items()})
+    first, last = rows[0]["step_reward"], np.mean([r["step_reward"] for r in rows[-2:]])
+    assert last - first >= 0.3, (first, last)
+    assert rows[-1]["episode_length"] > 1.5 * rows[0]["episode_length"]
