@@ -1,4 +1,4 @@
-"""Command line: ``asteroid-gnc [evaluate|train|plot-training|presets|fields] ...``.
+"""Command line: ``asteroid-gnc [demo|evaluate|train|plot-training|reproduce|presets|fields] ...``.
 
 With no sub-command it runs the built-in default job: the scripted seeker policy flying a short
 batched Monte Carlo of preset ``paper`` and printing its results table.
@@ -149,6 +149,34 @@ def cmd_plot_training(args) -> int:
     return 0
 
 
+def cmd_demo(args) -> int:
+    _setup_jax("float64")
+    from .reports import demo
+
+    try:
+        demo(args.policy, args.episodes, args.seed, args.out, progress=not args.quiet)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def cmd_reproduce(args) -> int:
+    _setup_jax("float64")
+    from .reports import EXPERIMENTS, reproduce
+
+    if args.list:
+        print("\n".join(EXPERIMENTS))
+        return 0
+    try:
+        paths = reproduce(args.out, args.episodes, args.only, args.seed, progress=not args.quiet)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print("\n".join(paths))
+    return 0
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="asteroid-gnc", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="cmd")
@@ -179,6 +207,19 @@ def main(argv=None) -> int:
     pt = sub.add_parser("plot-training", help="learning curves of a run (the paper's Figs. 3-5)")
     pt.add_argument("run", metavar="DIR")
     pt.add_argument("--out", default=None, metavar="DIR", help="output folder (default: the run folder)")
+    d = sub.add_parser("demo", help="the shipped policy flies a Monte Carlo; table beside the paper's, figures")
+    d.add_argument("--policy", default="paper")
+    d.add_argument("--episodes", type=int, default=500)
+    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--out", default="reports/demo")
+    d.add_argument("--quiet", action="store_true")
+    rp = sub.add_parser("reproduce", help="run the paper's experiments; write reports/<name>.md")
+    rp.add_argument("--episodes", type=int, default=5000)
+    rp.add_argument("--only", nargs="+", metavar="NAME", help="experiments to run (default: all; --list)")
+    rp.add_argument("--seed", type=int, default=0)
+    rp.add_argument("--out", default="reports")
+    rp.add_argument("--list", action="store_true", help="list the experiments")
+    rp.add_argument("--quiet", action="store_true")
     sub.add_parser("presets", help="list presets")
     sub.add_parser("fields", help="list config fields that --set accepts")
     args = p.parse_args(argv)
@@ -196,6 +237,11 @@ def main(argv=None) -> int:
         return 0
     if args.cmd == "train":
         return cmd_train(args)
+    if args.cmd in ("demo", "reproduce"):
+        if args.episodes < 1:
+            print("error: --episodes must be >= 1", file=sys.stderr)
+            return 2
+        return cmd_demo(args) if args.cmd == "demo" else cmd_reproduce(args)
     if args.cmd == "plot-training":
         return cmd_plot_training(args)
     if args.episodes < 1:

@@ -65,38 +65,57 @@ def policy_act(env: Env, policy, pcarry, obs, state, params):
 def record_episode(env: Env, policy, seed: int = 0, episode: int = 0) -> dict:
     """Fly episode ``episode`` of ``seed`` (the same episode as in :func:`monte_carlo`) and return
     its per-step history as NumPy arrays (truncated at the end of the episode)."""
+    return record_episodes(env, policy, seed, [episode])[0]
+
+
+def record_episodes(env: Env, policy, seed: int = 0, episodes=(0,)) -> list[dict]:
+    """:func:`record_episode` for several episodes of ``seed`` at once (one compile, one batch)."""
     from .physics import quaternion as quat
     from .sensors import seeker_truth
 
-    k = jax.random.fold_in(jax.random.PRNGKey(seed), episode)
-    kp, kr, kpol, ks = jax.random.split(k, 4)
-    params = jax.vmap(env.sample_params)(kp[None])
-    state, obs = jax.vmap(env.reset)(kr[None], params)
-    pcarry = policy.init(kpol, 1)
+    episodes = [int(e) for e in episodes]
+    base = jax.random.PRNGKey(seed)
+    ks4 = [jax.random.split(jax.random.fold_in(base, e), 4) for e in episodes]
+    kp = jnp.stack([k[0] for k in ks4])
+    kr = jnp.stack([k[1] for k in ks4])
+    ks = jnp.stack([k[3] for k in ks4])
+    params = jax.vmap(env.sample_params)(kp)
+    state, obs = jax.vmap(env.reset)(kr, params)
+    inits = [policy.init(k[2], 1) for k in ks4]
+    pcarry = jax.tree.map(lambda *a: jnp.concatenate(a, axis=0), *inits)
 
     def body(c, i):
         state, obs, pcarry = c
         pcarry, act = policy_act(env, policy, pcarry, obs, state, params)
-        keys = jax.random.fold_in(ks, i)[None]
+        keys = jax.vmap(lambda k: jax.random.fold_in(k, i))(ks)
         new, obs2, r, _, _, info = jax.vmap(env.step)(keys, state, act, params)
         x = new.phys
-        dcm_NB = quat.to_dcm(x.q_BN[0])
-        tr = seeker_truth(x.r_A[0], x.q_AN[0], params.site_A[0], quat.to_dcm(new.q_BN0[0]).T)
-        v_N = quat.to_dcm(x.q_AN[0]) @ x.v_A[0]  # velocity relative to the surface, N components
-        zb = dcm_NB[:, 2]
-        theta_bv = jnp.arccos(jnp.clip(zb @ v_N / jnp.maximum(jnp.linalg.norm(v_N), 1e-12), -1, 1))
-        rec = {"t_s": new.t[0], "r_A": x.r_A[0], "v_A": x.v_A[0], "w_B": x.w_B[0], "q_BN": x.q_BN[0],
-               "theta_u": tr.theta_u, "theta_v": tr.theta_v, "obs": obs[0], "thrust": act[0], "reward": r[0],
-               "theta_bv": theta_bv, "done_before": state.done[0], "mass_kg": x.m[0]}
+
+        def extra(r_A, v_A, q_BN, q_AN, q_BN0, site_A):
+            dcm_NB = quat.to_dcm(q_BN)
+            tr = seeker_truth(r_A, q_AN, site_A, quat.to_dcm(q_BN0).T)
+            v_N = quat.to_dcm(q_AN) @ v_A  # velocity relative to the surface, N components
+            zb = dcm_NB[:, 2]
+            th = jnp.arccos(jnp.clip(zb @ v_N / jnp.maximum(jnp.linalg.norm(v_N), 1e-12), -1, 1))
+            return tr.theta_u, tr.theta_v, th
+
+        tu, tv, theta_bv = jax.vmap(extra)(x.r_A, x.v_A, x.q_BN, x.q_AN, new.q_BN0, params.site_A)
+        rec = {"t_s": new.t, "r_A": x.r_A, "v_A": x.v_A, "w_B": x.w_B, "q_BN": x.q_BN,
+               "theta_u": tu, "theta_v": tv, "obs": obs, "thrust": act, "reward": r,
+               "theta_bv": theta_bv, "done_before": state.done, "mass_kg": x.m}
         return (new, obs2, pcarry), rec
 
     (state, _, _), hist = jax.jit(lambda c: jax.lax.scan(body, c, jnp.arange(env.max_steps)))((state, obs, pcarry))
     hist = {k: np.asarray(v) for k, v in hist.items()}
-    n = int(np.sum(~hist["done_before"]))
-    out = {k: v[:n] for k, v in hist.items() if k != "done_before"}
-    out["site_A"] = np.asarray(params.site_A[0])
-    out["axes_m"] = np.asarray(params.phys.axes_m[0])
-    out["cause"] = CAUSES[int(state.cause[0])]
+    out = []
+    for j in range(len(episodes)):
+        n = int(np.sum(~hist["done_before"][:, j]))
+        o = {k: v[:n, j] for k, v in hist.items() if k != "done_before"}
+        o["site_A"] = np.asarray(params.site_A[j])
+        o["axes_m"] = np.asarray(params.phys.axes_m[j])
+        o["normal_A"] = np.asarray(params.normal_A[j])
+        o["cause"] = CAUSES[int(state.cause[j])]
+        out.append(o)
     return out
 
 

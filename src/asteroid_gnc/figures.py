@@ -150,3 +150,74 @@ def plot_training(run_dir: str, out_dir: str | None = None) -> list[str]:
     fig.savefig(p1, dpi=110)
     plt.close(fig)
     return [p1]
+
+
+def _draw_scene(ax, axes_m, site_A, traj_A, title=""):
+    """Ellipsoid x^2/a^2 + y^2/b^2 + z^2/c^2 = 1 [m], the landing site and a path, asteroid frame."""
+    a, b, c = (float(x) for x in axes_m)
+    u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 40), np.linspace(0, np.pi, 20))
+    ax.plot_surface(a * np.cos(u) * np.sin(v), b * np.sin(u) * np.sin(v), c * np.cos(v), color="tan",
+                    alpha=0.35, linewidth=0.2, edgecolor="sienna", shade=True)
+    ax.scatter(*site_A, color="red", s=25, label="landing site", depthshade=False)
+    if traj_A is not None and len(traj_A):
+        ax.plot(traj_A[:, 0], traj_A[:, 1], traj_A[:, 2], color="tab:blue", lw=1.2, label="spacecraft path")
+        ax.scatter(*traj_A[-1], color="tab:blue", s=18, depthshade=False)
+    pts = np.vstack([np.array([[a, b, c], [-a, -b, -c]]), traj_A if traj_A is not None and len(traj_A) else
+                     np.zeros((0, 3))])
+    lo, hi = pts.min(0), pts.max(0)
+    mid, half = (lo + hi) / 2, (hi - lo).max() / 2
+    ax.set(xlim=(mid[0] - half, mid[0] + half), ylim=(mid[1] - half, mid[1] + half),
+           zlim=(mid[2] - half, mid[2] + half), xlabel="x_A [m]", ylabel="y_A [m]", zlabel="z_A [m]")
+    ax.set_box_aspect((1, 1, 1))
+    if title:
+        ax.set_title(title, fontsize=9)
+
+
+def plot_asteroid_3d(rec: dict, others: list[dict], path: str, title: str = "") -> str:
+    """Left: episode ``rec`` in 3-D in its asteroid's frame (ellipsoid, site, path). Right: the
+    approach paths of ``rec`` and ``others`` (each on its own asteroid) in their sites' local frames:
+    height along the surface normal against horizontal distance from the site [m]."""
+    plt = _plt()
+    fig = plt.figure(figsize=(12, 5.5))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    _draw_scene(ax, rec["axes_m"], rec["site_A"], rec["r_A"],
+                f"episode 0: {rec['cause']}, axes {np.round(rec['axes_m']).astype(int)} m")
+    ax.legend(fontsize=7, loc="upper left")
+    ax2 = fig.add_subplot(1, 2, 2)
+    for i, r in enumerate([rec] + list(others)):
+        n = r["normal_A"] if "normal_A" in r else r["site_A"] / np.linalg.norm(r["site_A"])
+        rel = r["r_A"] - r["site_A"]
+        h = rel @ n
+        horiz = np.linalg.norm(rel - np.outer(h, n), axis=1)
+        ax2.plot(horiz, h, lw=0.8, color="tab:green" if r["cause"] == "landed" else "tab:red")
+    ax2.set(xlabel="horizontal distance from site [m]", ylabel="height above site along normal [m]",
+            title=f"{1 + len(others)} approaches, each on its own asteroid (green landed, red not)")
+    ax2.grid(alpha=0.3)
+    return _save(plt, fig, path, title)
+
+
+def render_scene_rgb(axes_m, site_A, traj_A, size_px: int = 480, title: str = "") -> np.ndarray:
+    """The 3-D scene of :func:`_draw_scene` as an RGB uint8 array (size_px, size_px, 3)."""
+    plt = _plt()
+    fig = plt.figure(figsize=(size_px / 100, size_px / 100), dpi=100)
+    ax = fig.add_subplot(1, 1, 1, projection="3d")
+    _draw_scene(ax, axes_m, site_A, np.asarray(traj_A), title)
+    fig.canvas.draw()
+    img = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+    plt.close(fig)
+    return img
+
+
+def animate_episode(rec: dict, path: str, frames: int = 48, fps: int = 12) -> str:
+    """A GIF of one recorded episode: the spacecraft's path growing over the asteroid (asteroid frame)."""
+    from PIL import Image
+
+    n = len(rec["t_s"])
+    idx = np.unique(np.linspace(1, n, min(frames, n)).astype(int))
+    imgs = [Image.fromarray(render_scene_rgb(rec["axes_m"], rec["site_A"], rec["r_A"][:k], 420,
+                                             f"t = {rec['t_s'][k - 1]:.0f} s, range "
+                                             f"{np.linalg.norm(rec['r_A'][k - 1] - rec['site_A']):.1f} m"))
+            for k in idx]
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    imgs[0].save(path, save_all=True, append_images=imgs[1:] + [imgs[-1]] * fps, duration=int(1000 / fps), loop=0)
+    return path

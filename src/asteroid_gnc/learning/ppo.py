@@ -95,8 +95,8 @@ class Learner:
         env_cfg = make_config(cfg.preset)
         if env_overrides:
             env_cfg = with_overrides(env_cfg, env_overrides)
-        if env_cfg.sim.dtype != "float32":
-            raise ValueError("training runs in float32: use sim.dtype=float32 for the training preset")
+        if env_cfg.sim.dtype != "float32":  # training runs in float32 (noise dominates rounding there)
+            env_cfg = with_overrides(env_cfg, {"sim.dtype": "float32"})
         self.env_config = env_cfg
         self.env = Env(env_cfg)
         n_dev = jax.local_device_count()

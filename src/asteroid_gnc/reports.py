@@ -1,0 +1,253 @@
+"""The demo and the paper's experiments as reproducible Markdown reports.
+
+``asteroid-gnc demo``: the shipped ``paper`` policy flies 500 episodes of preset ``paper``; the
+results table is printed beside the paper's Table 8 and figures go to ``reports/demo/``.
+
+``asteroid-gnc reproduce [--episodes N] [--only NAME ...]`` writes ``reports/<name>.md`` for each
+experiment of :data:`EXPERIMENTS` (its tables with 95 % Wilson intervals, the command that made it)
+and ``reports/README.md`` (the summary). Every Monte Carlo uses seed 0 unless stated, so two
+tables in one report compare policies or settings on the same episodes' random draws.
+"""
+
+from __future__ import annotations
+
+import os
+import shlex
+import sys
+import time
+
+from .config import make_config, with_overrides
+
+#: The paper's Table 8 (5,000 episodes) and the authors' reference-code test (shared/notes).
+PAPER_TABLE8 = {"terminal_position_cm": (2.7, None, 20.2), "terminal_velocity_cms": (3.1, None, 11.0),
+                "rotational_velocity_mrads": (None, 3.6, 25.3), "fuel_kg": (1.43, 0.25, 2.80), "good_landing_pct": 99.78}
+REFERENCE_CODE = {"terminal_position_cm": (2.2, None, 17.0), "terminal_velocity_cms": (2.5, None, 10.6),
+                  "fuel_kg": (1.316, 0.200, 2.92), "good_landing_pct": 99.98}
+
+ROWS = (("Terminal Position (cm)", "terminal_position_cm"), ("Terminal Velocity (cm/s)", "terminal_velocity_cms"),
+        ("Rotational Velocity (mrad/s)", "rotational_velocity_mrads"), ("Fuel (kg)", "fuel_kg"))
+
+
+def _f(x, fmt="{:.2f}"):
+    return "-" if x is None else fmt.format(x)
+
+
+def beside_paper(s: dict, label: str = "ours") -> str:
+    """Markdown table: our statistics beside the paper's Table 8 and the reference code's test."""
+    out = [f"| Parameter | {label} mean | std | max | paper mean | std | max | ref. code mean | max |",
+           "|---|---|---|---|---|---|---|---|---|"]
+    for name, k in ROWS:
+        st = s[k]
+        p = PAPER_TABLE8.get(k, (None, None, None))
+        r = REFERENCE_CODE.get(k, (None, None, None))
+        ours = ("n/a",) * 3 if st["n"] == 0 else (f"{st['mean']:.2f}", f"{st['std']:.2f}", f"{st['max']:.2f}")
+        out.append(f"| {name} | {' | '.join(ours)} | {_f(p[0])} | {_f(p[1])} | {_f(p[2])} | {_f(r[0])} | {_f(r[2])} |")
+    lo, hi = s["good_landing_ci95"]
+    out.append(f"| Good landing (%) | **{s['good_landing_pct']:.2f}** [{lo:.2f}, {hi:.2f}] | | | "
+               f"{PAPER_TABLE8['good_landing_pct']:.2f} | | | {REFERENCE_CODE['good_landing_pct']:.2f} | |")
+    causes = ", ".join(f"{k} {v}" for k, v in s["causes"].items())
+    out.append(f"\n{s['episodes']} episodes, {s['landed']} landed; causes: {causes}. Statistics over landed "
+               "episodes; rotational velocity is the signed worst-axis body rate (paper reports its std).")
+    return "\n".join(out)
+
+
+def _row(name: str, s: dict) -> str:
+    lo, hi = s["good_landing_ci95"]
+    pos, spd, fuel = s["terminal_position_cm"], s["terminal_velocity_cms"], s["fuel_kg"]
+    g = lambda st, k: "n/a" if st["n"] == 0 else f"{st[k]:.2f}"  # noqa: E731
+    causes = ", ".join(f"{k} {v}" for k, v in s["causes"].items() if k != "landed")
+    return (f"| {name} | {s['good_landing_pct']:.2f} | [{lo:.2f}, {hi:.2f}] | {g(pos, 'mean')} / {g(pos, 'max')} | "
+            f"{g(spd, 'mean')} / {g(spd, 'max')} | {g(fuel, 'mean')} | {causes or '-'} |")
+
+
+HEADER = ("| case | good landing % | 95 % CI | position cm mean / max | speed cm/s mean / max | fuel kg | failures |\n"
+          "|---|---|---|---|---|---|---|")
+
+
+class Runner:
+    """Caches environments; runs Monte Carlo tests and returns their summaries."""
+
+    def __init__(self, episodes: int, seed: int = 0, dtype: str = "float64", progress: bool = True):
+        self.episodes, self.seed, self.dtype, self.progress = episodes, seed, dtype, progress
+
+    def summary(self, policy: str, preset: str = "paper", overrides: dict | None = None, mode: str = "greedy",
+                episodes: int | None = None):
+        from .env import Env
+        from .evaluation import monte_carlo, summarize
+        from .policies import make_policy
+
+        cfg = with_overrides(make_config(preset), dict(overrides or {}, **{"sim.dtype": self.dtype}))
+        env = Env(cfg)
+        pol = make_policy(policy, env, mode=mode)
+        res = monte_carlo(env, pol, episodes or self.episodes, seed=self.seed, progress=self.progress,
+                          label=f"{policy} {preset} {overrides or ''}"[:60])
+        return summarize(res), res
+
+
+# ---------------------------------------------------------------------- experiments
+def exp_table8(r: Runner) -> str:
+    s, res = r.summary("paper")
+    s2, _ = r.summary("paper", mode="sample")
+    return ("Shipped `paper` policy (Table 6 architecture), greedy (a thruster fires where its mean > 0), "
+            f"preset `paper`, seed {r.seed}, float64.\n\n" + beside_paper(s) + "\n\nThe same policy flown as trained "
+            "(thrusters sampled from its Gaussian, seeded per episode):\n\n" + beside_paper(s2, "sampled")
+            + f"\n\nWall time of the greedy test: {res['wall_s']:.1f} s (compile included).")
+
+
+def exp_increased_variation(r: Runner) -> str:
+    cases = [("paper (Table 4/5 ranges)", {}),
+             ("sensor biases 0.1 (range, angle, attitude, rate)", {"sensors.range_bias_max": 0.1,
+                                                                   "sensors.angle_bias_max": 0.1,
+                                                                   "sensors.attitude_bias_max": 0.1,
+                                                                   "sensors.rate_bias_max": 0.1}),
+             ("failure scale U(0.40, 1)", {"spacecraft.failure_scale_range": (0.40, 1.0)}),
+             ("spin rate up to 6e-4 rad/s", {"asteroid.spin_rate_range_rads": (1e-6, 6e-4)}),
+             ("centre of mass +-0.2 m", {"spacecraft.com_offset_max_m": 0.2})]
+    lines = []
+    for pol in ("paper", "compact"):
+        lines += [f"\n### policy `{pol}`\n", HEADER]
+        for name, ov in cases:
+            lines.append(_row(name, r.summary(pol, "paper", ov)[0]))
+        lines.append(_row("all together (preset `increased-variation`)", r.summary(pol, "increased-variation")[0]))
+    return "The paper's \"Increased Parameter Variation\" section: each change alone, then all together.\n" + "\n".join(lines)
+
+
+def exp_small_lander(r: Runner) -> str:
+    from .policies.trained import shipped_names
+
+    if "small-lander" not in shipped_names():
+        return "No shipped `small-lander` policy: train one with `asteroid-gnc train --preset small-lander`."
+    s, _ = r.summary("small-lander", "small-lander")
+    s_p, _ = r.summary("paper", "small-lander")
+    return ("The paper's small-lander experiment (20 cm cube, 5 kg, 10 mN thrusters): its own policy, and the "
+            "500 kg spacecraft's `paper` policy flown on it.\n\n" + HEADER + "\n" + _row("`small-lander` policy", s)
+            + "\n" + _row("`paper` policy (not trained for it)", s_p))
+
+
+def exp_target_offset(r: Runner) -> str:
+    lines = [HEADER]
+    for d in (10.0, 7.5, 5.0, 2.5, 1.0):
+        lines.append(_row(f"d = {d} m", r.summary("paper", "paper", {"task.target_offset_m": d})[0]))
+    lines.append(_row("d = 0 (stop at the site's tangent plane)", r.summary(
+        "paper", "paper", {"task.target_offset_m": 0.0, "task.landing_mode": "plane"})[0]))
+    return ("Target offset d (the policy was trained with d = 10 m; the observation's t_go uses the range "
+            "adjusted by d).\n\n" + "\n".join(lines))
+
+
+def exp_failure_floor(r: Runner) -> str:
+    lines = [HEADER]
+    for f in (0.50, 0.45, 0.40, 0.35):
+        lines.append(_row(f"failure scale U({f:.2f}, 1)", r.summary("paper", "paper", {"spacecraft.failure_scale_range": (f, 1.0)})[0]))
+    return "Failure floor: the failed thruster keeps a fraction U(f_min, 1) of its thrust (paper: 0.5).\n\n" + "\n".join(lines)
+
+
+def exp_spin_rate(r: Runner) -> str:
+    lines = [HEADER]
+    for w in (5e-4, 7.5e-4, 1e-3, 1.5e-3, 2e-3, 3e-3):
+        lines.append(_row(f"spin rate up to {w:.1e} rad/s", r.summary("paper", "paper", {"asteroid.spin_rate_range_rads": (1e-6, w)})[0]))
+    return "Spin rate: the asteroid's maximum spin rate raised until landing breaks (paper: 5e-4 rad/s).\n\n" + "\n".join(lines)
+
+
+def exp_com(r: Runner) -> str:
+    lines = [HEADER]
+    for c in (0.05, 0.1, 0.2):
+        lines.append(_row(f"centre of mass +-{c} m", r.summary("paper", "paper", {"spacecraft.com_offset_max_m": c})[0]))
+    return "Centre-of-mass variation (paper: 0.05 m in training).\n\n" + "\n".join(lines)
+
+
+def exp_recurrent_vs_mlp(r: Runner) -> str:
+    from .policies.trained import shipped_names
+
+    lines = []
+    for preset in ("paper", "increased-variation"):
+        lines += [f"\n### preset `{preset}`\n", HEADER]
+        for pol in ("paper", "compact", "mlp"):
+            if pol in shipped_names():
+                lines.append(_row(f"`{pol}`", r.summary(pol, preset)[0]))
+    return ("Recurrent (GRU) against MLP policies on the same episodes (see the README for the training "
+            "budgets).\n" + "\n".join(lines))
+
+
+def exp_baselines(r: Runner) -> str:
+    lines = [HEADER]
+    for pol in ("paper", "compact", "drdv", "zemzev", "drdv-seeker", "zemzev-seeker"):
+        lines.append(_row(f"`{pol}`", r.summary(pol, "paper")[0]))
+    return ("Learned policies against the classical guidance laws (ideal navigation, and seeker-only navigation), "
+            "preset `paper`, same episodes.\n\n" + "\n".join(lines))
+
+
+EXPERIMENTS = {
+    "table8": exp_table8, "increased-variation": exp_increased_variation, "small-lander": exp_small_lander,
+    "target-offset": exp_target_offset, "failure-floor": exp_failure_floor, "spin-rate": exp_spin_rate,
+    "com": exp_com, "recurrent-vs-mlp": exp_recurrent_vs_mlp, "baselines": exp_baselines,
+}
+
+
+def reproduce(out_dir: str = "reports", episodes: int = 5000, only=None, seed: int = 0, progress: bool = True) -> list[str]:
+    """Run the experiments (all, or ``only``) and write their reports; returns the written paths."""
+    names = list(only) if only else list(EXPERIMENTS)
+    for n in names:
+        if n not in EXPERIMENTS:
+            raise ValueError(f"unknown experiment {n!r}; allowed: {', '.join(EXPERIMENTS)}")
+    os.makedirs(out_dir, exist_ok=True)
+    r = Runner(episodes, seed, progress=progress)
+    paths, summary = [], []
+    for n in names:
+        t0 = time.perf_counter()
+        body = EXPERIMENTS[n](r)
+        wall = time.perf_counter() - t0
+        cmd = f"asteroid-gnc reproduce --only {n} --episodes {episodes} --seed {seed}"
+        text = (f"# {n}\n\nMade by `{cmd}` ({episodes} episodes per row, float64, {wall:.0f} s on "
+                f"{os.cpu_count()} CPU cores).\n\n{body}\n")
+        p = os.path.join(out_dir, f"{n}.md")
+        with open(p, "w") as f:
+            f.write(text)
+        paths.append(p)
+        summary.append(f"- [{n}]({n}.md): {body.splitlines()[0][:140]}")
+        print(f"wrote {p} ({wall:.0f} s)", file=sys.stderr)
+    readme = os.path.join(out_dir, "README.md")
+    old = {}
+    if os.path.isfile(readme):  # keep entries of experiments not rerun
+        for ln in open(readme):
+            if ln.startswith("- ["):
+                old[ln[3:ln.index("]")]] = ln.rstrip("\n")
+    for ln in summary:
+        old[ln[3:ln.index("]")]] = ln
+    with open(readme, "w") as f:
+        f.write("# Reports\n\nWritten by `asteroid-gnc reproduce`; one file per experiment.\n\n")
+        f.write("\n".join(old[k] for k in EXPERIMENTS if k in old) + "\n")
+    paths.append(readme)
+    return paths
+
+
+def demo(policy: str = "paper", episodes: int = 500, seed: int = 0, out_dir: str = "reports/demo",
+         progress: bool = True) -> str:
+    """Fly the shipped policy, print the table beside the paper's, write the figures."""
+    from .env import Env
+    from .evaluation import format_table, monte_carlo, record_episodes, summarize
+    from .figures import animate_episode, plot_asteroid_3d, plot_histograms, plot_trajectory
+    from .policies import make_policy
+
+    t0 = time.perf_counter()
+    env = Env("paper", dtype="float64")
+    pol = make_policy(policy, env)
+    res = monte_carlo(env, pol, episodes, seed=seed, progress=progress, label="demo")
+    s = summarize(res)
+    print(format_table(s, f"policy={policy} preset=paper episodes={episodes} seed={seed} float64, "
+                          f"{res['wall_s']:.1f} s (compile included)"))
+    print()
+    print(beside_paper(s))
+    recs = record_episodes(env, pol, seed, range(8))
+    os.makedirs(out_dir, exist_ok=True)
+    paths = [plot_trajectory(recs[0], os.path.join(out_dir, "trajectory.png"),
+                             f"{policy}: episode 0 of seed {seed} ({recs[0]['cause']})"),
+             plot_histograms(res, os.path.join(out_dir, "histograms.png"), f"{policy}: {episodes} episodes"),
+             plot_asteroid_3d(recs[0], recs[1:], os.path.join(out_dir, "asteroid.png"),
+                              f"{policy} on preset paper, seed {seed}"),
+             animate_episode(recs[0], os.path.join(out_dir, "episode.gif"))]
+    print(f"\nfigures: {', '.join(paths)}  (total {time.perf_counter() - t0:.0f} s)")
+    cmd = " ".join(shlex.quote(a) for a in sys.argv)
+    with open(os.path.join(out_dir, "README.md"), "w") as f:
+        f.write(f"# demo\n\nMade by `{cmd}`.\n\n{beside_paper(s)}\n\n![trajectory](trajectory.png)\n"
+                "![asteroid](asteroid.png)\n![episode](episode.gif)\n![histograms](histograms.png)\n")
+    return out_dir
