@@ -55,3 +55,22 @@ def test_make_vec_gives_native_vector_env_with_same_step_autoreset():
     state, _ = venv._carry
     assert float(state.t[0]) == 10.0 and int(state.steps[0]) == 0
     assert np.all(np.asarray(state.steps[1:]) == t + 1)
+
+
+def test_rgb_array_render_shows_the_episode():
+    env = gymnasium.make(ENV_ID, preset="paper", render_mode="rgb_array")
+    env.reset(seed=2)
+    img0 = env.render()
+    for _ in range(3):
+        env.step(np.array([0] * 10 + [1, 1], dtype=np.int8))
+    img = env.render()
+    assert img.shape == (480, 480, 3) and img.dtype == np.uint8
+    assert img.std() > 10  # a drawn scene, not a blank canvas
+    assert not np.array_equal(img0, img)  # the path grew
+    from asteroid_gnc.gym import AsteroidLandingEnv
+
+    try:
+        AsteroidLandingEnv(render_mode="ansi")
+        raise AssertionError("expected a ValueError")
+    except ValueError as e:
+        assert "rgb_array" in str(e)

@@ -177,6 +177,10 @@ class Env:
             return jax.jit(f)
         return self._cached("_j_step_flat", make)
 
+    def unflatten_params(self, params_flat):
+        """EpisodeParams from the flat vector of :meth:`jit_reset_flat`."""
+        return self._flat_codec()[1](params_flat)
+
     def unflatten_state(self, state_flat):
         """EnvState from a flat state vector."""
         return self._flat_codec()[0](state_flat)

@@ -48,15 +48,20 @@ def _np_info(info, idx=None):
 
 
 class AsteroidLandingEnv(gymnasium.Env):
-    """One episode at a time; see :mod:`asteroid_gnc.env` for the env card."""
+    """One episode at a time; see :mod:`asteroid_gnc.env` for the env card.
 
-    metadata = {"render_modes": []}
+    ``render_mode="rgb_array"``: :meth:`render` returns the 3-D view of the episode so far in the
+    asteroid frame (ellipsoid, landing site, the spacecraft's path) as a (480, 480, 3) uint8 array.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
     def __init__(self, preset: str = "paper", dtype: str = "float32", render_mode=None, **overrides):
-        if render_mode is not None:
-            raise ValueError(f"render_mode {render_mode!r} is not supported (allowed: None)")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode {render_mode!r} is not supported (allowed: None, 'rgb_array')")
         self.core = _core(preset, dtype, overrides)
-        self.render_mode = None
+        self.render_mode = render_mode
+        self._path = []
         self.observation_space = _obs_space()
         self.action_space = spaces.MultiBinary(self.core.n_thrusters)
         self._reset = self.core.jit_reset_flat
@@ -69,7 +74,21 @@ class AsteroidLandingEnv(gymnasium.Env):
         self._key = jax.random.PRNGKey(int(self.np_random.integers(0, 2**31 - 1)))
         self._key, k = jax.random.split(self._key)
         self._state, self._params, obs = self._reset(k)
+        self._path = [self._position()] if self.render_mode else []
         return np.asarray(obs, dtype=np.float32), {"preset": self.core.config.preset}
+
+    def _position(self):
+        return np.asarray(self.core.unflatten_state(self._state).phys.r_A, float)
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        if self._state is None:
+            raise RuntimeError("call reset() before render()")
+        from .figures import render_scene_rgb
+
+        p = self.core.unflatten_params(self._params)
+        return render_scene_rgb(np.asarray(p.phys.axes_m), np.asarray(p.site_A), np.asarray(self._path))
 
     def step(self, action):
         if self._state is None:
@@ -80,6 +99,8 @@ class AsteroidLandingEnv(gymnasium.Env):
         self._key, k = jax.random.split(self._key)
         self._state, packed = self._step(k, self._state, jnp.asarray(a, self.core.dtype), self._params)
         obs, r, term, trunc, info = self.core.unpack(packed)
+        if self.render_mode:
+            self._path.append(self._position())
         return obs.astype(np.float32), r, term, trunc, info
 
 
