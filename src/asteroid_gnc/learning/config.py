@@ -81,8 +81,9 @@ class PPOConfig:
     """Updates between checkpoints (and one at exit)."""
     test_every: int = 25
     """Updates between greedy tests (0: never)."""
-    test_preset: str = "paper"
-    """Preset of the periodic greedy test (ellipsoid gravity, as the final Monte Carlo)."""
+    test_preset: str = ""
+    """Preset of the periodic greedy test ("": ``paper`` when training on ``paper-train``, else the
+    training preset; ellipsoid gravity, as the final Monte Carlo)."""
     test_episodes: int = 256
     """Episodes per periodic greedy test."""
     test_seed: int = 987_654
@@ -92,6 +93,12 @@ class PPOConfig:
         def bad(name, why):
             return ValueError(f"ppo.{name} = {getattr(self, name)!r}: {why}")
 
+        from ..config import PRESETS
+
+        if self.preset not in PRESETS:
+            raise bad("preset", f"allowed: {', '.join(PRESETS)}")
+        if self.test_preset and self.test_preset not in PRESETS:
+            raise bad("test_preset", f"allowed: '' or {', '.join(PRESETS)}")
         if self.arch not in ARCHS:
             raise bad("arch", f"allowed: {', '.join(ARCHS)}")
         if self.advantage not in ("mc", "gae"):
@@ -120,6 +127,12 @@ class PPOConfig:
             raise bad("clip_init", f"must lie in [clip_min, clip_max] = [{self.clip_min}, {self.clip_max}]")
         if not (self.clip_factor > 1 and self.kl_stop > 1):
             raise ValueError("ppo.clip_factor and ppo.kl_stop must be > 1")
+
+    @property
+    def test_preset_resolved(self) -> str:
+        if self.test_preset:
+            return self.test_preset
+        return "paper" if self.preset == "paper-train" else self.preset
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

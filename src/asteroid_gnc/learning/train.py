@@ -83,7 +83,7 @@ class Trainer:
             raise ValueError(f"{self.ckpt_path} exists: pass --resume to continue that run, or use another --run")
         self.cfg, self.env_overrides = cfg, env_overrides
         self.learner = Learner(cfg, env_overrides)
-        self.test_env = Env(make_config(cfg.test_preset, dtype="float32"))
+        self.test_env = Env(make_config(cfg.test_preset_resolved, dtype="float32"))
         self._test = greedy_test_fn(self.test_env, self.learner.static, cfg.normalize_obs)
         self.wall_s = 0.0
         if resume:
