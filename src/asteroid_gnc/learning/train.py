@@ -6,6 +6,8 @@ A run folder holds:
   every ``checkpoint_every`` updates and at exit (also on SIGINT / SIGTERM, after the running update);
 * ``policy.npz`` + ``policy.json`` - the greedy policy of the last checkpoint, flyable with
   ``asteroid-gnc evaluate --policy runs/NAME/policy.npz``;
+* ``best.npz`` + ``best.json`` - the policy of the best periodic greedy test so far (good-landing
+  rate, then lower mean fuel), selected on the held-out test seed, never on evaluation seeds;
 * ``log.jsonl`` - one row per update (every reward term, terminal miss and speed, good-landing rate,
   KL, clip, std, losses, env-steps, wall time; ``test/*`` fields on test updates);
 * ``tb/`` - the same scalars as TensorBoard event files (``tensorboard --logdir runs``).
@@ -86,9 +88,11 @@ class Trainer:
         self.test_env = Env(make_config(cfg.test_preset_resolved, dtype="float32"))
         self._test = greedy_test_fn(self.test_env, self.learner.static, cfg.normalize_obs)
         self.wall_s = 0.0
+        self.best = None  # (good-landing rate, -fuel) of the best greedy test
         if resume:
             self.state, meta = self.load_checkpoint(self.ckpt_path)
             self.wall_s = float(meta["wall_s"])
+            self.best = tuple(meta["best_test"]) if meta.get("best_test") else None
             self._truncate_log(int(meta["updates"]))
         else:
             os.makedirs(run_dir, exist_ok=True)
@@ -115,6 +119,7 @@ class Trainer:
             "arch": self.cfg.arch, "n_devices": L.n_devices, "updates": int(ts.updates[0]),
             "env_steps": int(ts.env_steps[0]), "episodes": int(ts.episodes[0]), "wall_s": self.wall_s,
             "policy_params": count_params(L.model(L.host_params(ts)[0]).policy), "machine": _machine(),
+            "best_test": list(self.best) if self.best else None,
         }
 
     def save_checkpoint(self):
@@ -192,6 +197,14 @@ class Trainer:
                 u = int(m["updates"])
                 if cfg.test_every and u % cfg.test_every == 0:
                     m.update(self.greedy_test())
+                    fuel = m["test/fuel_kg_mean"]
+                    score = (m["test/good_landing"], -fuel if np.isfinite(fuel) else -1e9)
+                    if self.best is None or score > self.best:
+                        self.best = score
+                        self.export_policy(os.path.join(self.run_dir, "best"),
+                                           {"selected_by": f"greedy test on preset {cfg.test_preset_resolved}, "
+                                                           f"seed {cfg.test_seed}, {cfg.test_episodes} episodes",
+                                            "test_good_landing": score[0], "test_fuel_kg": fuel})
                 now = time.perf_counter()
                 self.wall_s += now - t_prev
                 t_prev = now
