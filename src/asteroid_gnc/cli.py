@@ -1,7 +1,7 @@
 """Command line: ``asteroid-gnc [demo|evaluate|train|plot-training|reproduce|presets|fields] ...``.
 
-With no sub-command it runs the built-in default job: the scripted seeker policy flying a short
-batched Monte Carlo of preset ``paper`` and printing its results table.
+With no sub-command it runs the built-in default job, ``demo``: the shipped ``paper`` policy flying a
+500-episode Monte Carlo of preset ``paper``, its results table beside the paper's, and figures.
 """
 
 from __future__ import annotations
@@ -181,7 +181,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="asteroid-gnc", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="cmd")
     e = sub.add_parser("evaluate", help="Monte Carlo of a policy, printing the paper's results table")
-    e.add_argument("--policy", default="scripted",
+    e.add_argument("--policy", default="paper",
                    help="registered or shipped policy name, a policy/checkpoint .npz, or file.py[:factory]")
     e.add_argument("--act", default="greedy", choices=["greedy", "sample"],
                    help="trained policies: fire where the mean > 0 (greedy, the paper's test) or sample")
@@ -224,7 +224,7 @@ def main(argv=None) -> int:
     sub.add_parser("fields", help="list config fields that --set accepts")
     args = p.parse_args(argv)
     if args.cmd is None:
-        args = p.parse_args(["evaluate"] + (argv or []))
+        args = p.parse_args(["demo"] + (argv or []))
     if args.cmd == "presets":
         from .config import PRESETS
 

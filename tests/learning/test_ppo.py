@@ -123,6 +123,18 @@ def test_resume_is_bitwise_identical_and_errors_are_clear(tmp_path):
     rows = [json.loads(x) for x in open(tmp_path / "b" / "log.jsonl")]
     assert [r["updates"] for r in rows] == [1, 2, 3, 4, 5]
 
+    # the learning-curve figure is drawn from the log
+    from asteroid_gnc.figures import plot_training
+
+    (png,) = plot_training(str(tmp_path / "b"))
+    assert os.path.getsize(png) > 10_000
+    # the CLI rejects bad input where it enters
+    from asteroid_gnc import cli
+
+    assert cli.main(["train", "--run", str(tmp_path / "c"), "--set", "no_such_field=1", "--quiet"]) == 2
+    assert cli.main(["train", "--run", str(tmp_path / "c"), "--set", "epochs=0", "--quiet"]) == 2
+    assert cli.main(["train", "--run", str(tmp_path / "missing"), "--resume", "--quiet"]) == 2
+    assert cli.main(["plot-training", str(tmp_path / "missing")]) == 2
     # a run folder that already holds a checkpoint is not overwritten without --resume
     with pytest.raises(ValueError, match="--resume"):
         _trainer(tmp_path / "a", 6 * per)
