@@ -124,7 +124,9 @@ def cmd_train(args) -> int:
             kw["seed"] = args.seed
         cfg = PPOConfig().replace(**kw)
         with_overrides(make_config(cfg.preset), env_sets)  # validate the environment overrides here
-        tr = Trainer(args.run, cfg, env_sets, resume=args.resume, progress=not args.quiet)
+        if args.init_from and args.resume:
+            raise ValueError("--init-from starts a new run; it cannot be combined with --resume")
+        tr = Trainer(args.run, cfg, env_sets, resume=args.resume, progress=not args.quiet, init_from=args.init_from)
     except (ValueError, CheckpointError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -200,6 +202,8 @@ def main(argv=None) -> int:
     t.add_argument("--run", required=True, metavar="DIR", help="run folder (checkpoint, logs, policy)")
     t.add_argument("--resume", action="store_true", help="continue the run in DIR from its checkpoint")
     t.add_argument("--total-env-steps", type=int, default=None)
+    t.add_argument("--init-from", default=None, metavar="CHECKPOINT",
+                   help="start from another run's networks, optimizer and normaliser (a second stage)")
     t.add_argument("--seed", type=int, default=None)
     t.add_argument("--set", action="append", metavar="FIELD=VALUE",
                    help="PPO (ppo.FIELD or a PPOConfig name) or environment override (repeatable)")

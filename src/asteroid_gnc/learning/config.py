@@ -63,6 +63,14 @@ class PPOConfig:
     """Stop the epochs of an update once a minibatch's KL exceeds kl_stop * kl_target."""
     init_std: float = 1.0
     """Initial exploration standard deviation of the Gaussian (fire where the sample > 0)."""
+    std_cap_final: float = 0.0
+    """Anneal a cap on the exploration std (0: off): std <= cap(t), cap falling geometrically from
+    ``std_cap_start`` to this over ``std_cap_steps`` env-steps of the run. As the cap falls the sampled
+    policy approaches the greedy one (mean > 0), so the policy learns to land without dithering."""
+    std_cap_start: float = 1.0
+    """Cap at the start of the run (see std_cap_final)."""
+    std_cap_steps: int = 10_000_000
+    """Env-steps over which the cap falls (see std_cap_final)."""
     value_scale: float = 10.0
     """V = value_scale x network output and the value loss is taken on returns / value_scale, so the
     tanh value network works at O(1) (returns here reach -50 .. +10; without it the 5-unit output
@@ -104,7 +112,7 @@ class PPOConfig:
         if self.advantage not in ("mc", "gae"):
             raise bad("advantage", "allowed: mc, gae")
         for n in ("n_envs", "rollout_steps", "bptt_chunk", "epochs", "minibatches", "total_env_steps",
-                  "checkpoint_every", "test_episodes"):
+                  "checkpoint_every", "test_episodes", "std_cap_steps"):
             v = getattr(self, n)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 raise bad(n, "must be a positive integer")
@@ -115,7 +123,7 @@ class PPOConfig:
         if self.rollout_steps % self.bptt_chunk:
             raise bad("bptt_chunk", f"must divide rollout_steps = {self.rollout_steps}")
         for n in ("lr_policy", "lr_value", "max_grad_norm", "kl_target", "clip_init", "clip_min", "clip_max",
-                  "init_std", "value_coef", "value_scale"):
+                  "init_std", "value_coef", "value_scale", "std_cap_start"):
             v = getattr(self, n)
             if not (isinstance(v, (int, float)) and v > 0 and v < float("inf")):
                 raise bad(n, "must be a finite number > 0")
@@ -123,6 +131,8 @@ class PPOConfig:
             v = getattr(self, n)
             if not (isinstance(v, (int, float)) and 0 <= v <= 1):
                 raise bad(n, "must be in [0, 1]")
+        if not (isinstance(self.std_cap_final, (int, float)) and 0 <= self.std_cap_final < float("inf")):
+            raise bad("std_cap_final", "must be a finite number >= 0 (0: off)")
         if not self.clip_min <= self.clip_init <= self.clip_max:
             raise bad("clip_init", f"must lie in [clip_min, clip_max] = [{self.clip_min}, {self.clip_max}]")
         if not (self.clip_factor > 1 and self.kl_stop > 1):

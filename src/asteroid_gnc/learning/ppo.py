@@ -76,6 +76,19 @@ def _scale_obs(cfg: PPOConfig, stats, obs):
     return nz.normalize(stats, obs) if cfg.normalize_obs else obs
 
 
+def std_cap(cfg: PPOConfig, env_steps):
+    """log of the exploration-std cap after ``env_steps`` (+inf when the cap is off)."""
+    if cfg.std_cap_final <= 0:
+        return jnp.asarray(jnp.inf, jnp.float32)
+    frac = jnp.minimum(env_steps.astype(jnp.float32) / cfg.std_cap_steps, 1.0)
+    a, b = jnp.log(cfg.std_cap_start), jnp.log(cfg.std_cap_final)
+    return (a + (b - a) * frac).astype(jnp.float32)
+
+
+def _capped(params, log_cap):
+    return eqx.tree_at(lambda p: p.log_std, params, jnp.minimum(params.log_std, log_cap))
+
+
 def servo_clip(cfg: PPOConfig, clip, kl):
     """The reference code's KL servo: eps * f if KL < target/2, eps / f if KL > 2 target, else eps;
     kept in [clip_min, clip_max]."""
@@ -262,7 +275,8 @@ class Learner:
     def _update_local(self, ts: TrainState):
         cfg = self.cfg
         key, k_roll, k_perm = jax.random.split(ts.key, 3)
-        ts = ts._replace(key=key)
+        log_cap = std_cap(cfg, ts.env_steps)
+        ts = ts._replace(key=key, params=_capped(ts.params, log_cap))
         obs_stats = ts.obs_stats
         ts, traj, v_last = self._rollout(ts, k_roll)
         adv, ret = self.advantages(traj, v_last)
@@ -288,7 +302,7 @@ class Learner:
             p_p, p_v = _parts(params)
             up_p, opt_p2 = self.opt_policy.update(g_p, opt_p, p_p)
             up_v, opt_v2 = self.opt_value.update(g_v, opt_v, p_v)
-            new = _join(params, optax.apply_updates(p_p, up_p), optax.apply_updates(p_v, up_v))
+            new = _capped(_join(params, optax.apply_updates(p_p, up_p), optax.apply_updates(p_v, up_v)), log_cap)
             keep = lambda a, b: jax.tree.map(lambda x, y: jnp.where(stopped, x, y), a, b)  # noqa: E731
             params, opt_p, opt_v = keep(params, new), keep(opt_p, opt_p2), keep(opt_v, opt_v2)
             return (params, opt_p, opt_v, stopped), dict(aux, applied=~stopped)

@@ -48,9 +48,11 @@ def run_config(cfg: PPOConfig, env_overrides: dict) -> dict:
     return {"ppo": cfg.to_dict(), "env_overrides": dict(sorted((env_overrides or {}).items()))}
 
 
-def resume_hash(cfg: PPOConfig, env_overrides: dict) -> str:
+def resume_hash(cfg: PPOConfig, env_overrides: dict, keys=None) -> str:
+    """Hash of the settings a resume must keep; ``keys``: the PPO fields of the saved run (fields
+    added to PPOConfig since then take their defaults, which reproduce the old behaviour)."""
     d = run_config(cfg, env_overrides)
-    d["ppo"] = {k: v for k, v in d["ppo"].items() if k not in RESUME_FREE}
+    d["ppo"] = {k: v for k, v in d["ppo"].items() if k not in RESUME_FREE and (keys is None or k in keys)}
     return config_hash(d)
 
 
@@ -58,7 +60,7 @@ class Trainer:
     """Owns a run folder; ``run()`` trains to ``cfg.total_env_steps``."""
 
     def __init__(self, run_dir: str, cfg: PPOConfig, env_overrides: dict | None = None, resume: bool = False,
-                 progress: bool = True, tensorboard: bool = True):
+                 progress: bool = True, tensorboard: bool = True, init_from: str | None = None):
         self.run_dir, self.progress = run_dir, progress
         self.ckpt_path = os.path.join(run_dir, "checkpoint.npz")
         self.log_path = os.path.join(run_dir, "log.jsonl")
@@ -81,8 +83,11 @@ class Trainer:
             if diff:
                 raise ValueError(f"--resume: settings differ from the saved run (given, saved): {diff}")
             env_overrides = saved_env
+            self.init_info = meta.get("init_from")
         elif os.path.exists(self.ckpt_path):
             raise ValueError(f"{self.ckpt_path} exists: pass --resume to continue that run, or use another --run")
+        if not resume:
+            self.init_info = None
         self.cfg, self.env_overrides = cfg, env_overrides
         self.learner = Learner(cfg, env_overrides)
         self.test_env = Env(make_config(cfg.test_preset_resolved, dtype="float32"))
@@ -97,6 +102,8 @@ class Trainer:
         else:
             os.makedirs(run_dir, exist_ok=True)
             self.state = self.learner.init_state()
+            if init_from:
+                self._init_from(init_from)
             with open(os.path.join(run_dir, "config.json"), "w") as f:
                 json.dump(run_config(cfg, env_overrides), f, indent=1, sort_keys=True)
             open(self.log_path, "w").close()
@@ -119,8 +126,28 @@ class Trainer:
             "arch": self.cfg.arch, "n_devices": L.n_devices, "updates": int(ts.updates[0]),
             "env_steps": int(ts.env_steps[0]), "episodes": int(ts.episodes[0]), "wall_s": self.wall_s,
             "policy_params": count_params(L.model(L.host_params(ts)[0]).policy), "machine": _machine(),
-            "best_test": list(self.best) if self.best else None,
+            "best_test": list(self.best) if self.best else None, "init_from": self.init_info,
         }
+
+    def _init_from(self, path: str):
+        """Start from another run's networks, optimizer states and normaliser (fresh episodes,
+        counters and clip): a second training stage under a new config."""
+        arrays, meta = ck.load_arrays(path, kind="checkpoint")
+        if meta.get("arch") != self.cfg.arch:
+            raise ck.CheckpointError(f"{path}: architecture {meta.get('arch')!r}, this run's is {self.cfg.arch!r}")
+        if meta.get("n_devices") != self.learner.n_devices:
+            raise ck.CheckpointError(f"{path}: saved with {meta.get('n_devices')} devices, this process has "
+                                     f"{self.learner.n_devices}")
+        st = self.state
+        part = {"params": st.params, "opt_policy": st.opt_policy, "opt_value": st.opt_value, "obs_stats": st.obs_stats}
+        sub = {}
+        for name, tmpl in part.items():
+            pre = f".{name}"
+            a = {k[len(pre):]: v for k, v in arrays.items() if k.startswith(pre + ".") or k.startswith(pre + "[")}
+            sub[name] = ck.arrays_to_tree(a, tmpl, path)
+        self.state = st._replace(**sub)
+        self.init_info = {"path": path, **{k: meta[k] for k in ("updates", "env_steps", "episodes", "wall_s")},
+                          "parent_init_from": meta.get("init_from")}
 
     def save_checkpoint(self):
         ck.save_arrays(self.ckpt_path, ck.tree_to_arrays(self.state), self.meta())
@@ -131,7 +158,8 @@ class Trainer:
         if meta.get("n_devices") != self.learner.n_devices:
             raise ck.CheckpointError(f"{path}: saved with {meta.get('n_devices')} devices, this process has "
                                      f"{self.learner.n_devices} (set ppo.devices / XLA host device count to match)")
-        if meta.get("resume_hash") != resume_hash(self.cfg, self.env_overrides):
+        keys = set(meta["run_config"]["ppo"])
+        if meta.get("resume_hash") != resume_hash(self.cfg, self.env_overrides, keys):
             raise ck.CheckpointError(f"{path}: config hash differs from this run's config")
         template = self.learner.init_state()
         state = ck.arrays_to_tree(arrays, template, path)  # NumPy arrays with the leading device axis
@@ -143,7 +171,14 @@ class Trainer:
 
         params, stats = self.learner.host_params(self.state)
         m = self.meta()
-        info = {k: m[k] for k in ("env_preset", "updates", "env_steps", "episodes", "wall_s", "machine")}
+        info = {k: m[k] for k in ("env_preset", "updates", "env_steps", "episodes", "wall_s", "machine", "init_from")}
+        tot = {k: m[k] for k in ("updates", "env_steps", "episodes", "wall_s")}
+        parent = self.init_info
+        while parent:  # totals over every stage of training
+            for k in tot:
+                tot[k] += parent[k]
+            parent = parent.get("parent_init_from")
+        info["total_all_stages"] = tot
         info["ppo"] = self.cfg.to_dict()
         info["env_overrides"] = self.env_overrides
         info.update(extra or {})

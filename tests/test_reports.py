@@ -1,0 +1,24 @@
+"""The demo and the experiment reports run end to end (a few episodes each)."""
+
+import os
+
+from asteroid_gnc import cli
+
+
+def test_reproduce_writes_a_report_with_one_row_per_case(tmp_path):
+    out = tmp_path / "reports"
+    assert cli.main(["reproduce", "--only", "com", "--episodes", "4", "--out", str(out), "--quiet"]) == 0
+    text = (out / "com.md").read_text()
+    assert "asteroid-gnc reproduce --only com --episodes 4" in text
+    assert sum(ln.startswith("| centre of mass") for ln in text.splitlines()) == 3
+    assert "[com](com.md)" in (out / "README.md").read_text()
+    assert cli.main(["reproduce", "--only", "nope", "--out", str(out), "--quiet"]) == 2
+
+
+def test_demo_prints_the_table_beside_the_paper_and_writes_figures(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert cli.main(["demo", "--episodes", "4", "--out", str(out), "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert "| Good landing (%) |" in text and "99.78" in text
+    for f in ("trajectory.png", "histograms.png", "asteroid.png", "episode.gif", "README.md"):
+        assert os.path.getsize(out / f) > 1000, f
