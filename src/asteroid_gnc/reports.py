@@ -86,12 +86,16 @@ class Runner:
 
 # ---------------------------------------------------------------------- experiments
 def exp_table8(r: Runner) -> str:
-    s, res = r.summary("paper")
-    s2, _ = r.summary("paper", mode="sample")
-    return ("Shipped `paper` policy (Table 6 architecture), greedy (a thruster fires where its mean > 0), "
-            f"preset `paper`, seed {r.seed}, float64.\n\n" + beside_paper(s) + "\n\nThe same policy flown as trained "
-            "(thrusters sampled from its Gaussian, seeded per episode):\n\n" + beside_paper(s2, "sampled")
-            + f"\n\nWall time of the greedy test: {res['wall_s']:.1f} s (compile included).")
+    parts = []
+    for pol in ("paper", "compact"):
+        s, res = r.summary(pol)
+        s2, _ = r.summary(pol, mode="sample")
+        parts.append(f"### `{pol}` policy, greedy (a thruster fires where its mean > 0)\n\n" + beside_paper(s)
+                     + f"\n\nWall time: {res['wall_s']:.1f} s (compile included).\n\n"
+                     f"### `{pol}` policy, sampled (thrusters drawn from its Gaussian, seeded per episode)\n\n"
+                     + beside_paper(s2, "sampled"))
+    return (f"Shipped policies on preset `paper` (ellipsoid gravity), seed {r.seed}, float64.\n\n"
+            + "\n\n".join(parts))
 
 
 def exp_increased_variation(r: Runner) -> str:
@@ -155,17 +159,23 @@ def exp_com(r: Runner) -> str:
     return "Centre-of-mass variation (paper: 0.05 m in training).\n\n" + "\n".join(lines)
 
 
-def exp_recurrent_vs_mlp(r: Runner) -> str:
-    from .policies.trained import shipped_names
+EQUAL_BUDGET = {"paper": "runs/paper/policy_20M.npz", "compact": "runs/compact/policy_20M.npz",
+                "mlp": "runs/mlp/policy_20M.npz"}
 
+
+def exp_recurrent_vs_mlp(r: Runner) -> str:
+    """The three architectures after the same 20 M env-steps of the same training config."""
+    here = {k: v for k, v in EQUAL_BUDGET.items() if os.path.isfile(v)}
+    if not here:
+        return "The 20 M env-step snapshots (runs/*/policy_20M.npz) are not in this checkout."
     lines = []
     for preset in ("paper", "increased-variation"):
-        lines += [f"\n### preset `{preset}`\n", HEADER]
-        for pol in ("paper", "compact", "mlp"):
-            if pol in shipped_names():
-                lines.append(_row(f"`{pol}`", r.summary(pol, preset)[0]))
-    return ("Recurrent (GRU) against MLP policies on the same episodes (see the README for the training "
-            "budgets).\n" + "\n".join(lines))
+        for mode in ("greedy", "sample"):
+            lines += [f"\n### preset `{preset}`, {mode}\n", HEADER]
+            for name, path in here.items():
+                lines.append(_row(f"`{name}` @ 20 M ({path})", r.summary(path, preset, mode=mode)[0]))
+    return ("Recurrent (GRU: `paper`, `compact`) against non-recurrent (`mlp`) policies, each after 20 M env-steps "
+            "of the default training config, on the same episodes.\n" + "\n".join(lines))
 
 
 def exp_baselines(r: Runner) -> str:
