@@ -20,5 +20,6 @@ def test_demo_prints_the_table_beside_the_paper_and_writes_figures(tmp_path, cap
     assert cli.main(["demo", "--episodes", "4", "--out", str(out), "--quiet"]) == 0
     text = capsys.readouterr().out
     assert "| Good landing (%) |" in text and "99.78" in text
-    for f in ("trajectory.png", "histograms.png", "asteroid.png", "episode.gif", "README.md"):
-        assert os.path.getsize(out / f) > 1000, f
+    for f in ("trajectory.png", "histograms.png", "asteroid.png", "episode.gif"):
+        assert os.path.getsize(out / f) > 10_000, f
+    assert "![episode](episode.gif)" in (out / "README.md").read_text()

@@ -20,7 +20,7 @@ def test_importing_the_runtime_imports_no_jax():
     assert out.stdout.strip() == "False"
 
 
-@pytest.mark.parametrize("name", ["compact"])
+@pytest.mark.parametrize("name", ["paper", "compact"])
 def test_runtime_matches_the_jax_policy_on_a_logged_episode(name):
     assert name in shipped_names()
     env = Env("paper", dtype="float32")

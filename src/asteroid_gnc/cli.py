@@ -60,7 +60,10 @@ def cmd_evaluate(args) -> int:
         return 2
     res = monte_carlo(env, policy, args.episodes, seed=args.seed, progress=not args.quiet)
     s = summarize(res)
-    title = (f"policy={args.policy}{' (sampled)' if args.act == 'sample' else ''} preset={cfg.preset} episodes={args.episodes} seed={args.seed} "
+    from .policies.trained import TrainedPolicy
+
+    mode = f" act={args.act}" if isinstance(policy, TrainedPolicy) else ""
+    title = (f"policy={args.policy}{mode} preset={cfg.preset} episodes={args.episodes} seed={args.seed} "
              f"dtype={cfg.sim.dtype}  wall {res['wall_s']:.1f} s (compile included), {res['env_steps']} env-steps")
     print(format_table(s, title))
     if args.figures:
@@ -185,8 +188,9 @@ def main(argv=None) -> int:
     e = sub.add_parser("evaluate", help="Monte Carlo of a policy, printing the paper's results table")
     e.add_argument("--policy", default="paper",
                    help="registered or shipped policy name, a policy/checkpoint .npz, or file.py[:factory]")
-    e.add_argument("--act", default="greedy", choices=["greedy", "sample"],
-                   help="trained policies: fire where the mean > 0 (greedy, the paper's test) or sample")
+    e.add_argument("--act", default="sample", choices=["greedy", "sample"],
+                   help="trained policies: sample the Gaussian they were trained as (default; seeded per "
+                        "episode) or fire where the mean > 0 (greedy, the paper's test)")
     e.add_argument("--preset", default="paper")
     e.add_argument("--episodes", type=int, default=200)
     e.add_argument("--seed", type=int, default=0)

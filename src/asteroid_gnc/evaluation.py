@@ -62,6 +62,15 @@ def policy_act(env: Env, policy, pcarry, obs, state, params):
     return policy.act(pcarry, obs)
 
 
+def policy_init(policy, keys):
+    """Policy carry for a batch from per-episode keys (n, 2): ``init_from_keys(keys)`` where the
+    policy has it (its randomness then depends on the episode alone, whatever the batch), else
+    ``init(keys[0], n)``."""
+    if hasattr(policy, "init_from_keys"):
+        return policy.init_from_keys(keys)
+    return policy.init(keys[0], keys.shape[0])
+
+
 def record_episode(env: Env, policy, seed: int = 0, episode: int = 0) -> dict:
     """Fly episode ``episode`` of ``seed`` (the same episode as in :func:`monte_carlo`) and return
     its per-step history as NumPy arrays (truncated at the end of the episode)."""
@@ -81,8 +90,7 @@ def record_episodes(env: Env, policy, seed: int = 0, episodes=(0,)) -> list[dict
     ks = jnp.stack([k[3] for k in ks4])
     params = jax.vmap(env.sample_params)(kp)
     state, obs = jax.vmap(env.reset)(kr, params)
-    inits = [policy.init(k[2], 1) for k in ks4]
-    pcarry = jax.tree.map(lambda *a: jnp.concatenate(a, axis=0), *inits)
+    pcarry = policy_init(policy, jnp.stack([k[2] for k in ks4]))
 
     def body(c, i):
         state, obs, pcarry = c
@@ -142,7 +150,7 @@ def monte_carlo(env: Env, policy, episodes: int, seed: int = 0, chunk: int = 64,
     def start(kp, kr, kpol):
         params = jax.vmap(env.sample_params)(kp)
         state, obs = jax.vmap(env.reset)(kr, params)
-        return params, state, obs, policy.init(kpol[0], kp.shape[0]), jnp.zeros(kp.shape[0], env.dtype)
+        return params, state, obs, policy_init(policy, kpol), jnp.zeros(kp.shape[0], env.dtype)
 
     def run_chunk(params, state, obs, pcarry, ret, ks, t_start):
         def body(c, i):

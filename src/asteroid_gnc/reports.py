@@ -70,7 +70,7 @@ class Runner:
     def __init__(self, episodes: int, seed: int = 0, dtype: str = "float64", progress: bool = True):
         self.episodes, self.seed, self.dtype, self.progress = episodes, seed, dtype, progress
 
-    def summary(self, policy: str, preset: str = "paper", overrides: dict | None = None, mode: str = "greedy",
+    def summary(self, policy: str, preset: str = "paper", overrides: dict | None = None, mode: str = "sample",
                 episodes: int | None = None):
         from .env import Env
         from .evaluation import monte_carlo, summarize
@@ -89,11 +89,11 @@ def exp_table8(r: Runner) -> str:
     parts = []
     for pol in ("paper", "compact"):
         s, res = r.summary(pol)
-        s2, _ = r.summary(pol, mode="sample")
-        parts.append(f"### `{pol}` policy, greedy (a thruster fires where its mean > 0)\n\n" + beside_paper(s)
-                     + f"\n\nWall time: {res['wall_s']:.1f} s (compile included).\n\n"
-                     f"### `{pol}` policy, sampled (thrusters drawn from its Gaussian, seeded per episode)\n\n"
-                     + beside_paper(s2, "sampled"))
+        s2, _ = r.summary(pol, mode="greedy")
+        parts.append(f"### `{pol}` policy, sampled (thrusters drawn from its Gaussian, seeded per episode)\n\n"
+                     + beside_paper(s, "sampled") + f"\n\nWall time: {res['wall_s']:.1f} s (compile included).\n\n"
+                     f"### `{pol}` policy, greedy (a thruster fires where its mean > 0: the paper's test)\n\n"
+                     + beside_paper(s2, "greedy"))
     return (f"Shipped policies on preset `paper` (ellipsoid gravity), seed {r.seed}, float64.\n\n"
             + "\n\n".join(parts))
 
@@ -109,7 +109,7 @@ def exp_increased_variation(r: Runner) -> str:
              ("centre of mass +-0.2 m", {"spacecraft.com_offset_max_m": 0.2})]
     lines = []
     for pol in ("paper", "compact"):
-        lines += [f"\n### policy `{pol}`\n", HEADER]
+        lines += [f"\n### policy `{pol}` (sampled)\n", HEADER]
         for name, ov in cases:
             lines.append(_row(name, r.summary(pol, "paper", ov)[0]))
         lines.append(_row("all together (preset `increased-variation`)", r.summary(pol, "increased-variation")[0]))
@@ -243,10 +243,17 @@ def demo(policy: str = "paper", episodes: int = 500, seed: int = 0, out_dir: str
     pol = make_policy(policy, env)
     res = monte_carlo(env, pol, episodes, seed=seed, progress=progress, label="demo")
     s = summarize(res)
-    print(format_table(s, f"policy={policy} preset=paper episodes={episodes} seed={seed} float64, "
-                          f"{res['wall_s']:.1f} s (compile included)"))
+    print(format_table(s, f"policy={policy} (sampled, as trained) preset=paper episodes={episodes} seed={seed} "
+                          f"float64, {res['wall_s']:.1f} s (compile included)"))
     print()
-    print(beside_paper(s))
+    print(beside_paper(s, "ours"))
+    from .policies.trained import TrainedPolicy
+
+    if isinstance(pol, TrainedPolicy):
+        g = summarize(monte_carlo(env, make_policy(policy, env, mode="greedy"), episodes, seed=seed, progress=False))
+        lo, hi = g["good_landing_ci95"]
+        print(f"\nThe same episodes flown greedily (a thruster fires where its mean > 0, the paper's test): good "
+              f"landing {g['good_landing_pct']:.2f} % [{lo:.2f}, {hi:.2f}], fuel {g['fuel_kg']['mean']:.2f} kg.")
     recs = record_episodes(env, pol, seed, range(8))
     os.makedirs(out_dir, exist_ok=True)
     paths = [plot_trajectory(recs[0], os.path.join(out_dir, "trajectory.png"),

@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from asteroid_gnc.env import CAUSES
 from asteroid_gnc.learning import checkpoint as ck
 from asteroid_gnc.learning.config import PPOConfig
 from asteroid_gnc.learning.networks import gaussian_log_prob
@@ -172,7 +173,7 @@ def test_policy_file_flies_in_the_harness_like_the_greedy_test(tmp_path):
     tr = _trainer(tmp_path / "p", 2 * 8 * 60)
     tr.run()
     env = Env("paper", dtype="float32")
-    pol = make_policy(str(tmp_path / "p" / "policy.npz"), env)
+    pol = make_policy(str(tmp_path / "p" / "policy.npz"), env, mode="greedy")
     res = monte_carlo(env, pol, 8, seed=5, progress=False)
     params, stats = tr.learner.host_params(tr.state)
     out = greedy_test_fn(env, tr.learner.static)(params, stats, 5, np.arange(8))
@@ -186,6 +187,16 @@ def test_policy_file_flies_in_the_harness_like_the_greedy_test(tmp_path):
     assert meta["arch"] == "compact" and meta["policy_params"] == 13948 and meta["updates"] == 2
     with pytest.raises(ValueError, match="no such policy"):
         make_policy(str(tmp_path / "missing.npz"), env)
+    # sampled mode: each episode's noise comes from its own key, so a lone episode repeats its batch run
+    from asteroid_gnc.evaluation import record_episodes
+
+    env64 = Env("paper")
+    samp = make_policy(str(tmp_path / "p" / "policy.npz"), env64, mode="sample")
+    res_s = monte_carlo(env64, samp, 6, seed=2, progress=False)
+    recs = record_episodes(env64, samp, 2, [4, 1])
+    for j, e in enumerate([4, 1]):
+        assert recs[j]["cause"] == CAUSES[int(res_s["cause"][e])]
+        assert len(recs[j]["t_s"]) == int(res_s["steps"][e])
     os.remove(tmp_path / "p" / "policy.json")  # the .npz carries its own metadata
     make_policy(str(tmp_path / "p" / "policy.npz"), env)
 

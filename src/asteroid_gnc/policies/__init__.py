@@ -44,10 +44,10 @@ def _from_file(spec: str, env):
     return pol
 
 
-def make_policy(name: str, env, mode: str = "greedy"):
+def make_policy(name: str, env, mode: str = "sample"):
     """A registered policy by name (see ``REGISTRY``), a shipped trained policy (``paper``, ...),
     a policy file or training checkpoint (``.npz``), or ``file.py[:factory]`` returning one.
-    ``mode`` (trained policies): ``greedy`` (fire where the mean > 0) or ``sample``."""
+    ``mode`` (trained policies): ``sample`` (as trained) or ``greedy`` (fire where the mean > 0)."""
     from .trained import TrainedPolicy, shipped_names
 
     if name in REGISTRY:

@@ -130,6 +130,11 @@ class TrainedPolicy:
         """Zero hidden states (n, H) (every episode starts fresh) and, for sampling, n keys."""
         return jnp.zeros((n, self.net.hidden_size), jnp.float32), jax.random.split(key, n)
 
+    def init_from_keys(self, keys):
+        """Zero hidden states and each episode's own key (n, 2): sampled episodes then do not depend
+        on how the Monte Carlo is batched."""
+        return jnp.zeros((keys.shape[0], self.net.hidden_size), jnp.float32), keys
+
     def act(self, carry, obs):
         """obs (n, 13) -> (carry, thrusters (n, 12) in {0, 1})."""
         h, keys = carry
