@@ -117,6 +117,13 @@ def plot_training(run_dir: str, out_dir: str | None = None) -> list[str]:
     def col(k):
         return np.array([r.get(k, np.nan) for r in rows], float)
 
+    none_landed = col("landed") <= 0  # terminal statistics undefined there
+
+    def tcol(k):
+        c = col(k)
+        c[none_landed] = np.nan
+        return c
+
     fig, ax = plt.subplots(2, 2, figsize=(11, 7.5))
     a = ax[0, 0]
     a.plot(steps, col("episode_return"), label="mean")
@@ -127,14 +134,14 @@ def plot_training(run_dir: str, out_dir: str | None = None) -> list[str]:
     a.set(xlabel="env-steps [M]", ylabel="episode reward", title="Rewards (Fig. 3)")
     a.legend(fontsize=7)
     a = ax[0, 1]
-    a.semilogy(steps, col("miss_landed_m"), label="mean")
-    a.semilogy(steps, col("miss_landed_max_m"), lw=0.5, label="max")
+    a.semilogy(steps, tcol("miss_landed_m"), label="mean")
+    a.semilogy(steps, tcol("miss_landed_max_m"), lw=0.5, label="max")
     a.axhline(1.0, color="k", ls=":", lw=0.8)
     a.set(xlabel="env-steps [M]", ylabel="terminal position error [m]", title="Terminal position (Fig. 4)")
     a.legend(fontsize=7)
     a = ax[1, 0]
-    a.semilogy(steps, col("speed_landed_ms"), label="mean")
-    a.semilogy(steps, col("speed_landed_max_ms"), lw=0.5, label="max")
+    a.semilogy(steps, tcol("speed_landed_ms"), label="mean")
+    a.semilogy(steps, tcol("speed_landed_max_ms"), lw=0.5, label="max")
     a.axhline(0.1, color="k", ls=":", lw=0.8)
     a.set(xlabel="env-steps [M]", ylabel="terminal speed [m/s]", title="Terminal velocity (Fig. 5)")
     a.legend(fontsize=7)
