@@ -361,14 +361,21 @@ def _increased_variation() -> EnvConfig:
 
 
 def _small_lander() -> EnvConfig:
-    # Paper, "Small Lander Experiment": 20 cm cube, 5 kg nominal, 10 mN thrusters. Geometry scaled by
-    # 0.1, mass and thrust by 0.01 (same accelerations); centre-of-mass variation scaled with the size.
+    # Paper, "Small Lander Experiment": 20 cm cube, 5 kg nominal, 10 mN thrusters; "thruster locations
+    # were modified and spacecraft adaptation parameters were adjusted to take into account the new
+    # moments of inertia". Mass and thrust scale by 0.01 (same translational acceleration). A plain
+    # 0.1 geometric scaling would make the angular acceleration of each thruster 10x the large
+    # craft's (I ~ m s^2 falls 1e4x, the lever arm only 10x): one 6 s pulse of one thruster would then
+    # spin the craft to ~0.07 rad/s, near the 0.1 rad/s limit. So the thrusters stay on the faces
+    # (0.1 m from the centre) with their in-plane offsets scaled by 0.01 (4 mm lever arms), and the
+    # centre-of-mass variation by 0.01 (1 mm): translational and rotational accelerations both match
+    # the 500 kg spacecraft's.
     c = _paper()
-    pos = tuple(tuple(0.1 * v for v in row) for row in c.spacecraft.thruster_positions_m)
+    pos = tuple(tuple((0.1 if abs(v) == 1.0 else 0.01) * v for v in row) for row in c.spacecraft.thruster_positions_m)
     return dataclasses.replace(
         c, preset="small-lander",
         spacecraft=dataclasses.replace(c.spacecraft, side_m=0.2, mass_range_kg=(4.5, 5.0), thruster_positions_m=pos,
-                                       thrust_N=0.01, com_offset_max_m=0.01, tank_position_m=(0.0, 0.0, 0.05)),
+                                       thrust_N=0.01, com_offset_max_m=0.001, tank_position_m=(0.0, 0.0, 0.05)),
     )
 
 
