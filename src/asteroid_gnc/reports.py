@@ -94,8 +94,12 @@ def exp_table8(r: Runner) -> str:
                      + beside_paper(s, "sampled") + f"\n\nWall time: {res['wall_s']:.1f} s (compile included).\n\n"
                      f"### `{pol}` policy, greedy (a thruster fires where its mean > 0: the paper's test)\n\n"
                      + beside_paper(s2, "greedy"))
-    return (f"Shipped policies on preset `paper` (ellipsoid gravity), seed {r.seed}, float64.\n\n"
-            + "\n\n".join(parts))
+    for pol in ("paper", "compact"):
+        s, _ = r.summary(pol, "increased-variation")
+        parts.append(f"### `{pol}` policy, sampled, preset `increased-variation` (not trained on)\n\n"
+                     + beside_paper(s, "sampled"))
+    return (f"Shipped policies on preset `paper` (ellipsoid gravity), then on `increased-variation`, seed {r.seed}, "
+            "float64.\n\n" + "\n\n".join(parts))
 
 
 def exp_increased_variation(r: Runner) -> str:
