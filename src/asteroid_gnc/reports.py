@@ -160,7 +160,7 @@ def exp_com(r: Runner) -> str:
     lines = [HEADER]
     for c in (0.05, 0.1, 0.2):
         lines.append(_row(f"centre of mass +-{c} m", r.summary("paper", "paper", {"spacecraft.com_offset_max_m": c})[0]))
-    return "Centre-of-mass variation (paper: 0.05 m in training).\n\n" + "\n".join(lines)
+    return "Centre-of-mass variation, each axis U(+-max) (paper and training: 0.1 m).\n\n" + "\n".join(lines)
 
 
 EQUAL_BUDGET = {"paper": "runs/paper/policy_20M.npz", "compact": "runs/compact/policy_20M.npz",
