@@ -149,9 +149,14 @@ def plot_training(run_dir: str, out_dir: str | None = None) -> list[str]:
     a.plot(steps, 100 * col("good_landing"), lw=0.6, label="training episodes (stochastic)")
     t = ~np.isnan(col("test/good_landing"))
     if t.any():
-        a.plot(steps[t], 100 * col("test/good_landing")[t], "o-", ms=3, label="greedy test, preset paper")
+        a.plot(steps[t], 100 * col("test/good_landing")[t], "o-", ms=3, label="greedy test (held-out episodes, test preset)")
     a.set(xlabel="env-steps [M]", ylabel="good landing [%]", ylim=(0, 101), title="Good landing")
     a.legend(fontsize=7)
+    wall_min = col("wall_s") / 60.0
+    if len(steps) > 1 and np.all(np.diff(steps) > 0) and np.all(np.diff(wall_min) >= 0):
+        top = a.secondary_xaxis("top", functions=(lambda x: np.interp(x, steps, wall_min),
+                                                  lambda w: np.interp(w, wall_min, steps)))
+        top.set_xlabel("wall time [min]", fontsize=8)
     fig.tight_layout()
     p1 = os.path.join(out_dir, "training.png")
     fig.savefig(p1, dpi=110)
