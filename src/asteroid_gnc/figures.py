@@ -133,18 +133,15 @@ def plot_training(run_dir: str, out_dir: str | None = None) -> list[str]:
     a.plot(steps, col("episode_return_max"), lw=0.5, label="max")
     a.set(xlabel="env-steps [M]", ylabel="episode reward", title="Rewards (Fig. 3)")
     a.legend(fontsize=7)
-    a = ax[0, 1]
-    a.semilogy(steps, tcol("miss_landed_m"), label="mean")
-    a.semilogy(steps, tcol("miss_landed_max_m"), lw=0.5, label="max")
-    a.axhline(1.0, color="k", ls=":", lw=0.8)
-    a.set(xlabel="env-steps [M]", ylabel="terminal position error [m]", title="Terminal position (Fig. 4)")
-    a.legend(fontsize=7)
-    a = ax[1, 0]
-    a.semilogy(steps, tcol("speed_landed_ms"), label="mean")
-    a.semilogy(steps, tcol("speed_landed_max_ms"), lw=0.5, label="max")
-    a.axhline(0.1, color="k", ls=":", lw=0.8)
-    a.set(xlabel="env-steps [M]", ylabel="terminal speed [m/s]", title="Terminal velocity (Fig. 5)")
-    a.legend(fontsize=7)
+    for a, key, limit, ylabel, title in (
+            (ax[0, 1], "miss_landed", 1.0, "terminal position error [m]", "Terminal position (Fig. 4)"),
+            (ax[1, 0], "speed_landed", 0.1, "terminal speed [m/s]", "Terminal velocity (Fig. 5)")):
+        unit = "_m" if key == "miss_landed" else "_ms"
+        a.semilogy(steps, tcol(key + unit), label="mean")
+        a.semilogy(steps, tcol(key + "_max" + unit), lw=0.5, label="max")
+        a.axhline(limit, color="k", ls=":", lw=0.8)
+        a.set(xlabel="env-steps [M]", ylabel=ylabel, title=title)
+        a.legend(fontsize=7)
     a = ax[1, 1]
     a.plot(steps, 100 * col("good_landing"), lw=0.6, label="training episodes (stochastic)")
     t = ~np.isnan(col("test/good_landing"))

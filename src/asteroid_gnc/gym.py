@@ -21,9 +21,8 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
+from . import ENV_ID  # registered by the package on import
 from .env import CAUSES, OBS_CLIP, OBS_DIM, Env
-
-ENV_ID = "asteroid_gnc/AsteroidLanding-v0"
 
 
 def _core(preset, dtype, overrides) -> Env:

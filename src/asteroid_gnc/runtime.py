@@ -22,32 +22,22 @@ from scratch, as at the start of an episode) or restore a saved :attr:`hidden`.
 
 from __future__ import annotations
 
-import json
 import os
-import zipfile
 
 import numpy as np
 
 _HERE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "policies")
-FORMAT_VERSION = 1
 
 
 def _load(path: str):
+    # learning.checkpoint imports only NumPy at module level, so this keeps the runtime JAX-free
+    from .learning.checkpoint import load_arrays
+
     if os.sep not in path and not path.endswith(".npz"):
         path = os.path.join(_HERE, f"{path}.npz")
     if not os.path.isfile(path):
         raise ValueError(f"{path}: no such policy file")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-    except (OSError, ValueError, zipfile.BadZipFile) as e:
-        raise ValueError(f"{path}: not a readable .npz policy file ({e})") from None
-    if "__meta__" not in arrays:
-        raise ValueError(f"{path}: no metadata: not an asteroid_gnc policy file")
-    meta = json.loads(arrays.pop("__meta__").tobytes().decode())
-    if meta.get("format_version") != FORMAT_VERSION or meta.get("kind") != "policy":
-        raise ValueError(f"{path}: not a version-{FORMAT_VERSION} policy file "
-                         f"(kind {meta.get('kind')!r}, version {meta.get('format_version')!r})")
+    arrays, meta = load_arrays(path, kind="policy")
     return path, arrays, meta
 
 
