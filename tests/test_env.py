@@ -208,6 +208,25 @@ def test_autoreset_draws_a_new_episode(env64):
     assert not np.array_equal(np.asarray(obs2), np.asarray(info["final_obs"]))
 
 
+def test_batched_autoreset_equals_the_per_episode_one(env64):
+    """step_autoreset_batch (new episodes drawn only on steps where one ended) gives exactly the
+    per-episode step_autoreset, on a batch where one episode ends and on one where none does."""
+    keys = jax.random.split(jax.random.PRNGKey(30), 3)
+    carry, obs = jax.vmap(env64.reset_autoreset)(keys)
+    state, params = carry
+    spin = _near_landing_state(env64, jax.tree.map(lambda a: a[1], params), jax.tree.map(lambda a: a[1], state),
+                               300.0, 0.05, w=(0.2, 0.0, 0.0))
+    state_end = jax.tree.map(lambda a, b: a.at[1].set(b), state, spin)  # episode 1 trips the rate limit
+    step_keys = jax.random.split(jax.random.PRNGKey(31), 3)
+    act = jnp.zeros((3, 12))
+    for st, n_done in ((state_end, 1), (state, 0)):
+        a = jax.jit(jax.vmap(env64.step_autoreset))(step_keys, (st, params), act)
+        b = jax.jit(env64.step_autoreset_batch)(step_keys, (st, params), act)
+        assert int(np.sum(np.asarray(a[3]) | np.asarray(a[4]))) == n_done
+        for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
 def test_field_of_regard_divergence_and_time_limit(env64):
     keys, params, state, _ = _batch(env64, 1, 13)
     p = jax.tree.map(lambda a: a[0], params)

@@ -409,3 +409,23 @@ class Env:
         carry = (pick(s_new, state), pick(p_new, params))
         info = dict(info, final_obs=obs)
         return carry, jnp.where(done, obs_new, obs), reward, term, trunc, info
+
+    def step_autoreset_batch(self, keys, carry, action):
+        """:meth:`step_autoreset` for a batch (leading axis n; keys (n, 2)), with the same results,
+        but the new episodes are drawn only on steps where at least one episode ended (a
+        ``lax.cond`` over the batch), instead of for every episode at every step."""
+        state, params = carry
+        k_step, k_reset = jax.vmap(lambda k: tuple(jax.random.split(k)))(keys)
+        state, obs, reward, term, trunc, info = jax.vmap(self.step)(k_step, state, action, params)
+        done = term | trunc
+
+        def fresh(args):
+            state, params, obs = args
+            (s_new, p_new), obs_new = jax.vmap(self.reset_autoreset)(k_reset)
+            pick = lambda a, b: jax.tree.map(  # noqa: E731
+                lambda u, v: jnp.where(done.reshape(done.shape + (1,) * (u.ndim - 1)), u, v), a, b)
+            return pick(s_new, state), pick(p_new, params), pick(obs_new, obs)
+
+        state2, params2, obs2 = jax.lax.cond(jnp.any(done), fresh, lambda a: a, (state, params, obs))
+        info = dict(info, final_obs=obs)
+        return (state2, params2), obs2, reward, term, trunc, info

@@ -11,9 +11,10 @@ Observation contract (``asteroid_gnc.env``): theta_u, theta_v [rad]; their rates
 v_error [m/s] / 0.1; t_go [s] / 1000; dq (4, attitude change since the seeker was stabilized);
 w (3) [rad/s] / 0.01; in that order. The runtime applies the training normaliser
 (o - mean) / sqrt(var + 1e-8), clipped to +-10, then the network
-(Linear-tanh, GRU, Linear-tanh, Linear), and fires thruster i where the output mean_i > 0
-(``mode="greedy"``) or where mean_i + std_i * n_i > 0 with n_i drawn from its own seeded
-``numpy.random.Generator`` (``mode="sample"``, the training distribution).
+(Linear-tanh, GRU, Linear-tanh, Linear), and fires thruster i where the output_i > 0
+(``mode="greedy"``) or, ``mode="sample"`` (the training distribution, from its own seeded
+``numpy.random.Generator``): Gaussian policies where output_i + std_i * n_i > 0, n_i ~ N(0, 1);
+Bernoulli policies where u_i < sigmoid(output_i), u_i ~ U(0, 1).
 
 The GRU state carries what the policy has inferred about this asteroid, thruster failure and
 sensor biases; after a computer restart mid-approach call :meth:`reset` (the policy re-adapts
@@ -52,6 +53,9 @@ class PolicyRuntime:
         if mode not in ("greedy", "sample"):
             raise ValueError(f"mode must be 'greedy' or 'sample', got {mode!r}")
         self.meta, self.mode, self.name = meta, mode, name
+        self.dist = meta.get("dist", "gaussian")
+        if self.dist not in ("gaussian", "bernoulli"):
+            raise ValueError(f"{name}: unknown action distribution {self.dist!r}")
         f32 = lambda k: np.ascontiguousarray(arrays[k], np.float32)  # noqa: E731
         try:
             self.w1, self.b1 = f32("policy.l1.weight"), f32("policy.l1.bias")
@@ -126,6 +130,8 @@ class PolicyRuntime:
     def step(self, obs) -> np.ndarray:
         """One guidance step: obs (13,) -> thruster commands (12,) bool."""
         mu = self.mean(obs)
+        if self.mode == "sample" and self.dist == "bernoulli":
+            return self.rng.random(mu.shape, dtype=np.float32) < _sigmoid(mu)
         if self.mode == "sample":
             mu = mu + self.std * self.rng.standard_normal(mu.shape).astype(np.float32)
         return mu > 0

@@ -1,11 +1,14 @@
-"""Table 6 networks: sizes, hidden-state reset on the right step, Gaussian log-prob and entropy."""
+"""Table 6 networks: sizes, hidden-state reset on the right step, Gaussian and Bernoulli log-prob and entropy."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from scipy import stats
 
-from asteroid_gnc.learning.networks import ActorCritic, count_params, gaussian_entropy, gaussian_log_prob, sizes
+from asteroid_gnc.learning.networks import (ActorCritic, action_entropy, action_log_prob, bernoulli_entropy,
+                                           bernoulli_log_prob, count_params, gaussian_entropy, gaussian_log_prob,
+                                           sample_action, sizes)
 
 
 def test_table6_sizes_and_parameter_count():
@@ -60,3 +63,27 @@ def test_gaussian_log_prob_and_entropy_match_scipy():
     np.testing.assert_allclose(lp, ref, rtol=1e-10)
     ent = float(gaussian_entropy(jnp.asarray(log_std)))
     np.testing.assert_allclose(ent, stats.norm.entropy(0, np.exp(log_std)).sum(), rtol=1e-12)
+
+
+def test_bernoulli_log_prob_entropy_and_sampling_match_scipy():
+    rng = np.random.default_rng(1)
+    logits = rng.normal(scale=3.0, size=(5, 12))
+    logits[0, 0], logits[0, 1] = 40.0, -40.0  # saturated: log-probs stay finite
+    fire = (rng.random((5, 12)) < 0.5).astype(np.float64)
+    p = 1.0 / (1.0 + np.exp(-logits))
+    lp = np.asarray(bernoulli_log_prob(jnp.asarray(fire), jnp.asarray(logits)))
+    ref = stats.bernoulli.logpmf(fire, p).sum(-1)
+    np.testing.assert_allclose(lp[1:], ref[1:], rtol=1e-10)
+    assert np.all(np.isfinite(lp))
+    ent = np.asarray(bernoulli_entropy(jnp.asarray(logits)))
+    np.testing.assert_allclose(ent[1:], stats.bernoulli.entropy(p[1:]).sum(-1), rtol=1e-10)
+    assert float(bernoulli_entropy(jnp.zeros(12))) == pytest.approx(12 * np.log(2), rel=1e-12)
+    # the dispatchers pick the right family
+    np.testing.assert_array_equal(np.asarray(action_log_prob("bernoulli", fire, logits, None)), lp)
+    np.testing.assert_array_equal(np.asarray(action_entropy("bernoulli", logits, None)), ent)
+    # samples are 0/1 and fire at rate sigmoid(l): 20,000 draws of l = 0.8 (p = 0.690), 5 sigma bound
+    l = jnp.full((20000, 1), 0.8)
+    u = np.asarray(sample_action("bernoulli", jax.random.PRNGKey(0), l, None))
+    assert set(np.unique(u)) <= {0.0, 1.0}
+    p8 = 1 / (1 + np.exp(-0.8))
+    assert abs(u.mean() - p8) < 5 * np.sqrt(p8 * (1 - p8) / 20000)

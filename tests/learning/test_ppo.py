@@ -12,15 +12,15 @@ import pytest
 from asteroid_gnc.env import CAUSES
 from asteroid_gnc.learning import checkpoint as ck
 from asteroid_gnc.learning.config import PPOConfig
-from asteroid_gnc.learning.networks import gaussian_log_prob
+from asteroid_gnc.learning.networks import action_log_prob, gaussian_log_prob
 from asteroid_gnc.learning.ppo import Learner, servo_clip
 
 SMALL = dict(arch="compact", n_envs=8, rollout_steps=60, bptt_chunk=20, minibatches=4, epochs=2, test_every=0)
 
 
-@pytest.fixture(scope="module")
-def learner():
-    return Learner(PPOConfig(**SMALL))
+@pytest.fixture(scope="module", params=["gaussian", "bernoulli"])
+def learner(request):
+    return Learner(PPOConfig(**SMALL, dist=request.param))
 
 
 def test_kl_servo_moves_clip_the_right_way():
@@ -41,6 +41,8 @@ def test_config_rejects_bad_values():
         PPOConfig(lr_policy=-1.0)
     with pytest.raises(ValueError, match="unknown PPO config field"):
         PPOConfig().replace(learning_rate=1e-3)
+    with pytest.raises(ValueError, match="dist"):
+        PPOConfig(dist="categorical3")
 
 
 def _rollout(learner):
@@ -60,7 +62,9 @@ def test_chunked_bptt_from_stored_states_reproduces_the_rollout(learner):
     adv, ret = learner.advantages(traj, v_last)
     data = learner.sequences(traj, adv, ret)
     mean, v = learner.forward_sequences(ts.params, data)
-    logp = gaussian_log_prob(data["u"], mean, ts.params.log_std)
+    logp = action_log_prob(learner.cfg.dist, data["u"], mean, ts.params.log_std)
+    if learner.cfg.dist == "bernoulli":
+        assert set(np.unique(np.asarray(data["u"]))) == {0.0, 1.0}
     np.testing.assert_allclose(np.asarray(logp), np.asarray(data["logp"]), atol=2e-5)
     v_roll = learner.sequences(dict(traj, obs=traj["v"]), adv, ret)["obs"]
     np.testing.assert_allclose(np.asarray(v) * learner.cfg.value_scale, np.asarray(v_roll), atol=2e-5)

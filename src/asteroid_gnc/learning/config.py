@@ -12,7 +12,7 @@ import hashlib
 import json
 from dataclasses import dataclass
 
-from .networks import ARCHS
+from .networks import ARCHS, DISTS
 
 
 @dataclass(frozen=True)
@@ -61,6 +61,15 @@ class PPOConfig:
     """Clip *= factor when KL < target/2, /= factor when KL > 2 target."""
     kl_stop: float = 4.0
     """Stop the epochs of an update once a minibatch's KL exceeds kl_stop * kl_target."""
+    dist: str = "gaussian"
+    """Action distribution per thruster: ``gaussian`` (the paper: fire where u ~ N(mu, std^2) > 0, learned
+    state-independent std) or ``bernoulli`` (the reference code's two-way softmax: fire with probability
+    sigmoid(logit), so each state sets its own randomness). Greedy either way: fire where the output > 0."""
+    entropy_coef: float = 0.0
+    """Weight c of the entropy term, loss -= c H(pi(.|o)) (nats, summed over thrusters, mean over steps).
+    c > 0 rewards exploration; c < 0 rewards decisiveness: with ``dist = "bernoulli"`` it drives each
+    state's firing probabilities toward 0 or 1, so that the greedy policy (the paper's test) flies
+    like the sampled one. (For the Gaussian it only shrinks the state-independent std.)"""
     init_std: float = 1.0
     """Initial exploration standard deviation of the Gaussian (fire where the sample > 0)."""
     std_cap_final: float = 0.0
@@ -109,6 +118,8 @@ class PPOConfig:
             raise bad("test_preset", f"allowed: '' or {', '.join(PRESETS)}")
         if self.arch not in ARCHS:
             raise bad("arch", f"allowed: {', '.join(ARCHS)}")
+        if self.dist not in DISTS:
+            raise bad("dist", f"allowed: {', '.join(DISTS)}")
         if self.advantage not in ("mc", "gae"):
             raise bad("advantage", "allowed: mc, gae")
         for n in ("n_envs", "rollout_steps", "bptt_chunk", "epochs", "minibatches", "total_env_steps",
@@ -131,6 +142,8 @@ class PPOConfig:
             v = getattr(self, n)
             if not (isinstance(v, (int, float)) and 0 <= v <= 1):
                 raise bad(n, "must be in [0, 1]")
+        if not (isinstance(self.entropy_coef, (int, float)) and abs(self.entropy_coef) < float("inf")):
+            raise bad("entropy_coef", "must be a finite number")
         if not (isinstance(self.std_cap_final, (int, float)) and 0 <= self.std_cap_final < float("inf")):
             raise bad("std_cap_final", "must be a finite number >= 0 (0: off)")
         if not self.clip_min <= self.clip_init <= self.clip_max:

@@ -86,6 +86,34 @@ class RecurrentMLP(eqx.Module):
             y = jnp.tanh(self.gru(x))
         return h, self.out(jnp.tanh(self.l3(y)))
 
+    def sequence(self, h0, obs, reset):
+        """The same as ``C`` calls of :meth:`step` on one episode's chunk: h0 (n2,), obs (C, n_in),
+        reset (C,) bool -> outputs (C, n_out). The feed-forward layers and the GRU's input projection
+        W_ih x + b run over the whole chunk at once; only h -> W_hh h and the gates are stepped (a
+        ``lax.scan``), which is what makes truncated BPTT cheap: the GRU update is
+        r = s(i_r + W_hr h), z = s(i_z + W_hz h), n = tanh(i_n + r (W_hn h + b_n)), h' = n + z (h - n)."""
+        x = jnp.tanh(obs @ self.l1.weight.T + self.l1.bias)
+        if self.recurrent:
+            g = self.gru
+            ig = x @ g.weight_ih.T + g.bias  # (C, 3 n2)
+
+            def cell(h, inp):
+                i, r0 = inp
+                h = jnp.where(r0, jnp.zeros_like(h), h)
+                i_r, i_z, i_n = jnp.split(i, 3)
+                h_r, h_z, h_n = jnp.split(g.weight_hh @ h, 3)
+                r = jax.nn.sigmoid(i_r + h_r)
+                z = jax.nn.sigmoid(i_z + h_z)
+                n = jnp.tanh(i_n + r * (h_n + g.bias_n))
+                h = n + z * (h - n)
+                return h, h
+
+            _, y = jax.lax.scan(cell, h0, (ig, reset))
+        else:
+            y = jnp.tanh(x @ self.gru.weight.T + self.gru.bias)
+        y = jnp.tanh(y @ self.l3.weight.T + self.l3.bias)
+        return y @ self.out.weight.T + self.out.bias
+
 
 ARCHS = ("paper", "compact", "mlp")
 
@@ -136,3 +164,41 @@ def gaussian_log_prob(x, mean, log_std):
 def gaussian_entropy(log_std):
     """Entropy of the diagonal Gaussian: sum(log_std + 0.5 log(2 pi e))."""
     return jnp.sum(log_std + 0.5 * math.log(2 * math.pi * math.e), axis=-1)
+
+
+DISTS = ("gaussian", "bernoulli")
+
+
+def bernoulli_log_prob(fire, logits):
+    """log P(fire | logits) of independent thrusters, P(fire_i = 1) = sigmoid(logit_i), summed over the
+    last axis: sum(f log sigmoid(l) + (1 - f) log sigmoid(-l))."""
+    return jnp.sum(fire * jax.nn.log_sigmoid(logits) + (1.0 - fire) * jax.nn.log_sigmoid(-logits), axis=-1)
+
+
+def bernoulli_entropy(logits):
+    """Entropy of the independent Bernoulli thrusters [nats], summed over the last axis:
+    -sum(p log p + (1 - p) log(1 - p)), p = sigmoid(l)."""
+    p = jax.nn.sigmoid(logits)
+    return -jnp.sum(p * jax.nn.log_sigmoid(logits) + (1.0 - p) * jax.nn.log_sigmoid(-logits), axis=-1)
+
+
+def action_log_prob(dist: str, u, out, log_std):
+    """log pi(u | o) for the network output ``out`` (Gaussian mean or Bernoulli logits)."""
+    if dist == "bernoulli":
+        return bernoulli_log_prob(u, out)
+    return gaussian_log_prob(u, out, log_std)
+
+
+def sample_action(dist: str, key, out, log_std):
+    """A draw u from pi(. | o): the Gaussian sample (thruster fires where u > 0) or the Bernoulli
+    outcome in {0, 1} (fires where u = 1, stored as 0/1 so that u > 0 means fire in both)."""
+    if dist == "bernoulli":
+        return (jax.random.uniform(key, out.shape, out.dtype) < jax.nn.sigmoid(out)).astype(out.dtype)
+    return out + jnp.exp(log_std) * jax.random.normal(key, out.shape, out.dtype)
+
+
+def action_entropy(dist: str, out, log_std):
+    """Entropy of pi(. | o) [nats], per row."""
+    if dist == "bernoulli":
+        return bernoulli_entropy(out)
+    return jnp.broadcast_to(gaussian_entropy(log_std), out.shape[:-1])

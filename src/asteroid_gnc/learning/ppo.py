@@ -7,8 +7,9 @@ sequences of ``bptt_chunk`` steps, each re-run from the hidden state stored at i
 (truncated BPTT). Everything in an update is one jitted, ``pmap``-ed function: the episodes are
 split across host devices and gradients averaged (``lax.pmean``), so both CPU cores work.
 
-Policy: diagonal Gaussian u ~ N(mu(o), diag(std^2)) with a learned state-independent log-std; a
-thruster fires where u_i > 0 (greedy: where mu_i > 0). Objective (Schulman et al. 2017):
+Policy (``dist``): diagonal Gaussian u ~ N(mu(o), diag(std^2)) with a learned state-independent
+log-std, a thruster fires where u_i > 0 (greedy: where mu_i > 0); or independent Bernoulli thrusters,
+P(fire_i) = sigmoid(l_i(o)) (the reference code's two-way softmax; greedy: where l_i > 0). Objective (Schulman et al. 2017):
 
     L = -E[min(rho A, clip(rho, 1 - eps, 1 + eps) A)],  rho = pi(u|o) / pi_old(u|o)
 
@@ -18,7 +19,8 @@ early once a minibatch's KL exceeds 4 x target (the reference code's servo). Two
 (shaping: velocity, seeker, effort, progress; terminal: landing bonus, violation) each have their
 own discount and value output; A = sum over streams of (discounted return - V) as in the paper
 (or GAE(lambda)), normalised over the batch. Value loss: 1/2 E[(V - R)^2] summed over streams, with
-V = value_scale x network output and the loss taken in units of value_scale.
+V = value_scale x network output and the loss taken in units of value_scale; optionally
+- entropy_coef x E[H(pi(.|o))].
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ from ..config import make_config, with_overrides
 from ..env import CAUSES, LANDED, REWARD_TERMS, Env
 from . import normalizer as nz
 from .config import PPOConfig
-from .networks import ActorCritic, gaussian_log_prob
+from .networks import ActorCritic, action_entropy, action_log_prob, sample_action
 from .returns import discounted_returns, gae
 
 AXIS = "devices"
@@ -166,7 +168,6 @@ class Learner:
     def _rollout(self, ts: TrainState, key):
         cfg, env, n = self.cfg, self.env, self.n_local
         model = self.model(ts.params)
-        std = jnp.exp(model.log_std)
         step_policy = jax.vmap(model.policy.step)
         step_value = jax.vmap(model.value.step)
         i_shape = [REWARD_TERMS.index(t) for t in SHAPING_TERMS]
@@ -179,13 +180,17 @@ class Learner:
             h_p2, mean = step_policy(h_p, o_n, first)
             h_v2, v = step_value(h_v, o_n, first)
             v = cfg.value_scale * v
-            u = mean + std * jax.random.normal(k_act, mean.shape, mean.dtype)
-            logp = gaussian_log_prob(u, mean, model.log_std)
-            env_carry, obs2, _, term, trunc, info = jax.vmap(env.step_autoreset)(
+            u = sample_action(cfg.dist, k_act, mean, model.log_std)
+            logp = action_log_prob(cfg.dist, u, mean, model.log_std)
+            env_carry, obs2, _, term, trunc, info = env.step_autoreset_batch(
                 jax.random.split(k_env, n), env_carry, (u > 0).astype(jnp.float32))
             done = term | trunc
-            _, v_final = step_value(h_v2, _scale_obs(cfg, ts.obs_stats, info["final_obs"]), jnp.zeros((n,), bool))
-            v_final = cfg.value_scale * v_final
+            # V(final observation) bootstraps time-limit ends only: computed on steps that have one
+            v_final = jax.lax.cond(
+                jnp.any(trunc),
+                lambda: cfg.value_scale * step_value(h_v2, _scale_obs(cfg, ts.obs_stats, info["final_obs"]),
+                                                     jnp.zeros((n,), bool))[1],
+                lambda: jnp.zeros_like(v))
             terms = jnp.stack([info["reward_terms"][t] for t in REWARD_TERMS], -1)
             ep_terms2, ep_len2 = ep_terms + terms, ep_len + 1
             out = {
@@ -194,7 +199,7 @@ class Learner:
                 "done": done, "trunc": trunc, "h_p": h_p, "h_v": h_v,
                 "ep_terms": ep_terms2, "ep_len": ep_len2, "good": info["good_landing"], "cause": info["cause"],
                 "miss": info["position_error_m"], "speed": info["speed_ms"], "fuel": info["fuel_kg"],
-                "fire": jnp.mean(u > 0, -1),
+                "fire": jnp.mean(u > 0, -1), "entropy": action_entropy(cfg.dist, mean, model.log_std),
             }
             ep_terms2 = jnp.where(done[:, None], 0.0, ep_terms2)
             ep_len2 = jnp.where(done, 0, ep_len2)
@@ -244,24 +249,14 @@ class Learner:
     def forward_sequences(self, params, data):
         """Re-run both networks over (B, C) sequences from their stored start states -> (mean, value)."""
         model = self.model(params)
-
-        def one(h_p0, h_v0, obs, first):
-            def f(c, x):
-                hp, hv = c
-                o, fr = x
-                hp, mean = model.policy.step(hp, o, fr)
-                hv, v = model.value.step(hv, o, fr)
-                return (hp, hv), (mean, v)
-
-            _, out = jax.lax.scan(f, (h_p0, h_v0), (obs, first))
-            return out
-
-        return jax.vmap(one)(data["h_p0"], data["h_v0"], data["obs"], data["first"])
+        mean = jax.vmap(model.policy.sequence)(data["h_p0"], data["obs"], data["first"])
+        v = jax.vmap(model.value.sequence)(data["h_v0"], data["obs"], data["first"])
+        return mean, v
 
     def loss(self, params, data, clip):
         """Clipped PPO objective + value loss on a minibatch of sequences -> (loss, aux)."""
         mean, v = self.forward_sequences(params, data)
-        logp = gaussian_log_prob(data["u"], mean, params.log_std)
+        logp = action_log_prob(self.cfg.dist, data["u"], mean, params.log_std)
         dlogp = logp - data["logp"]
         ratio = jnp.exp(dlogp)
         adv = data["adv"]
@@ -269,7 +264,10 @@ class Learner:
         vloss = 0.5 * jnp.mean(jnp.sum((v - data["ret"] / self.cfg.value_scale) ** 2, -1))
         kl = 0.5 * jnp.mean(dlogp**2)
         clipped = jnp.mean(jnp.abs(ratio - 1.0) > clip)
-        return pg + self.cfg.value_coef * vloss, {"pg_loss": pg, "value_loss": vloss, "kl": kl, "clip_frac": clipped}
+        loss = pg + self.cfg.value_coef * vloss
+        if self.cfg.entropy_coef:
+            loss = loss - self.cfg.entropy_coef * jnp.mean(action_entropy(self.cfg.dist, mean, params.log_std))
+        return loss, {"pg_loss": pg, "value_loss": vloss, "kl": kl, "clip_frac": clipped}
 
     # ------------------------------------------------------------------ update
     def _update_local(self, ts: TrainState):
@@ -312,7 +310,7 @@ class Learner:
 
         # KL of the whole update on the whole batch, for the servo and the log
         mean_new, _ = self.forward_sequences(params, data)
-        dlogp = gaussian_log_prob(data["u"], mean_new, params.log_std) - data["logp"]
+        dlogp = action_log_prob(cfg.dist, data["u"], mean_new, params.log_std) - data["logp"]
         kl = jax.lax.pmean(0.5 * jnp.mean(dlogp**2), AXIS)
         clip = servo_clip(cfg, ts.clip, kl)
 
@@ -353,6 +351,7 @@ class Learner:
             "step_reward": jax.lax.pmean(jnp.mean(jnp.sum(traj["r"], -1)), AXIS),
             "kl": kl, "clip": clip, "std": jnp.mean(jnp.exp(params.log_std)),
             "fire_fraction": jax.lax.pmean(jnp.mean(traj["fire"]), AXIS),
+            "entropy": jax.lax.pmean(jnp.mean(traj["entropy"]), AXIS) / traj["u"].shape[-1],
             "pg_loss": jnp.mean(mb_aux["pg_loss"]), "value_loss": jnp.mean(mb_aux["value_loss"]),
             "clip_frac": jnp.mean(mb_aux["clip_frac"]), "epochs_done": jnp.mean(mb_aux["applied"]) * self.cfg.epochs,
         }

@@ -182,7 +182,8 @@ class Trainer:
         info["ppo"] = self.cfg.to_dict()
         info["env_overrides"] = self.env_overrides
         info.update(extra or {})
-        save_policy(prefix, self.learner.model(params), stats, self.cfg.arch, self.cfg.normalize_obs, info)
+        save_policy(prefix, self.learner.model(params), stats, self.cfg.arch, self.cfg.normalize_obs, info,
+                    dist=self.cfg.dist)
 
     def _truncate_log(self, updates: int):
         if not os.path.isfile(self.log_path):
@@ -257,7 +258,8 @@ class Trainer:
                     sys.stderr.write(
                         f"\rupd {u} ep {m['episodes']} steps {m['env_steps'] / 1e6:.2f}M {rate:,.0f}/s "
                         f"good {100 * m['good_landing']:.1f}%{test} R {m['episode_return']:.1f} kl {m['kl']:.1e} "
-                        f"clip {m['clip']:.3f} std {m['std']:.3f} eta {eta / 60:.0f}m   ")
+                        f"clip {m['clip']:.3f} " + (f"std {m['std']:.3f}" if cfg.dist == "gaussian" else f"ent {m['entropy']:.3f}")
+                        + f" eta {eta / 60:.0f}m   ")
                     sys.stderr.flush()
         finally:
             for s, h in old.items():

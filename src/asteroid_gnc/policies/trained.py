@@ -2,8 +2,9 @@
 
 A policy file holds the policy network's arrays under Equinox paths (``l1.weight``, ``gru.weight_ih``,
 ...), ``log_std``, and the observation normaliser (``obs_count``, ``obs_mean``, ``obs_m2``), plus
-metadata (architecture, layer sizes, parameter count, training counters, machine). It is flown
-greedily: thruster i fires where the Gaussian mean mu_i(o) > 0.
+metadata (architecture, action distribution, layer sizes, parameter count, training counters,
+machine). Greedy flight: thruster i fires where the network output (Gaussian mean or Bernoulli
+logit) is > 0; sampled flight draws from the distribution it was trained with (``dist``).
 
 ``load(path_or_name, env)`` accepts a policy file, a training checkpoint (``checkpoint.npz``) or
 the name of a shipped policy (``paper``, ``compact``, ... in this folder).
@@ -19,7 +20,7 @@ import numpy as np
 
 from ..learning import checkpoint as ck
 from ..learning import normalizer as nz
-from ..learning.networks import ARCHS, RecurrentMLP, count_params, policy_sizes
+from ..learning.networks import ARCHS, DISTS, RecurrentMLP, count_params, policy_sizes
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 
@@ -32,7 +33,8 @@ def shipped_names() -> list[str]:
     return sorted(f[:-4] for f in os.listdir(HERE) if f.endswith(".npz"))
 
 
-def save_policy(prefix: str, model, obs_stats, arch: str, normalize_obs: bool, info: dict) -> None:
+def save_policy(prefix: str, model, obs_stats, arch: str, normalize_obs: bool, info: dict,
+                dist: str = "gaussian") -> None:
     """Write ``prefix.npz`` (float32 arrays + embedded metadata) and ``prefix.json`` (the metadata)."""
     import json
 
@@ -43,7 +45,7 @@ def save_policy(prefix: str, model, obs_stats, arch: str, normalize_obs: bool, i
     arrays["obs_mean"] = np.asarray(obs_stats.mean, np.float32)
     arrays["obs_m2"] = np.asarray(obs_stats.m2, np.float32)
     (n1, n2, n3), recurrent = policy_sizes(arch, 13, int(model.log_std.shape[0]))
-    meta = {"kind": "policy", "arch": arch, "obs_dim": 13, "act_dim": int(model.log_std.shape[0]),
+    meta = {"kind": "policy", "arch": arch, "dist": dist, "obs_dim": 13, "act_dim": int(model.log_std.shape[0]),
             "sizes": [n1, n2, n3], "recurrent": recurrent, "normalize_obs": bool(normalize_obs),
             "policy_params": count_params(net), "weights_bytes_f32": int(sum(a.size for k, a in arrays.items()
                                                                            if k.startswith("policy")) * 4),
@@ -64,7 +66,8 @@ def _policy_from_checkpoint(path: str):
     out["obs_count"] = arrays[".obs_stats.count"][0]
     out["obs_mean"] = arrays[".obs_stats.mean"][0]
     out["obs_m2"] = arrays[".obs_stats.m2"][0]
-    info = {"kind": "policy", "arch": arch, "obs_dim": 13, "act_dim": int(out["log_std"].shape[0]),
+    info = {"kind": "policy", "arch": arch, "dist": meta["run_config"]["ppo"].get("dist", "gaussian"),
+            "obs_dim": 13, "act_dim": int(out["log_std"].shape[0]),
             "normalize_obs": bool(meta["run_config"]["ppo"]["normalize_obs"]), "updates": meta["updates"],
             "env_steps": meta["env_steps"], "env_preset": meta["env_preset"]}
     return out, info
@@ -84,6 +87,8 @@ def read_policy(path: str):
     arch = meta.get("arch")
     if arch not in ARCHS:
         raise ck.CheckpointError(f"{path}: unknown architecture {arch!r}")
+    if meta.get("dist", "gaussian") not in DISTS:
+        raise ck.CheckpointError(f"{path}: unknown action distribution {meta.get('dist')!r}; allowed: {', '.join(DISTS)}")
     if meta.get("obs_dim") != 13:
         raise ck.CheckpointError(f"{path}: observation size {meta.get('obs_dim')}, this package's is 13")
     act_dim = int(meta.get("act_dim", 0))
@@ -111,8 +116,9 @@ MODES = ("greedy", "sample")
 class TrainedPolicy:
     """A trained policy flown through the batched harness interface (init / act).
 
-    ``mode="greedy"``: thruster i fires where the Gaussian mean mu_i > 0 (the paper's test);
-    ``mode="sample"``: where mu_i + std_i n_i > 0, n ~ N(0, 1) from the episode's policy key (the
+    ``mode="greedy"``: thruster i fires where the network output (Gaussian mean mu_i or Bernoulli
+    logit l_i) is > 0 (the paper's test); ``mode="sample"``: Gaussian, where mu_i + std_i n_i > 0,
+    n ~ N(0, 1); Bernoulli, where U(0, 1) < sigmoid(l_i); drawn from the episode's policy key (the
     distribution the policy was trained as; reproducible from the seed).
     """
 
@@ -123,6 +129,7 @@ class TrainedPolicy:
         self.path, self.mode = path, mode
         self.normalize_obs = bool(self.meta.get("normalize_obs", True))
         self.log_std = jnp.asarray(self.meta["log_std"], jnp.float32)
+        self.dist = self.meta.get("dist", "gaussian")
         if env is not None and env.n_thrusters != int(self.meta["act_dim"]):
             raise ValueError(f"{path}: policy has {self.meta['act_dim']} outputs, env has {env.n_thrusters} thrusters")
 
@@ -145,6 +152,10 @@ class TrainedPolicy:
         if self.mode == "sample":
             ks = jax.vmap(jax.random.split)(keys)
             keys = ks[:, 0]
-            noise = jax.vmap(lambda k: jax.random.normal(k, mean.shape[1:], jnp.float32))(ks[:, 1])
-            mean = mean + jnp.exp(self.log_std) * noise
+            if self.dist == "bernoulli":
+                u = jax.vmap(lambda k: jax.random.uniform(k, mean.shape[1:], jnp.float32))(ks[:, 1])
+                mean = jax.nn.sigmoid(mean) - u
+            else:
+                noise = jax.vmap(lambda k: jax.random.normal(k, mean.shape[1:], jnp.float32))(ks[:, 1])
+                mean = mean + jnp.exp(self.log_std) * noise
         return (h, keys), (mean > 0).astype(obs.dtype)
