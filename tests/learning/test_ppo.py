@@ -220,3 +220,37 @@ def test_short_training_run_learns_to_stop_tumbling():
     first, last = rows[0]["step_reward"], np.mean([r["step_reward"] for r in rows[-2:]])
     assert last - first >= 0.3, (first, last)
     assert rows[-1]["episode_length"] > 1.5 * rows[0]["episode_length"]
+
+
+def test_bernoulli_policy_file_records_its_distribution_and_samples_from_it(tmp_path):
+    """A Bernoulli-trained policy file says so; sampled flight (JAX harness and NumPy runtime) fires
+    thruster i with probability sigmoid(logit_i), greedy where logit_i > 0."""
+    from asteroid_gnc.env import Env
+    from asteroid_gnc.policies import make_policy
+    from asteroid_gnc.runtime import PolicyRuntime
+
+    tr = _trainer(tmp_path / "b", 8 * 60, dist="bernoulli")
+    tr.run()
+    meta = json.load(open(tmp_path / "b" / "policy.json"))
+    assert meta["dist"] == "bernoulli"
+    env = Env("paper", dtype="float32")
+    pol = make_policy(str(tmp_path / "b" / "policy.npz"), env, mode="sample")
+    assert pol.dist == "bernoulli" and make_policy(str(tmp_path / "b" / "checkpoint.npz"), env).dist == "bernoulli"
+    n = 4000
+    obs = jnp.asarray(np.random.default_rng(0).normal(size=(1, 13)).repeat(n, 0), jnp.float32)
+    carry = pol.init(jax.random.PRNGKey(1), n)
+    _, fire = pol.act(carry, obs)
+    from asteroid_gnc.learning import normalizer as nz
+
+    _, logits = jax.vmap(pol.net.step)(carry[0], nz.normalize(pol.obs_stats, obs), jnp.zeros(n, bool))
+    p = np.asarray(jax.nn.sigmoid(logits[0]))
+    sd = np.sqrt(p * (1 - p) / n)
+    assert np.all(np.abs(np.asarray(fire).mean(0) - p) <= 5 * sd + 1e-6)
+    rt = PolicyRuntime.load(str(tmp_path / "b" / "policy.npz"), mode="sample", seed=0)
+    draws = []
+    for _ in range(n):
+        rt.reset()
+        draws.append(rt.step(np.asarray(obs[0])))
+    assert np.all(np.abs(np.mean(draws, 0) - p) <= 5 * sd + 1e-6)
+    greedy = PolicyRuntime.load(str(tmp_path / "b" / "policy.npz"))
+    np.testing.assert_array_equal(greedy.step(np.asarray(obs[0])), np.asarray(logits[0]) > 0)
