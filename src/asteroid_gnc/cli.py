@@ -189,8 +189,8 @@ def main(argv=None) -> int:
     e.add_argument("--policy", default="paper",
                    help="registered or shipped policy name, a policy/checkpoint .npz, or file.py[:factory]")
     e.add_argument("--act", default="sample", choices=["greedy", "sample"],
-                   help="trained policies: sample the Gaussian they were trained as (default; seeded per "
-                        "episode) or fire where the mean > 0 (greedy, the paper's test)")
+                   help="trained policies: sample the distribution they were trained with (default; seeded per "
+                        "episode) or fire where the network output (mean or logit) > 0 (greedy, the paper's test)")
     e.add_argument("--preset", default="paper")
     e.add_argument("--episodes", type=int, default=200)
     e.add_argument("--seed", type=int, default=0)

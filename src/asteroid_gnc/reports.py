@@ -90,9 +90,9 @@ def exp_table8(r: Runner) -> str:
     for pol in ("paper", "compact"):
         s, res = r.summary(pol)
         s2, _ = r.summary(pol, mode="greedy")
-        parts.append(f"### `{pol}` policy, sampled (thrusters drawn from its Gaussian, seeded per episode)\n\n"
+        parts.append(f"### `{pol}` policy, sampled (thrusters drawn from the distribution it was trained with, seeded per episode)\n\n"
                      + beside_paper(s, "sampled") + f"\n\nWall time: {res['wall_s']:.1f} s (compile included).\n\n"
-                     f"### `{pol}` policy, greedy (a thruster fires where its mean > 0: the paper's test)\n\n"
+                     f"### `{pol}` policy, greedy (a thruster fires where its network output > 0: the paper's test)\n\n"
                      + beside_paper(s2, "greedy"))
     for pol in ("paper", "compact"):
         s, _ = r.summary(pol, "increased-variation")
@@ -164,7 +164,10 @@ def exp_com(r: Runner) -> str:
 
 
 EQUAL_BUDGET = {"paper": "runs/paper/policy_20M.npz", "compact": "runs/compact/policy_20M.npz",
-                "mlp": "runs/mlp/policy_20M.npz"}
+                "mlp": "runs/mlp/policy_20M.npz",
+                # the same with Bernoulli thrusters (--set dist=bernoulli; paper-bern stopped at 20.2 M)
+                "paper, Bernoulli": "runs/paper-bern/policy_20M.npz",
+                "compact, Bernoulli": "runs/compact-bern/policy_20M.npz"}
 
 
 def exp_recurrent_vs_mlp(r: Runner) -> str:
@@ -179,7 +182,8 @@ def exp_recurrent_vs_mlp(r: Runner) -> str:
             for name, path in here.items():
                 lines.append(_row(f"`{name}` @ 20 M ({path})", r.summary(path, preset, mode=mode)[0]))
     return ("Recurrent (GRU: `paper`, `compact`) against non-recurrent (`mlp`) policies, each after 20 M env-steps "
-            "of the default training config, on the same episodes.\n" + "\n".join(lines))
+            "of the default training config (Gaussian thrusters; the two Bernoulli rows: the same config with "
+            "`dist=bernoulli`), on the same episodes.\n" + "\n".join(lines))
 
 
 def exp_baselines(r: Runner) -> str:
@@ -256,7 +260,7 @@ def demo(policy: str = "paper", episodes: int = 500, seed: int = 0, out_dir: str
     if isinstance(pol, TrainedPolicy):
         g = summarize(monte_carlo(env, make_policy(policy, env, mode="greedy"), episodes, seed=seed, progress=False))
         lo, hi = g["good_landing_ci95"]
-        print(f"\nThe same episodes flown greedily (a thruster fires where its mean > 0, the paper's test): good "
+        print(f"\nThe same episodes flown greedily (a thruster fires where its network output > 0, the paper's test): good "
               f"landing {g['good_landing_pct']:.2f} % [{lo:.2f}, {hi:.2f}], fuel {g['fuel_kg']['mean']:.2f} kg.")
     recs = record_episodes(env, pol, seed, range(8))
     os.makedirs(out_dir, exist_ok=True)
