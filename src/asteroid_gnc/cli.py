@@ -1,7 +1,8 @@
 """Command line: ``asteroid-gnc [demo|evaluate|train|plot-training|reproduce|presets|fields] ...``.
 
-With no sub-command it runs the built-in default job, ``demo``: the shipped ``paper`` policy flying a
-500-episode Monte Carlo of preset ``paper``, its results table beside the paper's, and figures.
+With no sub-command it runs the built-in default job, ``demo``: the shipped ``compact`` policy (the
+best one) flying a 500-episode Monte Carlo of preset ``paper``, its results table beside the
+paper's, and figures (``--policy paper`` for the Table 6 architecture).
 """
 
 from __future__ import annotations
@@ -216,7 +217,7 @@ def main(argv=None) -> int:
     pt.add_argument("run", metavar="DIR")
     pt.add_argument("--out", default=None, metavar="DIR", help="output folder (default: the run folder)")
     d = sub.add_parser("demo", help="the shipped policy flies a Monte Carlo; table beside the paper's, figures")
-    d.add_argument("--policy", default="paper")
+    d.add_argument("--policy", default="compact", help="shipped policy or policy file (default: compact, the best)")
     d.add_argument("--episodes", type=int, default=500)
     d.add_argument("--seed", type=int, default=0)
     d.add_argument("--out", default="reports/demo")

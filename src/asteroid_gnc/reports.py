@@ -238,7 +238,7 @@ def reproduce(out_dir: str = "reports", episodes: int = 5000, only=None, seed: i
     return paths
 
 
-def demo(policy: str = "paper", episodes: int = 500, seed: int = 0, out_dir: str = "reports/demo",
+def demo(policy: str = "compact", episodes: int = 500, seed: int = 0, out_dir: str = "reports/demo",
          progress: bool = True) -> str:
     """Fly the shipped policy, print the table beside the paper's, write the figures."""
     from .env import Env
