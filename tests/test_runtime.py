@@ -50,3 +50,19 @@ def test_runtime_rejects_bad_input(tmp_path):
         PolicyRuntime.load(str(tmp_path / "x.npz"))
     with pytest.raises(ValueError, match="mode"):
         PolicyRuntime.load("compact", mode="argmax")
+
+
+def test_unknown_action_distribution_is_refused_at_load(tmp_path):
+    """A policy file whose metadata names an action distribution this package does not know is
+    refused by both loaders, with the distribution named."""
+    from asteroid_gnc.learning import checkpoint as ck
+    from asteroid_gnc.policies.trained import shipped_path
+
+    arrays, meta = ck.load_arrays(shipped_path("compact"), kind="policy")
+    bad = str(tmp_path / "bad.npz")
+    ck.save_arrays(bad, arrays, dict(meta, dist="gumbel"))
+    with pytest.raises(ValueError, match="gumbel"):
+        PolicyRuntime.load(bad)
+    with pytest.raises(ValueError, match="gumbel"):
+        TrainedPolicy(bad, Env("paper", dtype="float32"))
+    assert PolicyRuntime.load(shipped_path("compact")).dist == "bernoulli"
