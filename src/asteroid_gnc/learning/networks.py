@@ -6,7 +6,8 @@ Both are four-layer networks with tanh hidden layers and a GRU as layer 2:
     value:  obs -> 10*obs_dim (tanh) -> GRU sqrt(n1*n3) -> 5 (tanh) -> 1 (linear)
 
 plus a learned, state-independent log standard deviation for the diagonal Gaussian policy
-(a thruster fires where its sample is > 0; at test time where its mean is > 0). ``sizes(...)``
+(a thruster fires where its sample is > 0; at test time where its mean is > 0); with Bernoulli
+thrusters (``DISTS``) the outputs are logits and the log-std is unused. ``sizes(...)``
 gives the widths; for obs_dim = 13, act_dim = 12 the policy has 114,517 parameters (+ 12 log-std)
 and the value network 13,681. Weights: Xavier-normal, zero biases (the reference code's initialisation).
 

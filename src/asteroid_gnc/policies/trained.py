@@ -20,7 +20,7 @@ import numpy as np
 
 from ..learning import checkpoint as ck
 from ..learning import normalizer as nz
-from ..learning.networks import ARCHS, DISTS, RecurrentMLP, count_params, policy_sizes
+from ..learning.networks import ARCHS, DISTS, RecurrentMLP, count_params, policy_sizes, sample_action
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 
@@ -152,10 +152,6 @@ class TrainedPolicy:
         if self.mode == "sample":
             ks = jax.vmap(jax.random.split)(keys)
             keys = ks[:, 0]
-            if self.dist == "bernoulli":
-                u = jax.vmap(lambda k: jax.random.uniform(k, mean.shape[1:], jnp.float32))(ks[:, 1])
-                mean = jax.nn.sigmoid(mean) - u
-            else:
-                noise = jax.vmap(lambda k: jax.random.normal(k, mean.shape[1:], jnp.float32))(ks[:, 1])
-                mean = mean + jnp.exp(self.log_std) * noise
+            # each episode's draw from its own key: the training distribution (u > 0 means fire)
+            mean = jax.vmap(lambda k, m: sample_action(self.dist, k, m, self.log_std))(ks[:, 1], mean)
         return (h, keys), (mean > 0).astype(obs.dtype)
