@@ -281,3 +281,20 @@ def test_flat_and_packed_step_equal_the_plain_step():
     s_back = env.unflatten_state(sf2)
     for x, y in zip(jax.tree.leaves(s_back), jax.tree.leaves(s2)):
         assert x.dtype == y.dtype and np.array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_landing_bonus_margin_pays_only_inside_the_tighter_limits():
+    """reward.bonus_margin = 0.8: a 9 cm/s landing is a good landing (limit 10 cm/s) but earns no bonus
+    (8 cm/s asked); a 4 cm/s one earns it. The margin never changes what counts as a good landing."""
+    env = Env("paper", dtype="float64", reward__bonus_margin=0.8)
+    keys, params, state, _ = _batch(env, 1, 7)
+    p = jax.tree.map(lambda a: a[0], params)
+    s = jax.tree.map(lambda a: a[0], state)
+    for speed, bonus in ((0.09, False), (0.04, True)):
+        sl = _near_landing_state(env, p, s, 10.0 + 0.5 * speed, speed)
+        _, _, _, term, _, info = env.jit_step(keys[0], sl, jnp.zeros(12), p)
+        assert bool(term) and int(info["cause"]) == E.LANDED and bool(info["good_landing"])
+        assert float(info["speed_ms"]) < 0.1
+        assert float(info["reward_terms"]["landing"]) == (env.config.reward.zeta if bonus else 0.0)
+    with pytest.raises(ValueError, match="bonus_margin"):
+        Env("paper", reward__bonus_margin=1.5)

@@ -200,12 +200,14 @@ class RewardConfig:
     eta: float = 0.01  # constant per-step progress bonus
     zeta: float = 10.0  # terminal bonus for a good landing
     kappa: float = -50.0  # terminal penalty for a constraint violation
+    bonus_margin: float = 1.0  # zeta is paid when every landing metric < bonus_margin x its limit (1: the paper)
 
     def __post_init__(self):
         _check_num("reward", "v0_ms", self.v0_ms, lo=0.0, strict_lo=True)
         _check_num("reward", "tau_s", self.tau_s, lo=0.0, strict_lo=True)
         for n in ("alpha", "beta", "gamma", "eta", "zeta", "kappa"):
             _check_num("reward", n, getattr(self, n))
+        _check_num("reward", "bonus_margin", self.bonus_margin, lo=0.0, hi=1.0, strict_lo=True)
 
 
 @dataclass(frozen=True)

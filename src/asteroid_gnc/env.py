@@ -67,7 +67,8 @@ class Env:
 
     **Rewards** (Eq. reward_func, Table 7), each term in ``info["reward_terms"]``:
     velocity = alpha |v_error|, seeker = beta ||(theta_u, theta_v)||, effort = gamma ||cmd||,
-    progress = eta, landing = zeta if good landing, violation = kappa on a constraint violation.
+    progress = eta, landing = zeta if good landing (with every limit x ``reward.bonus_margin``, 1 by
+    default), violation = kappa on a constraint violation.
     Shaping terms use the ground-truth geometry (the critic may see truth; the policy does not).
 
     **Starting state.** Table 3 initial conditions, then a 10 s open-loop burn of thrusters 11 and 12
@@ -356,7 +357,7 @@ class Env:
             "seeker": R.beta * s_err,
             "effort": R.gamma * jnp.sqrt(jnp.sum(cmd * cmd)),
             "progress": jnp.asarray(R.eta, self.dtype),
-            "landing": jnp.where(good, R.zeta, 0.0).astype(self.dtype),
+            "landing": jnp.where(self._good_landing(cause, m, R.bonus_margin), R.zeta, 0.0).astype(self.dtype),
             "violation": jnp.where(violation, R.kappa, 0.0).astype(self.dtype),
         }
         # a non-finite state (only possible from a non-finite input state) must not leak into rewards
@@ -376,11 +377,12 @@ class Env:
                 "t_s": new.t, **self.metrics(new.phys, params)}
         return new, obs, reward, new.done & (new.cause != TIME), new.done & (new.cause == TIME), info
 
-    def _good_landing(self, cause, m):
-        """Landed with position error, speed and every body rate inside the landing limits."""
+    def _good_landing(self, cause, m, margin=1.0):
+        """Landed with position error, speed and every body rate inside the landing limits (each limit
+        x ``margin``: the reward's landing bonus may ask for a margin, ``reward.bonus_margin``)."""
         T = self.config.task
-        return ((cause == LANDED) & (m["position_error_m"] < T.good_position_m) & (m["speed_ms"] < T.good_speed_ms)
-                & (m["max_rate_rads"] < T.good_rate_rads))
+        return ((cause == LANDED) & (m["position_error_m"] < margin * T.good_position_m)
+                & (m["speed_ms"] < margin * T.good_speed_ms) & (m["max_rate_rads"] < margin * T.good_rate_rads))
 
     def _good(self, state: EnvState, params):
         return self._good_landing(state.cause, self.metrics(state.phys, params))

@@ -254,3 +254,31 @@ def test_bernoulli_policy_file_records_its_distribution_and_samples_from_it(tmp_
     assert np.all(np.abs(np.mean(draws, 0) - p) <= 5 * sd + 1e-6)
     greedy = PolicyRuntime.load(str(tmp_path / "b" / "policy.npz"))
     np.testing.assert_array_equal(greedy.step(np.asarray(obs[0])), np.asarray(logits[0]) > 0)
+
+
+@pytest.mark.parametrize("dist", ["gaussian", "bernoulli"])
+def test_sharpen_keeps_the_greedy_policy_and_sharpens_the_firing_probabilities(dist):
+    """init_sharpen = k: the greedy action (sign of the output) is unchanged and each thruster's firing
+    probability becomes sigmoid(k l) (Bernoulli) or Phi(k mu / std) (Gaussian), checked in closed form."""
+    from scipy.stats import norm
+
+    from asteroid_gnc.learning.train import sharpen
+
+    L = Learner(PPOConfig(**SMALL, dist=dist))
+    params = jax.tree.map(lambda a: a[0], L.init_state().params)
+    k = 2.5
+    sharp = sharpen(params, dist, k)
+    obs = jnp.asarray(np.random.default_rng(1).normal(size=(64, 13)), jnp.float32)
+    h0 = jnp.zeros((64, L.model(params).policy.hidden_size), jnp.float32)
+    out0 = jax.vmap(L.model(params).policy.step)(h0, obs, jnp.zeros(64, bool))[1]
+    out1 = jax.vmap(L.model(sharp).policy.step)(h0, obs, jnp.zeros(64, bool))[1]
+    np.testing.assert_array_equal(np.asarray(out0 > 0), np.asarray(out1 > 0))
+    if dist == "bernoulli":
+        np.testing.assert_allclose(np.asarray(jax.nn.sigmoid(out1)), np.asarray(jax.nn.sigmoid(k * out0)), atol=1e-6)
+    else:
+        np.testing.assert_array_equal(np.asarray(out0), np.asarray(out1))
+        p0 = norm.cdf(k * np.asarray(out0) / np.exp(np.asarray(params.log_std)))
+        p1 = norm.cdf(np.asarray(out1) / np.exp(np.asarray(sharp.log_std)))
+        np.testing.assert_allclose(p1, p0, atol=1e-6)
+    with pytest.raises(ValueError, match="init_sharpen"):
+        PPOConfig(init_sharpen=0.5)

@@ -70,6 +70,11 @@ class PPOConfig:
     c > 0 rewards exploration; c < 0 rewards decisiveness: with ``dist = "bernoulli"`` it drives each
     state's firing probabilities toward 0 or 1, so that the greedy policy (the paper's test) flies
     like the sampled one. (For the Gaussian it only shrinks the state-independent std.)"""
+    init_sharpen: float = 1.0
+    """With ``--init-from``: sharpen the loaded policy's action distribution by this factor k >= 1 before
+    training (Bernoulli: logits x k, i.e. temperature 1/k; Gaussian: std / k, so P(fire) = Phi(k mu / std)).
+    The greedy policy (sign of the output) is unchanged; the sampled one moves toward it, so the next
+    stage learns to land with less dithering. 1: off."""
     init_std: float = 1.0
     """Initial exploration standard deviation of the Gaussian (fire where the sample > 0)."""
     std_cap_final: float = 0.0
@@ -144,6 +149,8 @@ class PPOConfig:
                 raise bad(n, "must be in [0, 1]")
         if not (isinstance(self.entropy_coef, (int, float)) and abs(self.entropy_coef) < float("inf")):
             raise bad("entropy_coef", "must be a finite number")
+        if not (isinstance(self.init_sharpen, (int, float)) and 1 <= self.init_sharpen < float("inf")):
+            raise bad("init_sharpen", "must be a finite number >= 1 (1: off)")
         if not (isinstance(self.std_cap_final, (int, float)) and 0 <= self.std_cap_final < float("inf")):
             raise bad("std_cap_final", "must be a finite number >= 0 (0: off)")
         if not self.clip_min <= self.clip_init <= self.clip_max:

@@ -26,6 +26,7 @@ import signal
 import sys
 import time
 
+import equinox as eqx
 import jax
 import numpy as np
 
@@ -54,6 +55,16 @@ def resume_hash(cfg: PPOConfig, env_overrides: dict, keys=None) -> str:
     d = run_config(cfg, env_overrides)
     d["ppo"] = {k: v for k, v in d["ppo"].items() if k not in RESUME_FREE and (keys is None or k in keys)}
     return config_hash(d)
+
+
+def sharpen(params, dist: str, k: float):
+    """Parameters whose action distribution is sharpened by k with the same greedy action: Bernoulli
+    logits l -> k l (output layer weight and bias x k); Gaussian std -> std / k (log_std - ln k)."""
+    if dist == "bernoulli":
+        out = params.policy.out
+        return eqx.tree_at(lambda p: (p.policy.out.weight, p.policy.out.bias), params,
+                           (out.weight * k, out.bias * k))
+    return eqx.tree_at(lambda p: p.log_std, params, params.log_std - np.log(k).astype(params.log_std.dtype))
 
 
 class Trainer:
@@ -145,6 +156,8 @@ class Trainer:
             pre = f".{name}"
             a = {k[len(pre):]: v for k, v in arrays.items() if k.startswith(pre + ".") or k.startswith(pre + "[")}
             sub[name] = ck.arrays_to_tree(a, tmpl, path)
+        if self.cfg.init_sharpen != 1.0:
+            sub["params"] = sharpen(sub["params"], self.cfg.dist, self.cfg.init_sharpen)
         self.state = st._replace(**sub)
         self.init_info = {"path": path, **{k: meta[k] for k in ("updates", "env_steps", "episodes", "wall_s")},
                           "parent_init_from": meta.get("init_from")}
