@@ -1,0 +1,70 @@
+"""Where a PPO update's time goes: the rollout, one minibatch gradient step (forward + BPTT of both
+networks) at several minibatch sizes, and the whole update, after compile.
+
+    .venv/bin/python bench/update_profile.py [--arch compact] [--set field=value ...]
+
+Prints ``update_profile arch=<a> part=<rollout|grad|update> ... s=<seconds>`` lines. With
+``--set devices=1`` everything runs on one host device, which shows how much of each part the
+second core buys (the rollout scales with devices; the BPTT pass, bound by the GRU's per-step
+elementwise work and memory traffic, barely does).
+"""
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
+
+import jax  # noqa: E402
+
+from asteroid_gnc.config import parse_value  # noqa: E402
+from asteroid_gnc.learning.config import PPOConfig  # noqa: E402
+from asteroid_gnc.learning.ppo import Learner  # noqa: E402
+
+
+def timed(f, *args, n=5):
+    """Mean seconds per call of f(*args) after one compile/warm-up call."""
+    jax.block_until_ready(f(*args))
+    t0 = time.perf_counter()
+    for _ in range(n):
+        out = f(*args)
+    jax.block_until_ready(out)
+    return (time.perf_counter() - t0) / n
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--arch", default="compact")
+    ap.add_argument("--set", action="append", default=[])
+    a = ap.parse_args()
+    sets = {k: parse_value(v) for k, v in (s.split("=", 1) for s in a.set)}
+    cfg = PPOConfig(arch=a.arch).replace(**sets)
+    L = Learner(cfg)
+    ts = L.init_state()
+    keys = jax.random.split(jax.random.PRNGKey(0), L.n_devices)
+    tag = f"update_profile arch={a.arch} devices={L.n_devices}"
+    roll = jax.pmap(L._rollout, axis_name="devices")
+    print(f"{tag} part=rollout env_steps={L.steps_per_update} s={timed(roll, ts, keys):.4f}", flush=True)
+
+    def make_data(ts, k):
+        _, traj, v_last = L._rollout(ts, k)
+        adv, ret = L.advantages(traj, v_last)
+        return L.sequences(traj, adv, ret)
+
+    data = jax.pmap(make_data, axis_name="devices")(ts, keys)
+    grad = jax.pmap(lambda p, d: jax.grad(lambda p: L.loss(p, d, 0.2)[0])(p))
+    B_default = L.n_seq // cfg.minibatches
+    for B in sorted({16, 32, 64, 128, B_default}):
+        if B > L.n_seq:
+            continue
+        mb = jax.tree.map(lambda x: x[:, :B], data)
+        s = timed(grad, ts.params, mb)
+        print(f"{tag} part=grad sequences_per_device={B} chunk={cfg.bptt_chunk} s={s:.4f} "
+              f"ms_per_sequence={1e3 * s / B:.3f}", flush=True)
+    s = timed(lambda t: L.update(t)[0], ts, n=3)
+    print(f"{tag} part=update epochs={cfg.epochs} minibatches={cfg.minibatches} s={s:.4f} "
+          f"env_steps_per_s={L.steps_per_update / s:.0f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
