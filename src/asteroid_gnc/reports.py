@@ -96,7 +96,8 @@ def exp_table8(r: Runner) -> str:
                      + beside_paper(s2, "greedy"))
     for pol in ("paper", "compact"):
         s, _ = r.summary(pol, "increased-variation")
-        parts.append(f"### `{pol}` policy, sampled, preset `increased-variation` (not trained on)\n\n"
+        parts.append(f"### `{pol}` policy, sampled, preset `increased-variation` (its spin range, up to 6e-4 rad/s, "
+                     "was in the final training stages; its failure, centre-of-mass and bias ranges were not)\n\n"
                      + beside_paper(s, "sampled"))
     return (f"Shipped policies on preset `paper` (ellipsoid gravity), then on `increased-variation`, seed {r.seed}, "
             "float64.\n\n" + "\n\n".join(parts))
