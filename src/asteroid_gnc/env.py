@@ -349,7 +349,7 @@ class Env:
         cause = jnp.select(
             [~finite, landed, rate_bad, for_bad, div_bad, t >= T.time_limit_s - 1e-9],
             [NUMERICAL, LANDED, RATE, FOR, DIVERGE, TIME], RUNNING).astype(jnp.int32)
-        good = self._good_landing(cause, m)
+        bonus = self._good_landing(cause, m, R.bonus_margin)  # the landing bonus may ask for a margin
         violation = (cause == RATE) | (cause == FOR) | (cause == DIVERGE) | (cause == NUMERICAL)
         v_err, s_err = self._truth_shaping(x, truth, params)
         terms = {
@@ -357,7 +357,7 @@ class Env:
             "seeker": R.beta * s_err,
             "effort": R.gamma * jnp.sqrt(jnp.sum(cmd * cmd)),
             "progress": jnp.asarray(R.eta, self.dtype),
-            "landing": jnp.where(self._good_landing(cause, m, R.bonus_margin), R.zeta, 0.0).astype(self.dtype),
+            "landing": jnp.where(bonus, R.zeta, 0.0).astype(self.dtype),
             "violation": jnp.where(violation, R.kappa, 0.0).astype(self.dtype),
         }
         # a non-finite state (only possible from a non-finite input state) must not leak into rewards
