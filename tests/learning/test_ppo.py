@@ -282,3 +282,9 @@ def test_sharpen_keeps_the_greedy_policy_and_sharpens_the_firing_probabilities(d
         np.testing.assert_allclose(p1, p0, atol=1e-6)
     with pytest.raises(ValueError, match="init_sharpen"):
         PPOConfig(init_sharpen=0.5)
+
+
+def test_sharpen_without_init_from_is_refused(tmp_path):
+    """init_sharpen only acts on a loaded policy; a fresh run asking for it is refused, not ignored."""
+    with pytest.raises(ValueError, match="init-from"):
+        _trainer(tmp_path / "s", 8 * 60, init_sharpen=2.0)

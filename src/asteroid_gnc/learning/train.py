@@ -99,6 +99,8 @@ class Trainer:
             raise ValueError(f"{self.ckpt_path} exists: pass --resume to continue that run, or use another --run")
         if not resume:
             self.init_info = None
+            if cfg.init_sharpen != 1.0 and not init_from:
+                raise ValueError(f"ppo.init_sharpen = {cfg.init_sharpen} sharpens a loaded policy: it needs --init-from")
         self.cfg, self.env_overrides = cfg, env_overrides
         self.learner = Learner(cfg, env_overrides)
         self.test_env = Env(make_config(cfg.test_preset_resolved, dtype="float32"))
