@@ -70,23 +70,6 @@ def test_chunked_bptt_from_stored_states_reproduces_the_rollout(learner):
     np.testing.assert_allclose(np.asarray(v) * learner.cfg.value_scale, np.asarray(v_roll), atol=2e-5)
 
 
-def test_unrolled_bptt_scan_gives_the_same_outputs_and_gradient(learner):
-    """bptt_unroll only unrolls the GRU scan: outputs, values and the loss gradient equal the rolled
-    scan's to float32 rounding (1e-5 of each leaf's scale), across episode resets."""
-    ts, traj, v_last = _rollout(learner)
-    adv, ret = learner.advantages(traj, v_last)
-    data = learner.sequences(traj, adv, ret)
-    unrolled = Learner(learner.cfg.replace(bptt_unroll=learner.cfg.bptt_chunk))
-    for a, b in zip(learner.forward_sequences(ts.params, data), unrolled.forward_sequences(ts.params, data)):
-        np.testing.assert_allclose(np.asarray(b), np.asarray(a), atol=1e-5)
-    grads = [jax.grad(lambda p, L=L: L.loss(p, data, 0.2)[0])(ts.params) for L in (learner, unrolled)]
-    for a, b in zip(*map(jax.tree.leaves, grads)):
-        a, b = np.asarray(a), np.asarray(b)
-        assert np.max(np.abs(a - b)) <= 1e-5 * np.max(np.abs(a)) + 1e-9
-    with pytest.raises(ValueError, match="bptt_unroll"):
-        PPOConfig(bptt_unroll=0)
-
-
 def test_one_chunk_gradient_equals_full_sequence_bptt():
     """With bptt_chunk = rollout_steps, the minibatch loss gradient equals an independent full-sequence
     BPTT written here with a plain Python loop over time."""

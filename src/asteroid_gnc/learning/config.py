@@ -29,9 +29,6 @@ class PPOConfig:
     """Guidance steps per environment per update (episodes continue across updates)."""
     bptt_chunk: int = 60
     """Truncated-BPTT length [steps], from hidden states stored in the rollout (reference code: 60)."""
-    bptt_unroll: int = 1
-    """Unroll factor of the GRU's ``lax.scan`` in the BPTT pass (speed only: the same equations, with
-    float32 rounding that may differ in the last bits; 1 keeps the committed runs bit-reproducible)."""
     epochs: int = 4
     """Passes over each batch (reference code: 20; BPTT cost makes fewer, larger-lr passes faster)."""
     minibatches: int = 4
@@ -130,7 +127,7 @@ class PPOConfig:
             raise bad("dist", f"allowed: {', '.join(DISTS)}")
         if self.advantage not in ("mc", "gae"):
             raise bad("advantage", "allowed: mc, gae")
-        for n in ("n_envs", "rollout_steps", "bptt_chunk", "bptt_unroll", "epochs", "minibatches", "total_env_steps",
+        for n in ("n_envs", "rollout_steps", "bptt_chunk", "epochs", "minibatches", "total_env_steps",
                   "checkpoint_every", "test_episodes", "std_cap_steps"):
             v = getattr(self, n)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:

@@ -87,13 +87,12 @@ class RecurrentMLP(eqx.Module):
             y = jnp.tanh(self.gru(x))
         return h, self.out(jnp.tanh(self.l3(y)))
 
-    def sequence(self, h0, obs, reset, unroll: int = 1):
+    def sequence(self, h0, obs, reset):
         """The same as ``C`` calls of :meth:`step` on one episode's chunk: h0 (n2,), obs (C, n_in),
         reset (C,) bool -> outputs (C, n_out). The feed-forward layers and the GRU's input projection
         W_ih x + b run over the whole chunk at once; only h -> W_hh h and the gates are stepped (a
         ``lax.scan``), which is what makes truncated BPTT cheap: the GRU update is
-        r = s(i_r + W_hr h), z = s(i_z + W_hz h), n = tanh(i_n + r (W_hn h + b_n)), h' = n + z (h - n).
-        ``unroll``: the scan's unroll factor (speed only)."""
+        r = s(i_r + W_hr h), z = s(i_z + W_hz h), n = tanh(i_n + r (W_hn h + b_n)), h' = n + z (h - n)."""
         x = jnp.tanh(obs @ self.l1.weight.T + self.l1.bias)
         if self.recurrent:
             g = self.gru
@@ -110,7 +109,7 @@ class RecurrentMLP(eqx.Module):
                 h = n + z * (h - n)
                 return h, h
 
-            _, y = jax.lax.scan(cell, h0, (ig, reset), unroll=unroll)
+            _, y = jax.lax.scan(cell, h0, (ig, reset))
         else:
             y = jnp.tanh(x @ self.gru.weight.T + self.gru.bias)
         y = jnp.tanh(y @ self.l3.weight.T + self.l3.bias)

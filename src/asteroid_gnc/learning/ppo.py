@@ -25,7 +25,6 @@ V = value_scale x network output and the loss taken in units of value_scale; opt
 
 from __future__ import annotations
 
-import functools
 from typing import Any, NamedTuple
 
 import equinox as eqx
@@ -250,10 +249,8 @@ class Learner:
     def forward_sequences(self, params, data):
         """Re-run both networks over (B, C) sequences from their stored start states -> (mean, value)."""
         model = self.model(params)
-        seq_p = functools.partial(model.policy.sequence, unroll=self.cfg.bptt_unroll)
-        seq_v = functools.partial(model.value.sequence, unroll=self.cfg.bptt_unroll)
-        mean = jax.vmap(seq_p)(data["h_p0"], data["obs"], data["first"])
-        v = jax.vmap(seq_v)(data["h_v0"], data["obs"], data["first"])
+        mean = jax.vmap(model.policy.sequence)(data["h_p0"], data["obs"], data["first"])
+        v = jax.vmap(model.value.sequence)(data["h_v0"], data["obs"], data["first"])
         return mean, v
 
     def loss(self, params, data, clip):
