@@ -227,6 +227,42 @@ def test_batched_autoreset_equals_the_per_episode_one(env64):
             np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
+
+def test_pooled_autoreset_hands_out_pool_entries_in_order_then_draws(env64):
+    """step_autoreset_pooled: episodes that end take the next unused pool entries in batch order
+    (exactly draw_pool's episodes), the others continue exactly as in step_autoreset_batch, and
+    once the pool is used up an ended episode gets step_autoreset_batch's own fresh draw."""
+    keys = jax.random.split(jax.random.PRNGKey(40), 3)
+    (state, params), obs = jax.vmap(env64.reset_autoreset)(keys)
+    one = lambda t, i: jax.tree.map(lambda a: a[i], t)  # noqa: E731
+    for i in (0, 2):  # episodes 0 and 2 trip the rate limit on this step, episode 1 does not
+        spin = _near_landing_state(env64, one(params, i), one(state, i), 300.0, 0.05, w=(0.2, 0.0, 0.0))
+        state = jax.tree.map(lambda a, b: a.at[i].set(b), state, spin)
+    step_keys = jax.random.split(jax.random.PRNGKey(41), 3)
+    act = jnp.zeros((3, 12))
+    ref = jax.jit(env64.step_autoreset_batch)(step_keys, (state, params), act)
+    assert np.asarray(ref[3]).tolist() == [True, False, True]
+    pooled = jax.jit(env64.step_autoreset_pooled)
+    (pool_carry, pool_obs), taken0 = env64.draw_pool(jax.random.PRNGKey(42), 3)
+    assert int(taken0) == 0
+    leaves_eq = lambda a, b: all(np.array_equal(np.asarray(x), np.asarray(y))  # noqa: E731
+                                 for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)))
+    # (taken before, pool entry expected by episode 0, by episode 2; None: the batch draw)
+    for taken, e0, e2 in ((0, 0, 1), (1, 1, 2), (2, 2, None), (3, None, None)):
+        pool = ((pool_carry, pool_obs), jnp.asarray(taken, jnp.int32))
+        carry, o, r, term, trunc, info, pool2 = pooled(step_keys, (state, params), act, pool)
+        assert int(pool2[1]) == min(taken + 2, 3)
+        assert leaves_eq((r, term, trunc, info), ref[2:])  # the step itself is the same
+        for i, e in ((0, e0), (2, e2)):
+            want = (one(pool_carry, e), one(pool_obs, e)) if e is not None else (one(ref[0], i), one(ref[1], i))
+            assert leaves_eq((one(carry, i), one(o, i)), want)
+        assert leaves_eq((one(carry, 1), one(o, 1)), (one(ref[0], 1), one(ref[1], 1)))  # continues
+    # the pool's episodes are draw_pool's: entry j = reset_autoreset(split(key, size)[j]) (one episode
+    # alone rather than vmapped: the same to rounding)
+    j1 = jax.jit(env64.reset_autoreset)(jax.random.split(jax.random.PRNGKey(42), 3)[1])
+    for x, y in zip(jax.tree.leaves(j1), jax.tree.leaves((one(pool_carry, 1), one(pool_obs, 1)))):
+        np.testing.assert_allclose(np.asarray(x, float), np.asarray(y, float), rtol=1e-12, atol=1e-12)
+
 def test_field_of_regard_divergence_and_time_limit(env64):
     keys, params, state, _ = _batch(env64, 1, 13)
     p = jax.tree.map(lambda a: a[0], params)

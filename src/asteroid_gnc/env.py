@@ -431,3 +431,46 @@ class Env:
         state2, params2, obs2 = jax.lax.cond(jnp.any(done), fresh, lambda a: a, (state, params, obs))
         info = dict(info, final_obs=obs)
         return (state2, params2), obs2, reward, term, trunc, info
+
+    def draw_pool(self, key, size: int):
+        """``size`` fresh episodes for :meth:`step_autoreset_pooled`: (((state, params), obs), taken = 0),
+        entry j drawn as ``reset_autoreset(split(key, size)[j])``."""
+        return jax.vmap(self.reset_autoreset)(jax.random.split(key, size)), jnp.zeros((), jnp.int32)
+
+    def step_autoreset_pooled(self, keys, carry, action, pool):
+        """:meth:`step_autoreset_batch`, but an episode that ends takes the next unused entry of a pool
+        of pre-drawn episodes (:meth:`draw_pool`), in batch order: drawing a whole pool once per
+        rollout is one vectorised call instead of a batch-wide draw on every step where any episode
+        ended (early in training that is nearly every step, and a draw costs ~3 env steps). Once the
+        pool is used up, further ends draw as :meth:`step_autoreset_batch` does. The new episodes
+        follow the same distribution either way. Returns (carry, obs, reward, terminated, truncated,
+        info, pool)."""
+        (pool_carry, pool_obs), taken = pool
+        state, params = carry
+        k_step, k_reset = jax.vmap(lambda k: tuple(jax.random.split(k)))(keys)
+        state, obs, reward, term, trunc, info = jax.vmap(self.step)(k_step, state, action, params)
+        done = term | trunc
+        size = pool_obs.shape[0]
+        slot = taken + jnp.cumsum(done, dtype=jnp.int32) - 1  # pool entry of each ended episode
+        from_pool = done & (slot < size)
+        overflow = done & ~from_pool
+
+        def mask_pick(mask, a, b):
+            return jax.tree.map(lambda u, v: jnp.where(mask.reshape(mask.shape + (1,) * (u.ndim - 1)), u, v), a, b)
+
+        def take(args):
+            state, params, obs = args
+            ix = jnp.clip(slot, 0, size - 1)
+            (s_new, p_new), o_new = jax.tree.map(lambda a: a[ix], (pool_carry, pool_obs))
+            return mask_pick(from_pool, s_new, state), mask_pick(from_pool, p_new, params), mask_pick(from_pool, o_new, obs)
+
+        def fresh(args):
+            state, params, obs = args
+            (s_new, p_new), obs_new = jax.vmap(self.reset_autoreset)(k_reset)
+            return mask_pick(overflow, s_new, state), mask_pick(overflow, p_new, params), mask_pick(overflow, obs_new, obs)
+
+        args = jax.lax.cond(jnp.any(from_pool), take, lambda a: a, (state, params, obs))
+        state2, params2, obs2 = jax.lax.cond(jnp.any(overflow), fresh, lambda a: a, args)
+        info = dict(info, final_obs=obs)
+        taken = jnp.minimum(taken + jnp.sum(done, dtype=jnp.int32), size).astype(jnp.int32)
+        return (state2, params2), obs2, reward, term, trunc, info, ((pool_carry, pool_obs), taken)

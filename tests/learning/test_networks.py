@@ -87,3 +87,41 @@ def test_bernoulli_log_prob_entropy_and_sampling_match_scipy():
     assert set(np.unique(u)) <= {0.0, 1.0}
     p8 = 1 / (1 + np.exp(-0.8))
     assert abs(u.mean() - p8) < 5 * np.sqrt(p8 * (1 - p8) / 20000)
+
+
+@pytest.mark.parametrize("arch", ["compact", "mlp"])
+def test_sequence_and_its_hand_written_gradient_equal_stepping_the_cell(arch):
+    """RecurrentMLP.sequence (time-major GRU scan with a hand-written backward pass) against
+    Equinox's GRUCell stepped in a Python loop and differentiated by autodiff, float64, on a batch
+    of chunks with resets inside them (and one at the first step): outputs and every parameter
+    gradient and the start-state gradient agree to 1e-10 relative."""
+    B, C = 3, 9
+    ac = ActorCritic(jax.random.PRNGKey(4), dtype=jnp.float64, arch=arch, value_outputs=2)
+    k = jax.random.split(jax.random.PRNGKey(5), 4)
+    obs = jax.random.normal(k[0], (B, C, 13), jnp.float64)
+    reset = jnp.zeros((B, C), bool).at[0, 4].set(True).at[1, 0].set(True).at[2, 2].set(True).at[2, 7].set(True)
+    for net in (ac.policy, ac.value):
+        h0 = 0.5 * jax.random.normal(k[1], (B, net.hidden_size), jnp.float64)
+        w = jax.random.normal(k[2], (B, C, net.out.weight.shape[0]), jnp.float64)
+
+        def loss_seq(net, h0):
+            return jnp.sum(w * net.sequence(h0, obs, reset))
+
+        def loss_step(net, h0):
+            h, outs = h0, []
+            for t in range(C):
+                h, y = jax.vmap(net.step)(h, obs[:, t], reset[:, t])
+                outs.append(y)
+            return jnp.sum(w * jnp.stack(outs, 1))
+
+        assert float(loss_seq(net, h0)) == pytest.approx(float(loss_step(net, h0)), rel=1e-12)
+        g_seq = jax.grad(loss_seq, argnums=(0, 1))(net, h0)
+        g_step = jax.grad(loss_step, argnums=(0, 1))(net, h0)
+        leaves_a, leaves_b = jax.tree.leaves(g_seq), jax.tree.leaves(g_step)
+        assert len(leaves_a) == len(leaves_b) >= 5
+        assert all(np.max(np.abs(np.asarray(b))) > 0 for b in jax.tree.leaves(g_step[0]))
+        for a, b in zip(leaves_a, leaves_b):
+            a, b = np.asarray(a), np.asarray(b)  # (the MLP's dummy start state has zero gradient in both)
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-10 * np.max(np.abs(b)))
+        if net.recurrent:  # the start state matters only until the first reset: rows 1 (reset at 0) get none
+            assert np.max(np.abs(np.asarray(g_seq[1][1]))) == 0.0 and np.max(np.abs(np.asarray(g_seq[1][0]))) > 0

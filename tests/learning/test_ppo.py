@@ -288,3 +288,32 @@ def test_sharpen_without_init_from_is_refused(tmp_path):
     """init_sharpen only acts on a loaded policy; a fresh run asking for it is refused, not ignored."""
     with pytest.raises(ValueError, match="init-from"):
         _trainer(tmp_path / "s", 8 * 60, init_sharpen=2.0)
+
+
+def test_value_network_width_defaults_old_configs_and_init_from_mismatch(tmp_path):
+    """value_width: 0 takes the policy's first width (Table 6's 130 -> GRU 25 for paper and mlp,
+    48 -> GRU 15 for compact); configs saved before the field existed read as 130 (the network they
+    trained); --init-from across value widths is refused with the setting that fixes it."""
+    from asteroid_gnc.learning import checkpoint as ckm
+    from asteroid_gnc.learning.networks import count_params
+
+    assert [PPOConfig(arch=a).value_width_resolved for a in ("paper", "compact", "mlp")] == [130, 48, 130]
+    assert PPOConfig(arch="compact", value_width=64).value_width_resolved == 64
+    old = PPOConfig(arch="compact").to_dict()
+    del old["value_width"]
+    assert PPOConfig.from_dict(old).value_width_resolved == 130
+    with pytest.raises(ValueError, match="value_width"):
+        PPOConfig(value_width=-1)
+    small = Learner(PPOConfig(**SMALL)).model(Learner(PPOConfig(**SMALL)).params0).value
+    # 13 -> 48 (tanh) -> GRU 15 -> 5 (tanh) -> 2
+    assert count_params(small) == (13 * 48 + 48) + (3 * 15 * 48 + 3 * 15 * 15 + 3 * 15 + 15) + (15 * 5 + 5) + (5 * 2 + 2)
+    assert small.hidden_size == 15
+    table6 = Learner(PPOConfig(**dict(SMALL, value_width=130)))
+    assert table6.model(table6.params0).value.hidden_size == 25
+    tr = _trainer(tmp_path / "v130", 8 * 60, value_width=130)
+    tr.run()
+    from asteroid_gnc.learning.train import Trainer
+
+    with pytest.raises(ckm.CheckpointError, match="value_width=130"):
+        Trainer(str(tmp_path / "v48"), PPOConfig(**dict(SMALL, total_env_steps=8 * 60)), progress=False,
+                tensorboard=False, init_from=str(tmp_path / "v130" / "checkpoint.npz"))

@@ -12,7 +12,7 @@ import hashlib
 import json
 from dataclasses import dataclass
 
-from .networks import ARCHS, DISTS
+from .networks import ARCHS, DISTS, policy_sizes
 
 
 @dataclass(frozen=True)
@@ -27,12 +27,21 @@ class PPOConfig:
     """Episodes run in parallel (the paper: 30 per update; more, shorter rollouts use both cores)."""
     rollout_steps: int = 120
     """Guidance steps per environment per update (episodes continue across updates)."""
+    reset_pool: int = 4
+    """Fresh episodes drawn at the start of each rollout per running episode, handed to the episodes that
+    end during it (``Env.step_autoreset_pooled``; one vectorised draw instead of one per step); 0: draw
+    on every step where one ended, as runs trained before this field existed did (same distribution)."""
     bptt_chunk: int = 60
     """Truncated-BPTT length [steps], from hidden states stored in the rollout (reference code: 60)."""
     epochs: int = 4
     """Passes over each batch (reference code: 20; BPTT cost makes fewer, larger-lr passes faster)."""
     minibatches: int = 4
     """Minibatches per epoch, drawn over (episode, chunk) sequences."""
+    value_width: int = 0
+    """First width n1 of the recurrent value network, obs -> n1 -> GRU round(sqrt(5 n1)) -> 5 -> 2 (Table 6's
+    rule); 0: the policy's own first width, i.e. Table 6's value network (130 -> GRU 25) with ``paper`` and
+    ``mlp``, and 48 -> GRU 15 (3,659 parameters, 3.8x fewer multiply-adds per step) with ``compact``, whose
+    BPTT passes it halves. Configs saved before this field existed read as 130, the network they trained."""
     lr_policy: float = 3e-4
     """Adam learning rate of the policy network and log-std."""
     lr_value: float = 1e-3
@@ -132,7 +141,7 @@ class PPOConfig:
             v = getattr(self, n)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 raise bad(n, "must be a positive integer")
-        for n in ("test_every", "devices", "seed", "test_seed"):
+        for n in ("test_every", "devices", "seed", "test_seed", "reset_pool", "value_width"):
             v = getattr(self, n)
             if not isinstance(v, int) or isinstance(v, bool) or v < 0:
                 raise bad(n, "must be a non-negative integer")
@@ -159,6 +168,13 @@ class PPOConfig:
             raise ValueError("ppo.clip_factor and ppo.kl_stop must be > 1")
 
     @property
+    def value_width_resolved(self) -> int:
+        """n1 of the value network (``value_width``, or the policy's first width where it is 0)."""
+        if self.value_width:
+            return self.value_width
+        return policy_sizes(self.arch, 13, 12)[0][0]
+
+    @property
     def test_preset_resolved(self) -> str:
         if self.test_preset:
             return self.test_preset
@@ -173,6 +189,8 @@ class PPOConfig:
         unknown = set(d) - names
         if unknown:
             raise ValueError(f"unknown PPO config fields: {', '.join(sorted(unknown))}")
+        if "value_width" not in d:  # saved before the field existed: every run then had Table 6's value net
+            d = dict(d, value_width=130)
         return cls(**d)
 
     def replace(self, **kw) -> "PPOConfig":

@@ -16,9 +16,10 @@ the first step of an episode (see :meth:`RecurrentMLP.step`).
 
 Architectures (``ARCHS``): ``paper`` (Table 6), ``compact`` (a GRU policy of <= 16,000 parameters,
 13 -> 48 -> GRU 40 -> 48 -> 12 = 13,948, the paper's "64 KB" claim) and ``mlp`` (Table 6 widths with
-layer 2 a tanh Linear instead of a GRU: the non-recurrent comparison). The value network is the
-Table 6 recurrent one in every architecture (it is used only in training) and has one output per
-reward stream (shaping and terminal, each with its own discount).
+layer 2 a tanh Linear instead of a GRU: the non-recurrent comparison). The value network (used only in
+training) is recurrent in every architecture, sized by Table 6's rule from its first width
+(``value_sizes``: Table 6's 130 -> GRU 25 -> 5 by default, ``PPOConfig.value_width``), with one output
+per reward stream (shaping and terminal, each with its own discount).
 """
 
 from __future__ import annotations
@@ -88,32 +89,88 @@ class RecurrentMLP(eqx.Module):
         return h, self.out(jnp.tanh(self.l3(y)))
 
     def sequence(self, h0, obs, reset):
-        """The same as ``C`` calls of :meth:`step` on one episode's chunk: h0 (n2,), obs (C, n_in),
-        reset (C,) bool -> outputs (C, n_out). The feed-forward layers and the GRU's input projection
-        W_ih x + b run over the whole chunk at once; only h -> W_hh h and the gates are stepped (a
-        ``lax.scan``), which is what makes truncated BPTT cheap: the GRU update is
-        r = s(i_r + W_hr h), z = s(i_z + W_hz h), n = tanh(i_n + r (W_hn h + b_n)), h' = n + z (h - n)."""
-        x = jnp.tanh(obs @ self.l1.weight.T + self.l1.bias)
+        """The same as ``C`` calls of :meth:`step` on each of ``B`` episode chunks at once:
+        h0 (B, n2), obs (B, C, n_in), reset (B, C) bool -> outputs (B, C, n_out). The feed-forward
+        layers and the GRU's input projection W_ih x + b run over the whole batch of chunks at once;
+        only h -> W_hh h and the gates are stepped (:func:`gru_scan`, time-major, with a hand-written
+        backward pass), which is what makes truncated BPTT cheap."""
+        x = jnp.tanh(jnp.swapaxes(obs, 0, 1) @ self.l1.weight.T + self.l1.bias)  # (C, B, n1)
         if self.recurrent:
             g = self.gru
-            ig = x @ g.weight_ih.T + g.bias  # (C, 3 n2)
-
-            def cell(h, inp):
-                i, r0 = inp
-                h = jnp.where(r0, jnp.zeros_like(h), h)
-                i_r, i_z, i_n = jnp.split(i, 3)
-                h_r, h_z, h_n = jnp.split(g.weight_hh @ h, 3)
-                r = jax.nn.sigmoid(i_r + h_r)
-                z = jax.nn.sigmoid(i_z + h_z)
-                n = jnp.tanh(i_n + r * (h_n + g.bias_n))
-                h = n + z * (h - n)
-                return h, h
-
-            _, y = jax.lax.scan(cell, h0, (ig, reset))
+            H = g.hidden_size
+            w_ih, b_ih, w_hh = g.weight_ih, g.bias, g.weight_hh
+            a_r, a_z, a_n = (x @ w_ih[k * H:(k + 1) * H].T + b_ih[k * H:(k + 1) * H] for k in range(3))
+            y = gru_scan(w_hh[:H].T, w_hh[H:2 * H].T, w_hh[2 * H:].T, g.bias_n, a_r, a_z, a_n, h0,
+                         jnp.swapaxes(reset, 0, 1))
         else:
             y = jnp.tanh(x @ self.gru.weight.T + self.gru.bias)
         y = jnp.tanh(y @ self.l3.weight.T + self.l3.bias)
-        return y @ self.out.weight.T + self.out.bias
+        return jnp.swapaxes(y @ self.out.weight.T + self.out.bias, 0, 1)
+
+
+def _gru_forward(w_r, w_z, w_n, b_n, a_r, a_z, a_n, h0, reset):
+    """Forward scan of :func:`gru_scan` -> (h_t, r_t, z_t, n_t, W_hn h_{t-1} + b_n), each (C, B, H)."""
+
+    def cell(h, inp):
+        ar, az, an, r0 = inp
+        h = jnp.where(r0[:, None], jnp.zeros_like(h), h)
+        hn = h @ w_n + b_n
+        r = jax.nn.sigmoid(ar + h @ w_r)
+        z = jax.nn.sigmoid(az + h @ w_z)
+        n = jnp.tanh(an + r * hn)
+        h = n + z * (h - n)
+        return h, (h, r, z, n, hn)
+
+    return jax.lax.scan(cell, h0, (a_r, a_z, a_n, reset))[1]
+
+
+@jax.custom_vjp
+def gru_scan(w_r, w_z, w_n, b_n, a_r, a_z, a_n, h0, reset):
+    """Run a GRU over a time-major batch of chunks [the torch / Equinox GRU]:
+
+        h <- 0 where reset_t;  r = s(a_r + h W_r),  z = s(a_z + h W_z),
+        n = tanh(a_n + r (h W_n + b_n)),  h_t = n + z (h - n)
+
+    w_r, w_z, w_n (H, H) act on the right of h (transposed rows of W_hh); b_n (H,); a_r, a_z, a_n
+    (C, B, H) are the input projections W_i. x + b_i. with their biases; h0 (B, H); reset (C, B)
+    bool -> h_t (C, B, H). The three gates are separate arrays and the backward pass is written by
+    hand (a reverse scan whose body holds only the three h-side matrix products; the weight gradients
+    are one matrix product each over all steps after it): XLA on CPU runs the autodiff transpose of
+    a fused-gate scan about twice as slow (``bench/update_profile.py``). Equality with autodiff of
+    the plain scan: ``tests/learning/test_networks.py``."""
+    return _gru_forward(w_r, w_z, w_n, b_n, a_r, a_z, a_n, h0, reset)[0]
+
+
+def _gru_scan_fwd(w_r, w_z, w_n, b_n, a_r, a_z, a_n, h0, reset):
+    hs, r, z, n, hn = _gru_forward(w_r, w_z, w_n, b_n, a_r, a_z, a_n, h0, reset)
+    return hs, (w_r, w_z, w_n, h0, hs, r, z, n, hn, reset)
+
+
+def _gru_scan_bwd(res, d_hs):
+    w_r, w_z, w_n, h0, hs, r, z, n, hn, reset = res
+    # h_{t-1} as the cell saw it (after the reset), all steps at once
+    h_prev = jnp.where(reset[..., None], 0.0, jnp.concatenate([h0[None], hs[:-1]], 0))
+    w_rt, w_zt, w_nt = w_r.T, w_z.T, w_n.T
+
+    def cell(d_h, inp):
+        d_out, hp, r, z, n, hn, r0 = inp
+        d = d_h + d_out  # dL/dh_t
+        d_an = d * (1.0 - z) * (1.0 - n * n)  # through n = tanh(a_n + r hn)
+        d_az = d * (hp - n) * z * (1.0 - z)  # through z = s(.)
+        d_hn = d_an * r
+        d_ar = d_an * hn * r * (1.0 - r)  # through r = s(.)
+        d_prev = d * z + d_ar @ w_rt + d_az @ w_zt + d_hn @ w_nt
+        d_prev = jnp.where(r0[:, None], jnp.zeros_like(d_prev), d_prev)  # the reset cut the dependence
+        return d_prev, (d_ar, d_az, d_an, d_hn)
+
+    d_h0, (d_ar, d_az, d_an, d_hn) = jax.lax.scan(
+        cell, jnp.zeros_like(h0), (d_hs, h_prev, r, z, n, hn, reset), reverse=True)
+    outer = lambda a, b: jnp.einsum("tbh,tbk->hk", a, b)  # noqa: E731  sum over steps and batch
+    return (outer(h_prev, d_ar), outer(h_prev, d_az), outer(h_prev, d_hn), jnp.sum(d_hn, (0, 1)),
+            d_ar, d_az, d_an, d_h0, None)
+
+
+gru_scan.defvjp(_gru_scan_fwd, _gru_scan_bwd)
 
 
 ARCHS = ("paper", "compact", "mlp")
@@ -130,6 +187,12 @@ def policy_sizes(arch: str, obs_dim: int, act_dim: int) -> tuple[tuple[int, int,
     raise ValueError(f"unknown architecture {arch!r}; allowed: {', '.join(ARCHS)}")
 
 
+def value_sizes(n1: int) -> tuple[int, int, int]:
+    """(n1, n2, n3) of a value network with first width n1 by Table 6's rule: n3 = 5,
+    n2 = round(sqrt(n1 n3)); n1 = 130 (10 x obs_dim) is Table 6's own (130, 25, 5)."""
+    return n1, int(round(math.sqrt(n1 * 5))), 5
+
+
 class ActorCritic(eqx.Module):
     """Separate policy and recurrent value networks (Table 6) and the policy's log-std."""
 
@@ -138,11 +201,11 @@ class ActorCritic(eqx.Module):
     log_std: jax.Array
 
     def __init__(self, key, obs_dim: int = 13, act_dim: int = 12, init_std: float = 1.0, dtype=jnp.float32,
-                 arch: str = "paper", value_outputs: int = 1):
+                 arch: str = "paper", value_outputs: int = 1, value_width: int = 130):
         kp, kv = jax.random.split(key)
         (n1, n2, n3), recurrent = policy_sizes(arch, obs_dim, act_dim)
         self.policy = RecurrentMLP(kp, obs_dim, n1, n2, n3, act_dim, dtype, recurrent=recurrent)
-        self.value = RecurrentMLP(kv, obs_dim, *sizes(obs_dim, act_dim, value=True), value_outputs, dtype)
+        self.value = RecurrentMLP(kv, obs_dim, *value_sizes(value_width), value_outputs, dtype)
         self.log_std = jnp.full((act_dim,), math.log(init_std), dtype)
 
     def initial_state(self, n: int):

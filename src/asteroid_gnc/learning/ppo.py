@@ -126,7 +126,8 @@ class Learner:
             raise ValueError(f"ppo.minibatches = {cfg.minibatches} must divide the {self.n_seq} sequences per device "
                              f"(n_envs / devices x rollout_steps / bptt_chunk)")
         model = ActorCritic(jax.random.PRNGKey(cfg.seed), obs_dim=13, act_dim=self.env.n_thrusters,
-                            init_std=cfg.init_std, arch=cfg.arch, value_outputs=2)
+                            init_std=cfg.init_std, arch=cfg.arch, value_outputs=2,
+                            value_width=cfg.value_width_resolved)
         self.params0, self.static = eqx.partition(model, eqx.is_array)
         self.opt_policy = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(cfg.lr_policy))
         self.opt_value = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(cfg.lr_value))
@@ -174,7 +175,7 @@ class Learner:
         i_term = [REWARD_TERMS.index(t) for t in TERMINAL_TERMS]
 
         def body(c, k):
-            env_carry, obs, first, h_p, h_v, ep_terms, ep_len = c
+            (env_carry, obs, first, h_p, h_v, ep_terms, ep_len), pool = c[:7], c[7:]
             k_act, k_env = jax.random.split(k)
             o_n = _scale_obs(cfg, ts.obs_stats, obs)
             h_p2, mean = step_policy(h_p, o_n, first)
@@ -182,8 +183,14 @@ class Learner:
             v = cfg.value_scale * v
             u = sample_action(cfg.dist, k_act, mean, model.log_std)
             logp = action_log_prob(cfg.dist, u, mean, model.log_std)
-            env_carry, obs2, _, term, trunc, info = env.step_autoreset_batch(
-                jax.random.split(k_env, n), env_carry, (u > 0).astype(jnp.float32))
+            fire = (u > 0).astype(jnp.float32)
+            if pool:
+                env_carry, obs2, _, term, trunc, info, pool0 = env.step_autoreset_pooled(
+                    jax.random.split(k_env, n), env_carry, fire, pool[0])
+                pool = (pool0,)
+            else:
+                env_carry, obs2, _, term, trunc, info = env.step_autoreset_batch(
+                    jax.random.split(k_env, n), env_carry, fire)
             done = term | trunc
             # V(final observation) bootstraps time-limit ends only: computed on steps that have one
             v_final = jax.lax.cond(
@@ -203,11 +210,14 @@ class Learner:
             }
             ep_terms2 = jnp.where(done[:, None], 0.0, ep_terms2)
             ep_len2 = jnp.where(done, 0, ep_len2)
-            return (env_carry, obs2, done, h_p2, h_v2, ep_terms2, ep_len2), out
+            return (env_carry, obs2, done, h_p2, h_v2, ep_terms2, ep_len2) + pool, out
 
         c0 = (ts.env_carry, ts.obs, ts.first, ts.h_policy, ts.h_value, ts.ep_terms, ts.ep_len)
+        if cfg.reset_pool:  # the episodes that end during this rollout start from a pool drawn at once
+            key, k_pool = jax.random.split(key)
+            c0 = c0 + (env.draw_pool(k_pool, cfg.reset_pool * n),)
         c, traj = jax.lax.scan(body, c0, jax.random.split(key, cfg.rollout_steps))
-        env_carry, obs, first, h_p, h_v, ep_terms, ep_len = c
+        env_carry, obs, first, h_p, h_v, ep_terms, ep_len = c[:7]
         _, v_last = step_value(h_v, _scale_obs(cfg, ts.obs_stats, obs), first)
         v_last = cfg.value_scale * v_last
         ts = ts._replace(env_carry=env_carry, obs=obs, first=first, h_policy=h_p, h_value=h_v,
@@ -249,8 +259,8 @@ class Learner:
     def forward_sequences(self, params, data):
         """Re-run both networks over (B, C) sequences from their stored start states -> (mean, value)."""
         model = self.model(params)
-        mean = jax.vmap(model.policy.sequence)(data["h_p0"], data["obs"], data["first"])
-        v = jax.vmap(model.value.sequence)(data["h_v0"], data["obs"], data["first"])
+        mean = model.policy.sequence(data["h_p0"], data["obs"], data["first"])
+        v = model.value.sequence(data["h_v0"], data["obs"], data["first"])
         return mean, v
 
     def loss(self, params, data, clip):

@@ -151,6 +151,10 @@ class Trainer:
         if meta.get("n_devices") != self.learner.n_devices:
             raise ck.CheckpointError(f"{path}: saved with {meta.get('n_devices')} devices, this process has "
                                      f"{self.learner.n_devices}")
+        saved_vw = PPOConfig.from_dict(meta["run_config"]["ppo"]).value_width_resolved
+        if saved_vw != self.cfg.value_width_resolved:
+            raise ck.CheckpointError(f"{path}: its value network has first width {saved_vw}, this run's "
+                                     f"{self.cfg.value_width_resolved}: pass --set value_width={saved_vw}")
         st = self.state
         part = {"params": st.params, "opt_policy": st.opt_policy, "opt_value": st.opt_value, "obs_stats": st.obs_stats}
         sub = {}
