@@ -5,8 +5,8 @@ networks) at several minibatch sizes, and the whole update, after compile.
 
 Prints ``update_profile arch=<a> part=<rollout|grad|update> ... s=<seconds>`` lines. With
 ``--set devices=1`` everything runs on one host device, which shows how much of each part the
-second core buys (the rollout scales with devices; the BPTT pass, bound by the GRU's per-step
-elementwise work and memory traffic, barely does).
+second core buys (the rollout scales with devices; the BPTT pass, whose small matrix products
+already use both cores' threads on one device, less).
 """
 
 import argparse
