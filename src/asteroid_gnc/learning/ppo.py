@@ -1,7 +1,8 @@
 """Recurrent PPO meta-learner (paper, "RL Overview" and "Guidance Law Optimization").
 
 One update = one rollout of ``n_envs`` auto-resetting episodes for ``rollout_steps`` guidance steps
-(a ``lax.scan`` over a vmapped environment and policy, hidden states stored at every step), then
+(a ``lax.scan`` over a vmapped environment and policy, hidden states stored at every step; episodes
+that end take fresh ones from a pool drawn once at the rollout's start, ``reset_pool``), then
 ``epochs`` passes of minibatched, clipped-objective gradient steps over (episode, chunk)
 sequences of ``bptt_chunk`` steps, each re-run from the hidden state stored at its start
 (truncated BPTT). Everything in an update is one jitted, ``pmap``-ed function: the episodes are
