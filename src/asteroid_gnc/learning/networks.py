@@ -135,9 +135,10 @@ def gru_scan(w_r, w_z, w_n, b_n, a_r, a_z, a_n, h0, reset):
     (C, B, H) are the input projections W_i. x + b_i. with their biases; h0 (B, H); reset (C, B)
     bool -> h_t (C, B, H). The three gates are separate arrays and the backward pass is written by
     hand (a reverse scan whose body holds only the three h-side matrix products; the weight gradients
-    are one matrix product each over all steps after it): XLA on CPU runs the autodiff transpose of
-    a fused-gate scan about twice as slow (``bench/update_profile.py``). Equality with autodiff of
-    the plain scan: ``tests/learning/test_networks.py``."""
+    are one matrix product each over all steps after it): XLA on CPU ran the fused-gate scan (one
+    (B, 3H) input per step, sliced into the gates) about twice as slow forward, its sigmoid / tanh of
+    slices of one per-step array ~7x slower per element (docs/learning.md, "Throughput, session 6").
+    Equality with autodiff of Equinox's stepped ``GRUCell``: ``tests/learning/test_networks.py``."""
     return _gru_forward(w_r, w_z, w_n, b_n, a_r, a_z, a_n, h0, reset)[0]
 
 
