@@ -32,6 +32,11 @@ REWARD_TERMS = ("velocity", "seeker", "effort", "progress", "landing", "violatio
 _VC_MIN = 1e-3  # closing velocity floor for t_go [m/s]
 
 
+
+def _pick_rows(mask, new, old):
+    """Pytree ``new`` where the batch row's ``mask`` (n,) is true, else ``old`` (leaves (n, ...))."""
+    return jax.tree.map(lambda u, v: jnp.where(mask.reshape(mask.shape + (1,) * (u.ndim - 1)), u, v), new, old)
+
 class EnvState(NamedTuple):
     phys: PhysState
     t: jax.Array  # time since the start of the manoeuvre [s]
@@ -424,9 +429,7 @@ class Env:
         def fresh(args):
             state, params, obs = args
             (s_new, p_new), obs_new = jax.vmap(self.reset_autoreset)(k_reset)
-            pick = lambda a, b: jax.tree.map(  # noqa: E731
-                lambda u, v: jnp.where(done.reshape(done.shape + (1,) * (u.ndim - 1)), u, v), a, b)
-            return pick(s_new, state), pick(p_new, params), pick(obs_new, obs)
+            return _pick_rows(done, (s_new, p_new, obs_new), (state, params, obs))
 
         state2, params2, obs2 = jax.lax.cond(jnp.any(done), fresh, lambda a: a, (state, params, obs))
         info = dict(info, final_obs=obs)
@@ -455,19 +458,14 @@ class Env:
         from_pool = done & (slot < size)
         overflow = done & ~from_pool
 
-        def mask_pick(mask, a, b):
-            return jax.tree.map(lambda u, v: jnp.where(mask.reshape(mask.shape + (1,) * (u.ndim - 1)), u, v), a, b)
-
         def take(args):
-            state, params, obs = args
             ix = jnp.clip(slot, 0, size - 1)
             (s_new, p_new), o_new = jax.tree.map(lambda a: a[ix], (pool_carry, pool_obs))
-            return mask_pick(from_pool, s_new, state), mask_pick(from_pool, p_new, params), mask_pick(from_pool, o_new, obs)
+            return _pick_rows(from_pool, (s_new, p_new, o_new), args)
 
         def fresh(args):
-            state, params, obs = args
             (s_new, p_new), obs_new = jax.vmap(self.reset_autoreset)(k_reset)
-            return mask_pick(overflow, s_new, state), mask_pick(overflow, p_new, params), mask_pick(overflow, obs_new, obs)
+            return _pick_rows(overflow, (s_new, p_new, obs_new), args)
 
         args = jax.lax.cond(jnp.any(from_pool), take, lambda a: a, (state, params, obs))
         state2, params2, obs2 = jax.lax.cond(jnp.any(overflow), fresh, lambda a: a, args)

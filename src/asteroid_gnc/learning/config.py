@@ -40,8 +40,9 @@ class PPOConfig:
     value_width: int = 0
     """First width n1 of the recurrent value network, obs -> n1 -> GRU round(sqrt(5 n1)) -> 5 -> 2 (Table 6's
     rule); 0: the policy's own first width, i.e. Table 6's value network (130 -> GRU 25) with ``paper`` and
-    ``mlp``, and 48 -> GRU 15 (3,659 parameters, 3.8x fewer multiply-adds per step) with ``compact``, whose
-    BPTT passes it halves. Configs saved before this field existed read as 130, the network they trained."""
+    ``mlp``, and 48 -> GRU 15 (3,659 parameters, 3.8x fewer multiply-adds per step; compact updates 1.27x
+    faster, docs/learning.md) with ``compact``. Configs saved before this field existed read as 130, the
+    network they trained."""
     lr_policy: float = 3e-4
     """Adam learning rate of the policy network and log-std."""
     lr_value: float = 1e-3
