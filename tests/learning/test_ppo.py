@@ -304,7 +304,8 @@ def test_value_network_width_defaults_old_configs_and_init_from_mismatch(tmp_pat
     assert PPOConfig.from_dict(old).value_width_resolved == 130
     with pytest.raises(ValueError, match="value_width"):
         PPOConfig(value_width=-1)
-    small = Learner(PPOConfig(**SMALL)).model(Learner(PPOConfig(**SMALL)).params0).value
+    L48 = Learner(PPOConfig(**SMALL))
+    small = L48.model(L48.params0).value
     # 13 -> 48 (tanh) -> GRU 15 -> 5 (tanh) -> 2
     assert count_params(small) == (13 * 48 + 48) + (3 * 15 * 48 + 3 * 15 * 15 + 3 * 15 + 15) + (15 * 5 + 5) + (5 * 2 + 2)
     assert small.hidden_size == 15

@@ -34,7 +34,9 @@ import jax.numpy as jnp
 def sizes(obs_dim: int, act_dim: int, value: bool = False) -> tuple[int, int, int]:
     """(n1, n2, n3) of Table 6; n2 = round(sqrt(n1 n3))."""
     n1 = 10 * obs_dim
-    n3 = 5 if value else 10 * act_dim
+    if value:
+        return value_sizes(n1)
+    n3 = 10 * act_dim
     return n1, int(round(math.sqrt(n1 * n3))), n3
 
 
