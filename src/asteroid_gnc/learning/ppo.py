@@ -32,6 +32,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import optax
+from jax.flatten_util import ravel_pytree
 
 from ..config import make_config, with_overrides
 from ..env import CAUSES, LANDED, REWARD_TERMS, Env
@@ -90,6 +91,14 @@ def std_cap(cfg: PPOConfig, env_steps):
 
 def _capped(params, log_cap):
     return eqx.tree_at(lambda p: p.log_std, params, jnp.minimum(params.log_std, log_cap))
+
+
+def _pmean_flat(tree):
+    """``lax.pmean`` of a tree of float32 arrays as one all-reduce of their concatenation: the same
+    values (an elementwise mean either way), one cross-device exchange instead of one per leaf
+    (~17 us each on the 2-device CPU host, ~25 leaves per minibatch)."""
+    flat, unravel = ravel_pytree(tree)
+    return unravel(jax.lax.pmean(flat, AXIS))
 
 
 def servo_clip(cfg: PPOConfig, clip, kl):
@@ -162,9 +171,13 @@ class Learner:
         return self._p_init(keys)
 
     def update(self, ts: TrainState):
-        """One PPO update (rollout + epochs) on all devices -> (new state, metrics dict of scalars)."""
+        """One PPO update (rollout + epochs) on all devices -> (new state, metrics dict of NumPy scalars).
+
+        The metrics come to the host in one transfer (``jax.device_get``) and are indexed there:
+        indexing each replicated device array (``a[0]``) dispatched one small computation per metric,
+        ~20 ms of host time per update (7 % of a compact update; docs/learning.md)."""
         ts, metrics = self._p_update(ts)
-        return ts, jax.tree.map(lambda a: a[0], metrics)
+        return ts, {k: v[0] for k, v in jax.device_get(metrics).items()}
 
     # ------------------------------------------------------------------ rollout
     def _rollout(self, ts: TrainState, key):
@@ -304,8 +317,7 @@ class Learner:
             params, opt_p, opt_v, stopped = c
             mb = jax.tree.map(lambda a: a[ix], data)
             (_, aux), grads = grad_fn(params, mb, ts.clip)
-            grads = jax.lax.pmean(grads, AXIS)
-            aux = jax.lax.pmean(aux, AXIS)
+            grads, aux = _pmean_flat((grads, aux))
             stopped = stopped | (aux["kl"] > kl_stop)
             g_p, g_v = _parts(grads)
             p_p, p_v = _parts(params)
