@@ -13,7 +13,7 @@ from asteroid_gnc.env import CAUSES
 from asteroid_gnc.learning import checkpoint as ck
 from asteroid_gnc.learning.config import PPOConfig
 from asteroid_gnc.learning.networks import action_log_prob, gaussian_log_prob
-from asteroid_gnc.learning.ppo import Learner, servo_clip
+from asteroid_gnc.learning.ppo import AXIS, Learner, _pmean_flat, servo_clip
 
 SMALL = dict(arch="compact", n_envs=8, rollout_steps=60, bptt_chunk=20, minibatches=4, epochs=2, test_every=0)
 
@@ -30,6 +30,21 @@ def test_kl_servo_moves_clip_the_right_way():
     assert float(servo_clip(cfg, 0.1, 1e-3)) == pytest.approx(0.1)  # in the band: keep
     assert float(servo_clip(cfg, 0.45, 0.0)) == pytest.approx(0.5)  # bounded above
     assert float(servo_clip(cfg, 0.012, 1.0)) == pytest.approx(0.01)  # and below
+
+
+def test_flat_all_reduce_equals_the_per_leaf_mean():
+    """One all-reduce of the concatenated gradients (``_pmean_flat``) gives each leaf, shape and
+    dtype of the per-leaf ``lax.pmean``, bitwise; three devices stood in for by a named vmap axis."""
+    k = jax.random.split(jax.random.PRNGKey(0), 4)
+    tree = ({"w": jax.random.normal(k[0], (3, 4, 5), jnp.float32), "b": jax.random.normal(k[1], (3, 5), jnp.float32)},
+            {"kl": jax.random.uniform(k[2], (3,), jnp.float32), "frac": jax.random.uniform(k[3], (3,), jnp.float32)})
+    flat = jax.vmap(_pmean_flat, axis_name=AXIS)(tree)
+    leafwise = jax.vmap(lambda t: jax.tree.map(lambda a: jax.lax.pmean(a, AXIS), t), axis_name=AXIS)(tree)
+    assert jax.tree.structure(flat) == jax.tree.structure(tree)
+    for a, b, x in zip(jax.tree.leaves(flat), jax.tree.leaves(leafwise), jax.tree.leaves(tree)):
+        assert a.shape == x.shape and a.dtype == x.dtype
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+        np.testing.assert_allclose(np.asarray(a[1]), np.asarray(x).mean(0), rtol=1e-6)
 
 
 def test_config_rejects_bad_values():
