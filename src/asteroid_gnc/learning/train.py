@@ -248,7 +248,7 @@ class Trainer:
             t_start = t_prev
             while int(self.state.env_steps[0]) < cfg.total_env_steps and not stop["flag"]:
                 self.state, m = self.learner.update(self.state)
-                m = {k: (float(v) if np.ndim(v) == 0 else v) for k, v in jax.device_get(m).items()}
+                m = {k: (float(v) if np.ndim(v) == 0 else v) for k, v in m.items()}  # update() returns host values
                 u = int(m["updates"])
                 if cfg.test_every and u % cfg.test_every == 0:
                     m.update(self.greedy_test())
