@@ -8,6 +8,9 @@ XLA host devices (pmap), one per core, for N >= 256; N = 1 runs on one device, a
 gives the latency of one jitted step call from Python. Steps run inside ``lax.scan`` chunks of 50
 (as a rollout or the Monte Carlo harness does); compile time is excluded and printed separately.
 
+The contact_cost line compares the environment with and without the hull-surface contact test
+(``task.surface_contact``) in one process, as a ratio.
+
 Usage: python bench/env_throughput.py [--quick]
 """
 
@@ -31,8 +34,8 @@ from asteroid_gnc.physics import gravity  # noqa: E402
 CHUNK = 50
 
 
-def throughput(preset, grav, dtype, n, reps):
-    env = Env(preset, dtype=dtype, gravity_model="point_mass" if grav == "point" else "ellipsoid")
+def throughput(preset, grav, dtype, n, reps, **overrides):
+    env = Env(preset, dtype=dtype, gravity_model="point_mass" if grav == "point" else "ellipsoid", **overrides)
     d = jax.local_device_count() if n >= 256 else 1
     keys = jax.random.split(jax.random.PRNGKey(0), n).reshape(d, n // d, -1)
 
@@ -79,8 +82,12 @@ def throughput(preset, grav, dtype, n, reps):
             lat.append(time.perf_counter() - t)
         extra = f" single_step_call_us={1e6 * np.median(lat):.0f} (one jitted step_flat called from Python, as the Gymnasium Env does; median of 200)"
     cores = f"devices={d} ({'pmap, one XLA host device per core' if d > 1 else 'one device'})"
-    print(f"env_throughput preset={preset} gravity={grav} dtype={dtype} N={n} env_steps_per_s={rate:.0f}"
-          f"{extra} compile_s={compile_s:.1f} {cores}", flush=True)
+    tag = "".join(f" {k}={v}" for k, v in overrides.items())
+    print(
+        f"env_throughput preset={preset} gravity={grav} dtype={dtype} N={n}{tag} env_steps_per_s={rate:.0f}"
+        f"{extra} compile_s={compile_s:.1f} {cores}",
+        flush=True,
+    )
     return rate
 
 
@@ -105,6 +112,17 @@ def main():
     for dtype in ("float32", "float64"):
         for form in ("prolate", "general"):
             gravity_cost(dtype, form)
+    # the cost of the hull-surface contact test: with and without, alternating, in one process
+    rates = {True: [], False: []}
+    for _ in range(2):
+        for sc in (True, False):
+            rates[sc].append(throughput("paper", "ellipsoid", "float32", 4096, 4, surface_contact=sc))
+    on, off = np.median(rates[True]), np.median(rates[False])
+    print(
+        f"contact_cost env_steps_per_s_with={on:.0f} without={off:.0f} ratio={on / off:.3f} "
+        "(float32, N=4096, medians of two alternating runs each)",
+        flush=True,
+    )
     sizes = (4096,) if quick else (1, 256, 4096)
     for grav in ("ellipsoid", "point"):
         for dtype in ("float32", "float64"):

@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 
-from asteroid_gnc.runtime import PolicyRuntime, _HERE
+from asteroid_gnc.runtime import _HERE, PolicyRuntime
 
 
 def main():
@@ -33,8 +33,11 @@ def main():
             for o in obs:
                 rt.step(o)
             best = min(best, (time.perf_counter() - t0) / a.steps)
-        print(f"runtime_latency policy={name} us_per_step={best * 1e6:.1f} weights_bytes={rt.weights_bytes} "
-              f"params={rt.meta['policy_params']}", flush=True)
+        print(
+            f"runtime_latency policy={name} us_per_step={best * 1e6:.1f} weights_bytes={rt.weights_bytes} "
+            f"params={rt.meta['policy_params']}",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

@@ -55,8 +55,9 @@ def main():
             t0 = time.perf_counter()
             ts, _ = L.update(ts)
             jax.block_until_ready(ts)
-            runs.append({"v": v, "cfg": cfg, "L": L, "ts": ts, "compile_s": time.perf_counter() - t0,
-                         "times": [], "roll": []})
+            runs.append(
+                {"v": v, "cfg": cfg, "L": L, "ts": ts, "compile_s": time.perf_counter() - t0, "times": [], "roll": []}
+            )
         for _ in range(a.updates):  # each update synchronised, as the training loop does (it logs each)
             for r in runs:
                 t0 = time.perf_counter()
@@ -76,10 +77,13 @@ def main():
             total, roll, cfg = statistics.median(r["times"]), statistics.median(r["roll"]), r["cfg"]
             n = r["L"].steps_per_update
             tag = f" variant={r['v'] or 'default'}" if a.variant else ""
-            print(f"train_throughput arch={arch}{tag} env_steps_per_s={n / total:.0f} "
-                  f"rollout_env_steps_per_s={n / roll:.0f} steps_per_update={n} epochs={cfg.epochs} "
-                  f"minibatches={cfg.minibatches} update_s={total:.3f} first_update_s={r['compile_s']:.1f} "
-                  f"epochs_done={float(r['m']['epochs_done']):.2f}", flush=True)
+            print(
+                f"train_throughput arch={arch}{tag} env_steps_per_s={n / total:.0f} "
+                f"rollout_env_steps_per_s={n / roll:.0f} steps_per_update={n} epochs={cfg.epochs} "
+                f"minibatches={cfg.minibatches} update_s={total:.3f} first_update_s={r['compile_s']:.1f} "
+                f"epochs_done={float(r['m']['epochs_done']):.2f}",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

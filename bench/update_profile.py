@@ -59,11 +59,17 @@ def main():
             continue
         mb = jax.tree.map(lambda x: x[:, :B], data)
         s = timed(grad, ts.params, mb)
-        print(f"{tag} part=grad sequences_per_device={B} chunk={cfg.bptt_chunk} s={s:.4f} "
-              f"ms_per_sequence={1e3 * s / B:.3f}", flush=True)
+        print(
+            f"{tag} part=grad sequences_per_device={B} chunk={cfg.bptt_chunk} s={s:.4f} "
+            f"ms_per_sequence={1e3 * s / B:.3f}",
+            flush=True,
+        )
     s = timed(lambda t: L.update(t)[0], ts, n=3)
-    print(f"{tag} part=update epochs={cfg.epochs} minibatches={cfg.minibatches} s={s:.4f} "
-          f"env_steps_per_s={L.steps_per_update / s:.0f}", flush=True)
+    print(
+        f"{tag} part=update epochs={cfg.epochs} minibatches={cfg.minibatches} s={s:.4f} "
+        f"env_steps_per_s={L.steps_per_update / s:.0f}",
+        flush=True,
+    )
 
 
 if __name__ == "__main__":

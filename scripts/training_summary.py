@@ -11,8 +11,10 @@ import sys
 
 
 def main(paths):
-    print("| run | arch | updates | env-steps | wall | first test >= 90 % | first test >= 99 % | best test | last test | "
-          "last train (sampled) | train 10-update mean >= 90 % | >= 99 % |")
+    print(
+        "| run | arch | updates | env-steps | wall | first test >= 90 % | first test >= 99 % | best test | last test | "
+        "last train (sampled) | train 10-update mean >= 90 % | >= 99 % |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for p in paths:
         rows = [json.loads(x) for x in open(f"{p}/log.jsonl") if x.strip()]
@@ -28,17 +30,21 @@ def main(paths):
         best = max(tests, key=lambda r: r["test/good_landing"]) if tests else None
         last = rows[-1]
         lt = tests[-1] if tests else None
-        print(f"| {p} | {cfg['arch']} | {last['updates']} | {last['env_steps'] / 1e6:.1f} M | {last['wall_s'] / 60:.0f} min | "
-              f"{first(0.9)} | {first(0.99)} | "
-              + (f"{100 * best['test/good_landing']:.1f} % at {best['env_steps'] / 1e6:.1f} M" if best else "-") + " | "
-              + (f"{100 * lt['test/good_landing']:.1f} % ({lt['test/episodes']} ep.)" if lt else "-") + " | "
-              f"{100 * last['good_landing']:.1f} % | {train_first(rows, 0.9)} | {train_first(rows, 0.99)} |")
+        print(
+            f"| {p} | {cfg['arch']} | {last['updates']} | {last['env_steps'] / 1e6:.1f} M | {last['wall_s'] / 60:.0f} min | "
+            f"{first(0.9)} | {first(0.99)} | "
+            + (f"{100 * best['test/good_landing']:.1f} % at {best['env_steps'] / 1e6:.1f} M" if best else "-")
+            + " | "
+            + (f"{100 * lt['test/good_landing']:.1f} % ({lt['test/episodes']} ep.)" if lt else "-")
+            + " | "
+            f"{100 * last['good_landing']:.1f} % | {train_first(rows, 0.9)} | {train_first(rows, 0.99)} |"
+        )
 
 
 def train_first(rows, th, n=10):
     g = [r["good_landing"] for r in rows]
     for i in range(n - 1, len(rows)):
-        if sum(g[i - n + 1:i + 1]) / n >= th:
+        if sum(g[i - n + 1 : i + 1]) / n >= th:
             return f"{rows[i]['env_steps'] / 1e6:.1f} M, {rows[i]['wall_s'] / 60:.0f} min"
     return "not reached"
 

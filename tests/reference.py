@@ -41,7 +41,9 @@ def gravity_carlson(r, axes, mu):
     a2 = np.asarray(axes, float) ** 2
     lam = confocal_lambda(r, axes)
     A, B, C = a2 + lam
-    return -mu * np.asarray(r) * np.array([special.elliprd(B, C, A), special.elliprd(A, C, B), special.elliprd(A, B, C)])
+    return (
+        -mu * np.asarray(r) * np.array([special.elliprd(B, C, A), special.elliprd(A, C, B), special.elliprd(A, B, C)])
+    )
 
 
 def potential_carlson(r, axes, mu):
@@ -56,13 +58,23 @@ def potential_carlson(r, axes, mu):
 def qmul(p, q):
     pw, px, py, pz = p
     qw, qx, qy, qz = q
-    return np.array([pw * qw - px * qx - py * qy - pz * qz, pw * qx + px * qw + py * qz - pz * qy,
-                     pw * qy - px * qz + py * qw + pz * qx, pw * qz + px * qy - py * qx + pz * qw])
+    return np.array(
+        [
+            pw * qw - px * qx - py * qy - pz * qz,
+            pw * qx + px * qw + py * qz - pz * qy,
+            pw * qy - px * qz + py * qw + pz * qx,
+            pw * qz + px * qy - py * qx + pz * qw,
+        ]
+    )
 
 
 def qdcm(q):
     """R(q): body -> inertial."""
     w, x, y, z = q / np.linalg.norm(q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )

@@ -8,8 +8,15 @@ from asteroid_gnc.evaluation import monte_carlo, summarize
 from asteroid_gnc.policies import make_policy
 from asteroid_gnc.policies.classical import _tgo_quartic
 
-SIMPLE = dict(failure_probability=0.0, range_bias_max=0.0, angle_bias_max=0.0, attitude_bias_max=0.0,
-              rate_bias_max=0.0, srp_max_ms2=0.0, gravity_model="point_mass")
+SIMPLE = dict(
+    failure_probability=0.0,
+    range_bias_max=0.0,
+    angle_bias_max=0.0,
+    attitude_bias_max=0.0,
+    rate_bias_max=0.0,
+    srp_max_ms2=0.0,
+    gravity_model="point_mass",
+)
 
 
 def test_tgo_is_the_positive_root_of_the_quartic():

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from asteroid_gnc import env as E
+from asteroid_gnc import scenario, sensors
 from asteroid_gnc.config import PRESETS
 from asteroid_gnc.env import Env
 from asteroid_gnc.physics import quaternion as quat
-from asteroid_gnc import scenario, sensors
 
 
 def _batch(env, n, seed=0):
@@ -181,6 +181,45 @@ def test_non_finite_state_ends_episode_as_numerical(env64):
     assert np.array_equal(np.asarray(s2.phys.r_A), np.asarray(bad.phys.r_A))  # not propagated further
 
 
+def test_reset_with_a_non_finite_burn_ends_as_numerical_with_a_finite_state(env64):
+    """A burn that leaves a non-finite state (here: gravity parameter inf) ends the episode at reset as
+    `numerical`, from the drawn (finite) state, and the observation is finite."""
+    keys, params, _, _ = _batch(env64, 1, 12)
+    p = jax.tree.map(lambda a: a[0], params)
+    bad = p._replace(phys=p.phys._replace(mu=jnp.asarray(jnp.inf)))
+    s, obs = jax.jit(env64.reset)(keys[0], bad)
+    assert bool(s.done) and int(s.cause) == E.NUMERICAL and float(s.t) == 0.0
+    assert all(np.all(np.isfinite(np.asarray(v))) for v in jax.tree.leaves(s.phys))
+    assert np.all(np.isfinite(np.asarray(obs)))
+    good, _ = jax.jit(env64.reset)(keys[0], p)
+    assert not bool(good.done) and int(good.cause) == E.RUNNING
+
+
+def test_empty_tank_stops_the_thrust_and_the_mass_stays_at_the_dry_mass():
+    """Isp 1 s: one 6 s period of all 12 thrusters would burn 12 * 6 / 9.8 = 7.3 kg; with 2 kg of
+    propellant the thrust is scaled so the tank runs dry within the period, the mass ends at the dry
+    mass (to rounding) and later periods get no thrust: the velocity changes as with no thrusters."""
+    env = Env("paper", **{"spacecraft.isp_s": 1.0, "spacecraft.propellant_kg": 2.0, "initial.open_loop_burn_s": 0.0})
+    keys, params, state, _ = _batch(env, 1, 13)
+    p = jax.tree.map(lambda a: a[0], params)
+    s = jax.tree.map(lambda a: a[0], state)
+    dry = float(p.phys.m0) - 2.0
+    assert float(s.phys.m) == pytest.approx(float(p.phys.m0), abs=1e-12)
+    on = jnp.ones(12)
+    s1, *_ = env.jit_step(keys[0], s, on, p)
+    assert float(s1.phys.m) == pytest.approx(dry, abs=1e-9) and float(s1.phys.m) >= dry - 1e-9
+    s2, *_ = env.jit_step(keys[0], s1, on, p)
+    s2_off, *_ = env.jit_step(keys[0], s1, jnp.zeros(12), p)
+    assert float(s2.phys.m) == pytest.approx(dry, abs=1e-9)
+    np.testing.assert_allclose(np.asarray(s2.phys.v_A), np.asarray(s2_off.phys.v_A), rtol=0, atol=1e-12)
+    # with propellant to spare the same command burns the full 7.3 kg
+    env_full = Env("paper", **{"spacecraft.isp_s": 1.0, "initial.open_loop_burn_s": 0.0})
+    s_f, *_ = env_full.jit_step(keys[0], s, on, p)
+    assert float(p.phys.m0) - float(s_f.phys.m) == pytest.approx(
+        float(jnp.sum(p.phys.thrust_max_N)) * 6.0 / 9.8, rel=1e-9
+    )
+
+
 def test_observation_safe_when_receding_or_at_zero_range(env64):
     keys, params, state, _ = _batch(env64, 1, 10)
     p = jax.tree.map(lambda a: a[0], params)
@@ -199,8 +238,9 @@ def test_autoreset_draws_a_new_episode(env64):
     carry, obs = jax.jit(env64.reset_autoreset)(jax.random.PRNGKey(11))
     state, params = carry
     spin = _near_landing_state(env64, params, state, 300.0, 0.05, w=(0.2, 0.0, 0.0))
-    carry2, obs2, r, term, trunc, info = jax.jit(env64.step_autoreset)(jax.random.PRNGKey(12), (spin, params),
-                                                                       jnp.zeros(12))
+    carry2, obs2, r, term, trunc, info = jax.jit(env64.step_autoreset)(
+        jax.random.PRNGKey(12), (spin, params), jnp.zeros(12)
+    )
     s2, p2 = carry2
     assert bool(term) and int(info["cause"]) == E.RATE
     assert float(s2.t) == env64.config.initial.open_loop_burn_s and int(s2.steps) == 0 and not bool(s2.done)
@@ -214,8 +254,9 @@ def test_batched_autoreset_equals_the_per_episode_one(env64):
     keys = jax.random.split(jax.random.PRNGKey(30), 3)
     carry, obs = jax.vmap(env64.reset_autoreset)(keys)
     state, params = carry
-    spin = _near_landing_state(env64, jax.tree.map(lambda a: a[1], params), jax.tree.map(lambda a: a[1], state),
-                               300.0, 0.05, w=(0.2, 0.0, 0.0))
+    spin = _near_landing_state(
+        env64, jax.tree.map(lambda a: a[1], params), jax.tree.map(lambda a: a[1], state), 300.0, 0.05, w=(0.2, 0.0, 0.0)
+    )
     state_end = jax.tree.map(lambda a, b: a.at[1].set(b), state, spin)  # episode 1 trips the rate limit
     step_keys = jax.random.split(jax.random.PRNGKey(31), 3)
     act = jnp.zeros((3, 12))
@@ -225,7 +266,6 @@ def test_batched_autoreset_equals_the_per_episode_one(env64):
         assert int(np.sum(np.asarray(a[3]) | np.asarray(a[4]))) == n_done
         for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
             np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
-
 
 
 def test_pooled_autoreset_hands_out_pool_entries_in_order_then_draws(env64):
@@ -245,8 +285,10 @@ def test_pooled_autoreset_hands_out_pool_entries_in_order_then_draws(env64):
     pooled = jax.jit(env64.step_autoreset_pooled)
     (pool_carry, pool_obs), taken0 = env64.draw_pool(jax.random.PRNGKey(42), 3)
     assert int(taken0) == 0
-    leaves_eq = lambda a, b: all(np.array_equal(np.asarray(x), np.asarray(y))  # noqa: E731
-                                 for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)))
+    leaves_eq = lambda a, b: all(
+        np.array_equal(np.asarray(x), np.asarray(y))  # noqa: E731
+        for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b))
+    )
     # (taken before, pool entry expected by episode 0, by episode 2; None: the batch draw)
     for taken, e0, e2 in ((0, 0, 1), (1, 1, 2), (2, 2, None), (3, None, None)):
         pool = ((pool_carry, pool_obs), jnp.asarray(taken, jnp.int32))
@@ -263,6 +305,7 @@ def test_pooled_autoreset_hands_out_pool_entries_in_order_then_draws(env64):
     for x, y in zip(jax.tree.leaves(j1), jax.tree.leaves((one(pool_carry, 1), one(pool_obs, 1)))):
         np.testing.assert_allclose(np.asarray(x, float), np.asarray(y, float), rtol=1e-12, atol=1e-12)
 
+
 def test_field_of_regard_divergence_and_time_limit(env64):
     keys, params, state, _ = _batch(env64, 1, 13)
     p = jax.tree.map(lambda a: a[0], params)
@@ -271,8 +314,10 @@ def test_field_of_regard_divergence_and_time_limit(env64):
     # target 60 deg off the boresight: field of regard lost, penalized
     dcm_NB0 = np.asarray(quat.to_dcm(s.q_BN0))
     los_N = dcm_NB0 @ np.array([np.sin(np.radians(60)), 0.0, -np.cos(np.radians(60))])
-    off = s._replace(phys=s.phys._replace(r_A=p.site_A - 300.0 * jnp.asarray(los_N), v_A=jnp.zeros(3),
-                                          w_B=jnp.zeros(3)), min_range=jnp.asarray(300.0))
+    off = s._replace(
+        phys=s.phys._replace(r_A=p.site_A - 300.0 * jnp.asarray(los_N), v_A=jnp.zeros(3), w_B=jnp.zeros(3)),
+        min_range=jnp.asarray(300.0),
+    )
     _, _, _, term, _, info = step(keys[0], off, jnp.zeros(12), p)
     assert bool(term) and int(info["cause"]) == E.FOR
     assert float(info["reward_terms"]["violation"]) == env64.config.reward.kappa
@@ -289,7 +334,9 @@ def test_field_of_regard_divergence_and_time_limit(env64):
 
 
 def test_plane_landing_mode():
-    env = Env("paper", landing_mode="plane", target_offset_m=0.0)
+    with pytest.raises(ValueError, match="surface_contact"):  # a touchdown is contact, not a landing
+        Env("paper", landing_mode="plane", target_offset_m=0.0)
+    env = Env("paper", landing_mode="plane", target_offset_m=0.0, surface_contact=False)  # the reference code
     keys, params, state, _ = _batch(env, 1, 14)
     p = jax.tree.map(lambda a: a[0], params)
     s = jax.tree.map(lambda a: a[0], state)

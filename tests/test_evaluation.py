@@ -53,31 +53,49 @@ def test_wilson_interval_known_values():
 
 def test_summary_statistics_of_hand_made_outcomes():
     res = {
-        "cause": np.array([1, 1, 1, 2]),
-        "good_landing": np.array([True, True, False, False]),
-        "position_error_m": np.array([0.01, 0.03, 0.02, 50.0]),
-        "speed_ms": np.array([0.02, 0.04, 0.12, 0.3]),
-        "worst_rate_rads": np.array([0.001, -0.003, 0.002, 0.2]),
-        "fuel_kg": np.array([1.0, 2.0, 3.0, 0.5]),
-        "miss_aim_point_m": np.array([0.5, 1.0, 1.5, 60.0]),
-        "arrival_angle_rad": np.array([0.0, 0.1, 0.2, 1.0]),
+        "cause": np.array([1, 1, 1, 2, 7]),
+        "good_landing": np.array([True, True, False, False, False]),
+        "good_landing_aim": np.array([True, False, False, False, False]),
+        "position_error_m": np.array([0.01, 0.03, 0.02, 50.0, 9.0]),
+        "speed_ms": np.array([0.02, 0.04, 0.12, 0.3, 0.05]),
+        "worst_rate_rads": np.array([0.001, -0.003, 0.002, 0.2, 0.01]),
+        "fuel_kg": np.array([1.0, 2.0, 3.0, 0.5, 0.7]),
+        "miss_aim_point_m": np.array([0.5, 1.0, 1.5, 60.0, 12.0]),
+        "arrival_angle_rad": np.array([0.0, 0.1, 0.2, 1.0, 1.7]),
     }
     s = summarize(res)
-    assert s["good_landing_pct"] == 50.0 and s["landed"] == 3
+    assert s["good_landing_pct"] == 40.0 and s["landed"] == 3 and s["good_landing_aim_pct"] == 20.0
+    assert s["causes"] == {"landed": 3, "rate_limit": 1, "contact": 1}
+    lo, hi = s["good_landing_aim_ci95"]
+    assert lo < 20.0 < hi and (lo, hi) != tuple(s["good_landing_ci95"])
     assert s["terminal_position_cm"]["mean"] == pytest.approx(2.0) and s["terminal_position_cm"]["max"] == 3.0
     assert s["terminal_velocity_cms"]["std"] == pytest.approx(np.std([2.0, 4.0, 12.0]))
     assert s["rotational_velocity_mrads"]["max"] == pytest.approx(3.0)
     assert s["rotational_velocity_mrads"]["mean"] == pytest.approx(0.0, abs=1e-12)
     assert s["fuel_kg"]["mean"] == pytest.approx(2.0)
-    assert s["causes"] == {"landed": 3, "rate_limit": 1}
+    assert "Good Landing, paper" in format_table(s) and "Good Landing, aim" in format_table(s)
     assert "Good Landing" in format_table(s)
 
 
 def test_cli_evaluate_writes_json_and_rejects_bad_input(tmp_path, capsys):
     out = tmp_path / "o.json"
     csv_path = tmp_path / "o.csv"
-    rc = cli.main(["evaluate", "--policy", "null", "--episodes", "6", "--dtype", "float32", "--quiet",
-                   "--json", str(out), "--csv", str(csv_path)])
+    rc = cli.main(
+        [
+            "evaluate",
+            "--policy",
+            "null",
+            "--episodes",
+            "6",
+            "--dtype",
+            "float32",
+            "--quiet",
+            "--json",
+            str(out),
+            "--csv",
+            str(csv_path),
+        ]
+    )
     assert rc == 0
     doc = json.loads(out.read_text())
     assert doc["episodes"] == 6 and doc["policy"] == "null" and sum(doc["causes"].values()) == 6
@@ -86,8 +104,9 @@ def test_cli_evaluate_writes_json_and_rejects_bad_input(tmp_path, capsys):
     rows = list(csv.DictReader(csv_path.open()))
     assert len(rows) == 6 and {r["cause"] for r in rows} <= set(doc["causes"])
     assert all(150.0 <= float(r["param/c_m"]) <= 300.0 for r in rows)
-    assert sum(int(r["good_landing"]) for r in rows) == 0
-    assert "Good Landing" in capsys.readouterr().out
+    assert sum(int(r["good_landing"]) for r in rows) == 0 and sum(int(r["good_landing_aim"]) for r in rows) == 0
+    assert doc["good_landing_aim_pct"] == 0.0 and len(doc["good_landing_aim_ci95"]) == 2
+    assert "Good Landing, aim" in capsys.readouterr().out
     assert cli.main(["evaluate", "--set", "failure_probability=2", "--quiet"]) == 2
     assert "failure_probability" in capsys.readouterr().err
     assert cli.main(["evaluate", "--policy", "nope", "--episodes", "2", "--quiet", "--dtype", "float32"]) == 2
@@ -117,7 +136,9 @@ def test_record_episode_matches_monte_carlo_and_figures(tmp_path):
 
 def test_policy_from_file(env, tmp_path):
     f = tmp_path / "mypol.py"
-    f.write_text("from asteroid_gnc.policies.scripted import NullPolicy\n\ndef build(env):\n    return NullPolicy(env)\n")
+    f.write_text(
+        "from asteroid_gnc.policies.scripted import NullPolicy\n\ndef build(env):\n    return NullPolicy(env)\n"
+    )
     pol = make_policy(f"{f}:build", env)
     r = monte_carlo(env, pol, 2, seed=0, progress=False)
     assert r["good_landing"].sum() == 0
@@ -125,3 +146,61 @@ def test_policy_from_file(env, tmp_path):
         make_policy(f"{f}:nothing", env)
     with pytest.raises(ValueError, match="does not exist"):
         make_policy(str(tmp_path / "missing.py"), env)
+
+
+def test_csv_is_written_atomically(tmp_path, monkeypatch):
+    """write_csv goes through a temporary file in the same folder and a rename: a failure at any point
+    leaves the previous file whole and no partial file behind."""
+    import os
+
+    from asteroid_gnc.evaluation import METRICS, write_csv
+
+    res = {
+        "cause": np.array([1, 7]),
+        "good_landing": np.array([True, False]),
+        "good_landing_aim": np.array([False, False]),
+        "steps": np.array([10, 12]),
+        "t_s": np.array([60.0, 72.0]),
+        "return": np.array([1.0, -50.0]),
+        **{k: np.array([0.5, np.nan]) for k in METRICS},
+        "param/a_m": np.array([250.0, 260.0]),
+    }
+    path = tmp_path / "e.csv"
+    write_csv(res, path)
+    first = path.read_text()
+    assert first.splitlines()[0].startswith("episode,cause") and len(first.splitlines()) == 3
+
+    def crash(src, dst):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(os, "replace", crash)
+    res["param/a_m"] = np.array([1.0, 2.0])
+    with pytest.raises(OSError, match="disk full"):
+        write_csv(res, path)
+    assert path.read_text() == first
+    assert [p.name for p in tmp_path.iterdir()] == ["e.csv"]
+
+
+def test_a_policy_is_flown_with_the_observation_it_was_trained_with(tmp_path):
+    """v_ref (reward.v0_ms, reward.tau_s) enters the observation: a policy trained with other values is
+    refused by an environment that would show it another v_error, and the CLI flies it with its own."""
+    from asteroid_gnc.learning import checkpoint as ck
+    from asteroid_gnc.policies import observation_overrides
+    from asteroid_gnc.policies.trained import TrainedPolicy, shipped_path
+
+    arrays, meta = ck.load_arrays(shipped_path("compact"), kind="policy")
+    meta = dict(meta, env_overrides=dict(meta.get("env_overrides") or {}, **{"reward.v0_ms": 1.5}))
+    meta.pop("format_version"), meta.pop("package_version", None)
+    path = str(tmp_path / "fast.npz")
+    ck.save_arrays(path, arrays, meta)
+    assert observation_overrides(path) == {"reward.v0_ms": 1.5, "reward.tau_s": 300.0}
+    assert observation_overrides("compact") == {"reward.v0_ms": 0.5, "reward.tau_s": 300.0}
+    assert observation_overrides("drdv") == {}
+    with pytest.raises(ValueError, match="observation fields"):
+        TrainedPolicy(path, Env("paper", dtype="float32"))
+    TrainedPolicy(path, Env("paper", **{"sim.dtype": "float32", "reward.v0_ms": 1.5}))  # accepted
+    out = tmp_path / "e.json"
+    rc = cli.main(
+        ["evaluate", "--policy", path, "--episodes", "2", "--dtype", "float32", "--json", str(out), "--quiet"]
+    )
+    assert rc == 0 and json.loads(out.read_text())["episodes"] == 2

@@ -24,7 +24,7 @@ def test_gym_episode_reproducible_with_seed():
     for _ in range(2):
         obs, _ = env.reset(seed=5)
         traj = [obs]
-        for t in range(5):
+        for _ in range(5):
             obs, r, term, trunc, info = env.step(np.array([1, 1] + [0] * 10, dtype=np.int8))
             traj.append(obs)
         outs.append(np.stack(traj))
@@ -42,7 +42,7 @@ def test_make_vec_gives_native_vector_env_with_same_step_autoreset():
     # the 0.1 rad/s rate limit ends its episode; the others coast
     act = np.zeros((4, 12), dtype=np.int8)
     act[0, [0, 3]] = 1
-    for t in range(60):
+    for t in range(60):  # noqa: B007 (t is used after the loop)
         obs, r, term, trunc, info = venv.step(act)
         if term[0]:
             break

@@ -10,7 +10,10 @@ def test_reproduce_writes_a_report_with_one_row_per_case(tmp_path):
     assert cli.main(["reproduce", "--only", "com", "--episodes", "4", "--out", str(out), "--quiet"]) == 0
     text = (out / "com.md").read_text()
     assert "asteroid-gnc reproduce --only com --episodes 4" in text
-    assert sum(ln.startswith("| centre of mass") for ln in text.splitlines()) == 3
+    rows = [ln.split("|")[2:] for ln in text.splitlines() if ln.startswith("| centre of mass")]
+    assert len(rows) == 3
+    # each row flies its own override (same seed, same episodes): dropped overrides would repeat a row
+    assert len({tuple(r) for r in rows}) == 3
     assert "[com](com.md)" in (out / "README.md").read_text()
     assert cli.main(["reproduce", "--only", "nope", "--out", str(out), "--quiet"]) == 2
 
@@ -19,7 +22,8 @@ def test_demo_prints_the_table_beside_the_paper_and_writes_figures(tmp_path, cap
     out = tmp_path / "demo"
     assert cli.main(["demo", "--episodes", "4", "--out", str(out), "--quiet"]) == 0
     text = capsys.readouterr().out
-    assert "| Good landing (%) |" in text and "99.78" in text
+    assert "| Good landing, criterion paper (%) |" in text and "99.78" in text
+    assert "| Good landing, criterion aim (%) |" in text and "criterion aim" in text
     for f in ("trajectory.png", "histograms.png", "asteroid.png", "episode.gif"):
         assert os.path.getsize(out / f) > 10_000, f
     assert "![episode](episode.gif)" in (out / "README.md").read_text()

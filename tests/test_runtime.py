@@ -66,3 +66,64 @@ def test_unknown_action_distribution_is_refused_at_load(tmp_path):
     with pytest.raises(ValueError, match="gumbel"):
         TrainedPolicy(bad, Env("paper", dtype="float32"))
     assert PolicyRuntime.load(shipped_path("compact")).dist == "bernoulli"
+
+
+def _tampered(tmp_path, what):
+    """The shipped compact policy file with one defect; returns its path."""
+    from asteroid_gnc.learning import checkpoint as ck
+    from asteroid_gnc.policies.trained import shipped_path
+
+    arrays, meta = ck.load_arrays(shipped_path("compact"), kind="policy")
+    arrays = dict(arrays)
+    if what == "nan_weight":
+        w = arrays["policy.l1.weight"].copy()
+        w[3, 4] = np.nan
+        arrays["policy.l1.weight"] = w
+    elif what == "inf_bias":
+        arrays["policy.gru.bias_n"] = np.full(40, np.inf, np.float32)
+    elif what == "broadcast_bias":  # (1,) would broadcast over the 12 outputs
+        arrays["policy.out.bias"] = np.zeros(1, np.float32)
+    elif what == "negative_m2":
+        m2 = arrays["obs_m2"].copy()
+        m2[0] = -1.0
+        arrays["obs_m2"] = m2
+    elif what == "zero_count":
+        arrays["obs_count"] = np.float32(0.0)
+    elif what == "negative_count":
+        arrays["obs_count"] = np.float32(-5.0)
+    elif what == "missing_array":
+        del arrays["obs_mean"]
+    elif what.startswith("no_meta_"):
+        meta = {k: v for k, v in meta.items() if k != what[len("no_meta_") :]}
+    path = str(tmp_path / f"{what}.npz")
+    ck.save_arrays(path, arrays, meta)
+    return path
+
+
+@pytest.mark.parametrize(
+    "what",
+    [
+        "nan_weight",
+        "inf_bias",
+        "broadcast_bias",
+        "negative_m2",
+        "zero_count",
+        "negative_count",
+        "missing_array",
+        "no_meta_sizes",
+        "no_meta_act_dim",
+        "no_meta_recurrent",
+    ],
+)
+def test_defective_policy_files_are_refused_naming_the_file(tmp_path, what):
+    """Non-finite or wrong-shaped arrays, impossible normaliser statistics and missing metadata are
+    the loader's own error (CheckpointError, a ValueError) naming the file, never a KeyError."""
+    from asteroid_gnc.learning.checkpoint import CheckpointError
+    from asteroid_gnc.policies.trained import read_policy
+
+    path = _tampered(tmp_path, what)
+    with pytest.raises(CheckpointError, match=f"{what}.npz"):
+        PolicyRuntime.load(path)
+    if what not in ("no_meta_sizes", "no_meta_recurrent"):  # the JAX loader derives those from arch
+        with pytest.raises(CheckpointError, match=f"{what}.npz"):
+            read_policy(path)

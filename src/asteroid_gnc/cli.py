@@ -8,16 +8,78 @@ paper's, and figures (``--policy paper`` for the Table 6 architecture).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
+import tempfile
+
+SEED_MAX = 2**31 - 1  # seeds: non-negative 32-bit integers
+EPISODES_MAX = 10_000_000  # more episodes than this in one command is a typo, not a Monte Carlo
+ENV_STEPS_MAX = 10**12
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit 2), like the command's other input errors."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (--help for usage)\n")
+
+
+def _int_arg(lo: int, hi: int):
+    """argparse type: a decimal integer in [lo, hi] ('1e23', '2.5' and out-of-range values refused)."""
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text, 10)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"{v} is out of range: allowed {lo} .. {hi:,}")
+        return v
+
+    parse.__name__ = "integer"
+    return parse
+
+
+def _writable_folder(folder: str, opt: str, path: str) -> None:
+    try:  # a real write: os.access says yes to root on read-only mounts
+        fd, tmp = tempfile.mkstemp(prefix=".write-test-", dir=folder)
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as e:
+        raise ValueError(f"{opt} {path}: cannot write in {folder} ({e.strerror or e})") from None
+
+
+def check_output_file(path: str, opt: str) -> None:
+    """Before any work: ``path`` can be written as a file (its folder exists and is writable, and it
+    is not a folder). Raises ValueError naming the option."""
+    if os.path.isdir(path):
+        raise ValueError(f"{opt} {path}: is a folder, expected a file name")
+    parent = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(parent):
+        raise ValueError(f"{opt} {path}: folder {parent} does not exist")
+    _writable_folder(parent, opt, path)
+
+
+def check_output_dir(path: str, opt: str) -> None:
+    """Before any work: ``path`` is a writable folder, or can be created in a writable one."""
+    p = os.path.abspath(path)
+    if os.path.exists(p) and not os.path.isdir(p):
+        raise ValueError(f"{opt} {path}: exists and is not a folder")
+    q = p
+    while not os.path.exists(q):
+        q = os.path.dirname(q)
+    if not os.path.isdir(q):
+        raise ValueError(f"{opt} {path}: {q} is a file, not a folder")
+    _writable_folder(q, opt, path)
 
 
 def _setup_jax(dtype: str):
     # Two host devices so the batch runs on both cores (must precede JAX's initialisation).
     if "--xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
         n = min(2, os.cpu_count() or 1)
-        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={n}").strip()
+        os.environ["XLA_FLAGS"] = (
+            os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={n}"
+        ).strip()
     import asteroid_gnc
 
     if dtype == "float64":
@@ -30,8 +92,10 @@ def _parse_sets(items):
     out = {}
     for it in items or []:
         if "=" not in it:
-            raise SystemExit(f"error: --set expects field=value, got {it!r}")
+            raise ValueError(f"--set expects FIELD=VALUE, got {it!r}")
         k, v = it.split("=", 1)
+        if not k.strip():
+            raise ValueError(f"--set expects FIELD=VALUE, got {it!r}")
         out[k.strip()] = parse_value(v.strip())
     return out
 
@@ -44,7 +108,16 @@ def cmd_evaluate(args) -> int:
         sets = _parse_sets(args.set)
         if "dtype" not in sets and "sim.dtype" not in sets:
             sets["sim.dtype"] = args.dtype
+        from .policies import observation_overrides
+
+        for k, v in observation_overrides(args.policy).items():  # fly a policy with what it observed in training
+            sets.setdefault(k, v)
         cfg = with_overrides(cfg, sets)
+        for opt, path in (("--json", args.json), ("--csv", args.csv)):
+            if path:
+                check_output_file(path, opt)
+        if args.figures:
+            check_output_dir(args.figures, "--figures")
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -64,82 +137,190 @@ def cmd_evaluate(args) -> int:
     from .policies.trained import TrainedPolicy
 
     mode = f" act={args.act}" if isinstance(policy, TrainedPolicy) else ""
-    title = (f"policy={args.policy}{mode} preset={cfg.preset} episodes={args.episodes} seed={args.seed} "
-             f"dtype={cfg.sim.dtype}  wall {res['wall_s']:.1f} s (compile included), {res['env_steps']} env-steps")
+    title = (
+        f"policy={args.policy}{mode} preset={cfg.preset} episodes={args.episodes} seed={args.seed} "
+        f"dtype={cfg.sim.dtype}  wall {res['wall_s']:.1f} s (compile included), {res['env_steps']} env-steps"
+    )
     print(format_table(s, title))
     if args.figures:
         from .evaluation import record_episode
         from .figures import plot_histograms, plot_trajectory
 
         rec = record_episode(env, policy, seed=args.seed, episode=0)
-        p1 = plot_trajectory(rec, os.path.join(args.figures, "trajectory.png"),
-                             f"{args.policy} on {cfg.preset}: episode 0 of seed {args.seed} ({rec['cause']})")
-        p2 = plot_histograms(res, os.path.join(args.figures, "histograms.png"),
-                             f"{args.policy} on {cfg.preset}: {args.episodes} episodes")
+        p1 = plot_trajectory(
+            rec,
+            os.path.join(args.figures, "trajectory.png"),
+            f"{args.policy} on {cfg.preset}: episode 0 of seed {args.seed} ({rec['cause']})",
+        )
+        p2 = plot_histograms(
+            res,
+            os.path.join(args.figures, "histograms.png"),
+            f"{args.policy} on {cfg.preset}: {args.episodes} episodes",
+        )
         print(f"figures: {p1}, {p2}")
     if args.csv:
         from .evaluation import write_csv
 
         write_csv(res, args.csv)
     if args.json:
-        doc = {"policy": args.policy, "preset": cfg.preset, "episodes": args.episodes, "seed": args.seed,
-               **{k: s[k] for k in ("good_landing_pct", "good_landing_ci95", "terminal_position_cm",
-                                    "terminal_velocity_cms", "rotational_velocity_mrads", "fuel_kg",
-                                    "miss_aim_point_cm", "arrival_angle_deg", "causes")},
-               "wall_s": res["wall_s"], "env_steps": res["env_steps"], "overrides": sets}
-        with open(args.json, "w") as f:
-            json.dump(doc, f, indent=2)
+        doc = {
+            "policy": args.policy,
+            "preset": cfg.preset,
+            "episodes": args.episodes,
+            "seed": args.seed,
+            **{
+                k: s[k]
+                for k in (
+                    "good_landing_pct",
+                    "good_landing_ci95",
+                    "good_landing_aim_pct",
+                    "good_landing_aim_ci95",
+                    "terminal_position_cm",
+                    "terminal_velocity_cms",
+                    "rotational_velocity_mrads",
+                    "fuel_kg",
+                    "miss_aim_point_cm",
+                    "arrival_angle_deg",
+                    "causes",
+                )
+            },
+            "wall_s": res["wall_s"],
+            "env_steps": res["env_steps"],
+            "overrides": sets,
+        }
+        from .learning.checkpoint import atomic_write_bytes, dumps_strict
+
+        atomic_write_bytes(args.json, (dumps_strict(doc, indent=2) + "\n").encode())  # NaN/inf -> null
     return 0
 
 
 def _split_sets(items):
     """--set items -> (PPO config overrides, environment overrides); PPO fields may be prefixed 'ppo.'."""
-    from .learning.config import field_names as ppo_fields
+    import dataclasses
+
+    from .config import coerce_field
+    from .learning.config import PPOConfig
 
     sets = _parse_sets(items)
     ppo, env = {}, {}
-    names = set(ppo_fields())
+    types = {f.name: str(f.type) for f in dataclasses.fields(PPOConfig)}
     for k, v in sets.items():
         if k.startswith("ppo."):
             k = k[4:]
-            if k not in names:
-                raise ValueError(f"unknown PPO config field {k!r}; allowed: {', '.join(sorted(names))}")
-            ppo[k] = v
-        elif k in names and "." not in k:
-            ppo[k] = v
+            if k not in types:
+                raise ValueError(f"unknown PPO config field {k!r}; allowed: {', '.join(sorted(types))}")
+            ppo[k] = coerce_field("ppo", k, types[k], v)
+        elif k in types and "." not in k:
+            ppo[k] = coerce_field("ppo", k, types[k], v)
         else:
             env[k] = v
     return ppo, env
 
 
-def cmd_train(args) -> int:
+def cmd_train_recipe(args) -> int:
     _setup_jax("float32")
-    from .config import make_config, with_overrides
     from .learning.checkpoint import CheckpointError
-    from .learning.config import PPOConfig
-    from .learning.train import Trainer
+    from .recipe import Interrupted, RecipeError, load_recipe, run_recipe
 
     try:
+        if args.set or args.init_from or args.total_env_steps is not None or args.resume:
+            raise ValueError(
+                "--recipe runs its own schedule: --set, --init-from, --total-env-steps and --resume "
+                "do not apply (the same --recipe command resumes a stopped run)"
+            )
+        if args.preset is not None or args.arch is not None:
+            raise ValueError("--recipe sets the preset and architecture: drop --preset / --arch")
+        rec = load_recipe(args.recipe)
+        seed = rec.seed if args.seed is None else args.seed
+        if seed < 0:
+            raise ValueError(f"--seed {seed}: must be >= 0")
+        run = args.run or os.path.join("runs", f"{rec.name}-seed{seed}")
+        check_output_dir(run, "--run")
+        print(
+            f"recipe {rec.name} ({rec.sha256}), seed {seed} -> {run}: "
+            + " + ".join(f"{st.name} {st.total_env_steps / 1e6:g} M" for st in rec.stages),
+            file=sys.stderr,
+        )
+        meta = run_recipe(rec, run, seed=seed, progress=not args.quiet)
+        if args.ship:
+            from .recipe import ship
+
+            print("shipped: " + ", ".join(ship(os.path.join(run, "policy"), rec.name)))
+    except (ValueError, RecipeError, CheckpointError, OSError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except Interrupted as e:
+        print(f"stopped: {e}", file=sys.stderr)
+        return 130
+    pv = meta["provenance"]
+    from .learning.checkpoint import dumps_strict
+
+    print(
+        dumps_strict(
+            {
+                "policy": os.path.join(run, "policy.npz"),
+                "chosen": pv["chosen"],
+                "validation": pv["validation"][pv["chosen"]],
+            }
+        )
+    )
+    return 0
+
+
+def cmd_train(args) -> int:
+    if args.recipe:
+        return cmd_train_recipe(args)
+    if args.run is None:
+        print("error: train needs --run DIR (or --recipe NAME)", file=sys.stderr)
+        return 2
+    if args.ship:
+        print("error: --ship goes with --recipe", file=sys.stderr)
+        return 2
+    _setup_jax("float32")
+    from .config import make_config, with_overrides
+    from .learning import train as T
+    from .learning.checkpoint import CheckpointError
+    from .learning.config import PPOConfig
+
+    try:
+        check_output_dir(args.run, "--run")
         ppo_sets, env_sets = _split_sets(args.set)
-        kw = dict(ppo_sets, arch=args.arch, preset=args.preset)
-        if args.total_env_steps is not None:
-            kw["total_env_steps"] = args.total_env_steps
-        if args.seed is not None:
-            kw["seed"] = args.seed
-        cfg = PPOConfig().replace(**kw)
+        # settings named on this command line; --resume restores every other one from the run
+        explicit = dict(ppo_sets)
+        for k in ("arch", "preset", "total_env_steps", "seed"):
+            if getattr(args, k) is not None:
+                explicit[k] = getattr(args, k)
+        if args.resume:
+            cfg, restored, source = T.resume_settings(args.run, explicit)
+            if restored:
+                print(
+                    f"--resume: restored from {source}: " + ", ".join(f"{k}={v}" for k, v in restored.items()),
+                    file=sys.stderr,
+                )
+        else:
+            cfg = PPOConfig().replace(**explicit)
         with_overrides(make_config(cfg.preset), env_sets)  # validate the environment overrides here
         if args.init_from and args.resume:
             raise ValueError("--init-from starts a new run; it cannot be combined with --resume")
-        tr = Trainer(args.run, cfg, env_sets, resume=args.resume, progress=not args.quiet, init_from=args.init_from)
-    except (ValueError, CheckpointError) as e:
+        tr = T.Trainer(args.run, cfg, env_sets, resume=args.resume, progress=not args.quiet, init_from=args.init_from)
+    except (ValueError, CheckpointError, OSError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    print(f"training {cfg.arch} on {cfg.preset} -> {args.run} (total {tr.cfg.total_env_steps:,} env-steps, "
-          f"{tr.learner.n_devices} devices, {tr.learner.steps_per_update:,} env-steps per update)", file=sys.stderr)
+    print(
+        f"{'resuming' if args.resume else 'training'} {tr.cfg.arch} on {tr.cfg.preset} -> {args.run} "
+        f"(total {tr.cfg.total_env_steps:,} env-steps, "
+        f"{tr.learner.n_devices} devices, {tr.learner.steps_per_update:,} env-steps per update)",
+        file=sys.stderr,
+    )
     last = tr.run()
     if last:
-        print(json.dumps({k: last[k] for k in ("updates", "env_steps", "episodes", "wall_s", "good_landing")
-                          if k in last}))
+        from .learning.checkpoint import dumps_strict
+
+        print(
+            dumps_strict(
+                {k: last[k] for k in ("updates", "env_steps", "episodes", "wall_s", "good_landing") if k in last}
+            )
+        )
     return 0
 
 
@@ -147,6 +328,7 @@ def cmd_plot_training(args) -> int:
     from .figures import plot_training
 
     try:
+        check_output_dir(args.out or args.run, "--out")
         paths = plot_training(args.run, args.out)
     except (OSError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
@@ -156,6 +338,11 @@ def cmd_plot_training(args) -> int:
 
 
 def cmd_demo(args) -> int:
+    try:
+        check_output_dir(args.out, "--out")
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     _setup_jax("float64")
     from .reports import demo
 
@@ -175,6 +362,7 @@ def cmd_reproduce(args) -> int:
         print("\n".join(EXPERIMENTS))
         return 0
     try:
+        check_output_dir(args.out, "--out")
         paths = reproduce(args.out, args.episodes, args.only, args.seed, progress=not args.quiet)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
@@ -184,17 +372,24 @@ def cmd_reproduce(args) -> int:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="asteroid-gnc", description=__doc__.splitlines()[0])
+    p = _Parser(prog="asteroid-gnc", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="cmd")
     e = sub.add_parser("evaluate", help="Monte Carlo of a policy, printing the paper's results table")
-    e.add_argument("--policy", default="paper",
-                   help="registered or shipped policy name, a policy/checkpoint .npz, or file.py[:factory]")
-    e.add_argument("--act", default="sample", choices=["greedy", "sample"],
-                   help="trained policies: sample the distribution they were trained with (default; seeded per "
-                        "episode) or fire where the network output (mean or logit) > 0 (greedy, the paper's test)")
+    e.add_argument(
+        "--policy",
+        default="paper",
+        help="registered or shipped policy name, a policy/checkpoint .npz, or file.py[:factory]",
+    )
+    e.add_argument(
+        "--act",
+        default="sample",
+        choices=["greedy", "sample"],
+        help="trained policies: sample the distribution they were trained with (default; seeded per "
+        "episode) or fire where the network output (mean or logit) > 0 (greedy, the paper's test)",
+    )
     e.add_argument("--preset", default="paper")
-    e.add_argument("--episodes", type=int, default=200)
-    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--episodes", type=_int_arg(1, EPISODES_MAX), default=200)
+    e.add_argument("--seed", type=_int_arg(0, SEED_MAX), default=0)
     e.add_argument("--dtype", default="float64", choices=["float32", "float64"])
     e.add_argument("--set", action="append", metavar="FIELD=VALUE", help="config override (repeatable)")
     e.add_argument("--json", metavar="PATH", help="write the summary as JSON")
@@ -202,30 +397,60 @@ def main(argv=None) -> int:
     e.add_argument("--figures", metavar="DIR", help="write trajectory.png and histograms.png")
     e.add_argument("--quiet", action="store_true", help="no progress bar")
     t = sub.add_parser("train", help="train a recurrent PPO policy (checkpoints, logs, resume)")
-    t.add_argument("--preset", default="paper-train")
-    t.add_argument("--arch", default="paper", choices=["paper", "compact", "mlp"])
-    t.add_argument("--run", required=True, metavar="DIR", help="run folder (checkpoint, logs, policy)")
+    t.add_argument("--preset", default=None, help="training preset (default paper-train)")
+    t.add_argument("--arch", default=None, choices=["paper", "compact", "mlp"], help="default paper")
+    t.add_argument(
+        "--recipe",
+        default=None,
+        metavar="NAME|FILE.toml",
+        help="run a whole training recipe (stages, validation, the policy file that ships); shipped: "
+        "compact, paper, small-lander. The same command resumes a stopped run",
+    )
+    t.add_argument(
+        "--ship",
+        action="store_true",
+        help="with --recipe: also install the result as the package's shipped policy of that name",
+    )
+    t.add_argument(
+        "--run",
+        default=None,
+        metavar="DIR",
+        help="run folder (checkpoint, logs, policy); with --recipe default runs/<recipe>-seed<N>",
+    )
     t.add_argument("--resume", action="store_true", help="continue the run in DIR from its checkpoint")
-    t.add_argument("--total-env-steps", type=int, default=None)
-    t.add_argument("--init-from", default=None, metavar="CHECKPOINT",
-                   help="start from another run's networks, optimizer and normaliser (a second stage)")
-    t.add_argument("--seed", type=int, default=None)
-    t.add_argument("--set", action="append", metavar="FIELD=VALUE",
-                   help="PPO (ppo.FIELD or a PPOConfig name) or environment override (repeatable)")
+    t.add_argument(
+        "--total-env-steps",
+        type=_int_arg(1, ENV_STEPS_MAX),
+        default=None,
+        help="training budget (with --resume: default the run's own)",
+    )
+    t.add_argument(
+        "--init-from",
+        default=None,
+        metavar="CHECKPOINT",
+        help="start from another run's networks, optimizer and normaliser (a second stage)",
+    )
+    t.add_argument("--seed", type=_int_arg(0, SEED_MAX), default=None)
+    t.add_argument(
+        "--set",
+        action="append",
+        metavar="FIELD=VALUE",
+        help="PPO (ppo.FIELD or a PPOConfig name) or environment override (repeatable)",
+    )
     t.add_argument("--quiet", action="store_true", help="no progress line")
     pt = sub.add_parser("plot-training", help="learning curves of a run (the paper's Figs. 3-5)")
     pt.add_argument("run", metavar="DIR")
     pt.add_argument("--out", default=None, metavar="DIR", help="output folder (default: the run folder)")
     d = sub.add_parser("demo", help="the shipped policy flies a Monte Carlo; table beside the paper's, figures")
     d.add_argument("--policy", default="compact", help="shipped policy or policy file (default: compact, the best)")
-    d.add_argument("--episodes", type=int, default=500)
-    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--episodes", type=_int_arg(1, EPISODES_MAX), default=500)
+    d.add_argument("--seed", type=_int_arg(0, SEED_MAX), default=0)
     d.add_argument("--out", default="reports/demo")
     d.add_argument("--quiet", action="store_true")
     rp = sub.add_parser("reproduce", help="run the paper's experiments; write reports/<name>.md")
-    rp.add_argument("--episodes", type=int, default=5000)
+    rp.add_argument("--episodes", type=_int_arg(1, EPISODES_MAX), default=5000)
     rp.add_argument("--only", nargs="+", metavar="NAME", help="experiments to run (default: all; --list)")
-    rp.add_argument("--seed", type=int, default=0)
+    rp.add_argument("--seed", type=_int_arg(0, SEED_MAX), default=0)
     rp.add_argument("--out", default="reports")
     rp.add_argument("--list", action="store_true", help="list the experiments")
     rp.add_argument("--quiet", action="store_true")

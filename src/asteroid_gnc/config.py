@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import ast
 import dataclasses
+import math
+import numbers
 from dataclasses import dataclass, field
 
 from .physics.spacecraft import PAPER_THRUSTER_POSITIONS_M
@@ -27,11 +29,28 @@ def _err(section: str, name: str, value, allowed: str) -> ValueError:
     return ValueError(f"{section}.{name} = {value!r} is invalid: {allowed}")
 
 
-def _check_range(section, name, value, lo=None, hi=None, strict_lo=False):
+def _is_number(v) -> bool:
+    """A real number (int, float, NumPy scalar), not a bool and not a string."""
+    return isinstance(v, numbers.Real) and not isinstance(v, bool)
+
+
+def _finite(v) -> float | None:
+    """float(v) if v is a finite real number (bool and str excluded), else None."""
+    if not _is_number(v):
+        return None
     try:
-        a, b = (float(v) for v in value)
-    except (TypeError, ValueError):
-        raise _err(section, name, value, "expected a (min, max) pair of numbers") from None
+        f = float(v)
+    except (TypeError, ValueError, OverflowError):
+        return None
+    return f if math.isfinite(f) else None
+
+
+def _check_range(section, name, value, lo=None, hi=None, strict_lo=False):
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 2:
+        raise _err(section, name, value, "expected a (min, max) pair of numbers")
+    a, b = (_finite(v) for v in value)
+    if a is None or b is None:
+        raise _err(section, name, value, "expected a (min, max) pair of finite numbers (no inf, NaN, bool or text)")
     if not (a <= b):
         raise _err(section, name, value, "min must be <= max")
     for v in (a, b):
@@ -42,16 +61,18 @@ def _check_range(section, name, value, lo=None, hi=None, strict_lo=False):
 
 
 def _check_num(section, name, value, lo=None, hi=None, strict_lo=False):
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise _err(section, name, value, "expected a number") from None
-    if v != v:
-        raise _err(section, name, value, "NaN is not allowed")
+    v = _finite(value)
+    if v is None:
+        raise _err(section, name, value, "expected a finite number (no inf, NaN, bool or text)")
     if lo is not None and (v < lo or (strict_lo and v <= lo)):
         raise _err(section, name, value, f"must be {'>' if strict_lo else '>='} {lo}")
     if hi is not None and v > hi:
         raise _err(section, name, value, f"must be <= {hi}")
+
+
+def _check_bool(section, name, value):
+    if not isinstance(value, bool):
+        raise _err(section, name, value, "expected True or False")
 
 
 def _check_choice(section, name, value, choices):
@@ -77,6 +98,7 @@ class AsteroidConfig:
 
     def __post_init__(self):
         s = "asteroid"
+        _check_bool(s, "b_equals_c", self.b_equals_c)
         _check_range(s, "c_range_m", self.c_range_m, lo=0.0, strict_lo=True)
         _check_num(s, "b_max_m", self.b_max_m, lo=0.0, strict_lo=True)
         _check_num(s, "a_max_m", self.a_max_m, lo=0.0, strict_lo=True)
@@ -112,6 +134,8 @@ class SpacecraftConfig:
     g_ref_ms2: float = 9.8  # reference gravity for the mass flow [m/s^2]
     com_offset_max_m: float = 0.1  # initial centre-of-mass offset, each axis U(+-max) [m]
     tank_position_m: tuple = (0.0, 0.0, 0.5)  # fuel feed point, body frame from the centre [m]
+    propellant_kg: float = 20.0  # usable propellant at the start; dry mass = initial mass - this [kg]
+    #   (the paper gives only the wet mass; 20 kg is ~7x the most fuel any published flight used, 2.92 kg)
     failure_probability: float = 0.5  # p_fail: one random thruster degraded per episode
     failure_scale_range: tuple = (0.5, 1.0)  # (f_min, f_max): its thrust scale ~ U(min, max)
 
@@ -119,6 +143,14 @@ class SpacecraftConfig:
         s = "spacecraft"
         _check_num(s, "side_m", self.side_m, lo=0.0, strict_lo=True)
         _check_range(s, "mass_range_kg", self.mass_range_kg, lo=0.0, strict_lo=True)
+        _check_num(s, "propellant_kg", self.propellant_kg, lo=0.0, strict_lo=True)
+        if self.propellant_kg >= self.mass_range_kg[0]:
+            raise _err(
+                s,
+                "propellant_kg",
+                self.propellant_kg,
+                f"must be below the smallest initial mass ({self.mass_range_kg[0]} kg): a dry mass > 0",
+            )
         p = self.thruster_positions_m
         try:
             rows = [tuple(float(v) for v in row) for row in p]
@@ -129,8 +161,13 @@ class SpacecraftConfig:
         half = 0.5 * self.side_m
         for i, r in enumerate(rows):
             if abs(max(map(abs, r)) - half) > 1e-9:
-                raise _err(s, "thruster_positions_m", p, f"thruster {i + 1} at {r} is not on a face of the "
-                           f"{self.side_m} m cube (largest |coordinate| must be {half})")
+                raise _err(
+                    s,
+                    "thruster_positions_m",
+                    p,
+                    f"thruster {i + 1} at {r} is not on a face of the "
+                    f"{self.side_m} m cube (largest |coordinate| must be {half})",
+                )
         _check_num(s, "thrust_N", self.thrust_N, lo=0.0, strict_lo=True)
         _check_num(s, "isp_s", self.isp_s, lo=0.0, strict_lo=True)
         _check_num(s, "g_ref_ms2", self.g_ref_ms2, lo=0.0, strict_lo=True)
@@ -186,6 +223,8 @@ class InitialConditionConfig:
         _check_range(s, "attitude_error_deg", self.attitude_error_deg, lo=0.0, hi=180.0)
         _check_num(s, "body_rate_max_rads", self.body_rate_max_rads, lo=0.0)
         _check_num(s, "open_loop_burn_s", self.open_loop_burn_s, lo=0.0)
+        if not isinstance(self.open_loop_thrusters, (tuple, list)):
+            raise _err(s, "open_loop_thrusters", self.open_loop_thrusters, "expected a tuple of thruster numbers")
 
 
 @dataclass(frozen=True)
@@ -222,17 +261,30 @@ class TaskConfig:
     good_position_m: float = 1.0  # good landing: terminal position error below [m]
     good_speed_ms: float = 0.1  # ... terminal speed below [m/s]
     good_rate_rads: float = 0.025  # ... every |w_i| below [rad/s]
+    surface_contact: bool = True  # hull (cube) against the ellipsoid ends the episode (False: the paper's
+    #                               simulator, which has no surface)
 
     def __post_init__(self):
         s = "task"
+        _check_bool(s, "surface_contact", self.surface_contact)
         _check_num(s, "target_offset_m", self.target_offset_m, lo=0.0)
         _check_choice(s, "landing_mode", self.landing_mode, ("sphere", "plane"))
-        for n in ("max_rate_rads", "range_divergence_m", "time_limit_s", "good_position_m", "good_speed_ms",
-                  "good_rate_rads"):
+        for n in (
+            "max_rate_rads",
+            "range_divergence_m",
+            "time_limit_s",
+            "good_position_m",
+            "good_speed_ms",
+            "good_rate_rads",
+        ):
             _check_num(s, n, getattr(self, n), lo=0.0, strict_lo=True)
         if self.landing_mode == "sphere" and self.target_offset_m <= 0:
-            raise _err(s, "target_offset_m", self.target_offset_m, "must be > 0 with landing_mode 'sphere' "
-                       "(use landing_mode='plane' for d = 0)")
+            raise _err(
+                s,
+                "target_offset_m",
+                self.target_offset_m,
+                "must be > 0 with landing_mode 'sphere' (use landing_mode='plane' for d = 0)",
+            )
 
 
 @dataclass(frozen=True)
@@ -282,10 +334,29 @@ class EnvConfig:
 
     def __post_init__(self):
         k = self.spacecraft.n_thrusters
-        bad = [i for i in self.initial.open_loop_thrusters if not (isinstance(i, int) and 1 <= i <= k)]
+        bad = [
+            i
+            for i in self.initial.open_loop_thrusters
+            if not (isinstance(i, int) and not isinstance(i, bool) and 1 <= i <= k)
+        ]
         if bad:
-            raise _err("initial", "open_loop_thrusters", self.initial.open_loop_thrusters,
-                       f"1-based thruster numbers in 1..{k}")
+            raise _err(
+                "initial",
+                "open_loop_thrusters",
+                self.initial.open_loop_thrusters,
+                f"1-based thruster numbers in 1..{k}",
+            )
+        reach = 0.5 * 3**0.5 * self.spacecraft.side_m + 3**0.5 * self.spacecraft.com_offset_max_m
+        if self.task.surface_contact and self.task.target_offset_m <= reach:
+            raise _err(
+                "task",
+                "target_offset_m",
+                self.task.target_offset_m,
+                f"with task.surface_contact the stop must lie beyond the hull's reach from its centre of "
+                f"mass ({reach:.3g} m: half-diagonal plus centre-of-mass offset), or every landing is a "
+                f"contact; touchdown is not modelled (set task.surface_contact=False for the paper's "
+                f"surface-free simulator)",
+            )
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -305,11 +376,68 @@ def field_names() -> list[str]:
 
 
 def parse_value(text: str):
-    """Parse a CLI override value: a Python literal (number, tuple, bool, None) or a bare string."""
+    """Parse a CLI override value: a Python literal (number, tuple, bool, None), ``true`` / ``false``
+    in any case, or a bare string (checked against the field's type by :func:`with_overrides`)."""
+    t = text.strip()
+    if t.lower() in ("true", "false"):
+        return t.lower() == "true"
     try:
-        return ast.literal_eval(text)
-    except (ValueError, SyntaxError):
+        return ast.literal_eval(t)
+    except (ValueError, SyntaxError, MemoryError, RecursionError):
         return text
+
+
+def _to_tuple(value):
+    return tuple(_to_tuple(v) if isinstance(v, (list, tuple)) else v for v in value)
+
+
+def _leaves(value):
+    for v in value:
+        if isinstance(v, (list, tuple)):
+            yield from _leaves(v)
+        else:
+            yield v
+
+
+def coerce_field(sec: str, name: str, ftype: str, value):
+    """An override value checked against its field's declared type at entry: booleans accept
+    True/False, 1/0 and the text true/false/1/0 (any case); number fields convert number-like text;
+    tuple fields hold finite numbers only. Non-finite numbers are refused by the section's checks."""
+    if ftype == "bool":
+        if isinstance(value, bool):
+            return value
+        if isinstance(value, int) and value in (0, 1):
+            return bool(value)
+        if isinstance(value, str) and value.strip().lower() in ("true", "false", "1", "0"):
+            return value.strip().lower() in ("true", "1")
+        raise _err(sec, name, value, "expected true or false (or 1 / 0)")
+    if ftype == "float":
+        if isinstance(value, str):
+            try:
+                return float(value)
+            except ValueError:
+                raise _err(sec, name, value, "expected a finite number") from None
+        if not _is_number(value):
+            raise _err(sec, name, value, "expected a finite number (no bool or text)")
+        return value
+    if ftype.startswith("tuple"):
+        if value is None and "None" in ftype:
+            return None
+        if not isinstance(value, (list, tuple)):
+            raise _err(sec, name, value, "expected a tuple of numbers, e.g. (1.0, 2.0)")
+        if any(_finite(v) is None for v in _leaves(value)):
+            raise _err(sec, name, value, "expected a tuple of finite numbers (no inf, NaN, bool or text)")
+        return _to_tuple(value)
+    return value
+
+
+def _unknown(key: str) -> ValueError:
+    import difflib
+
+    names = field_names()
+    near = difflib.get_close_matches(key, names + [n.split(".", 1)[1] for n in names], n=3)
+    hint = f"; did you mean {', '.join(near)}?" if near else ""
+    return ValueError(f"unknown config field {key!r}{hint} ('asteroid-gnc fields' lists them)")
 
 
 def with_overrides(cfg: EnvConfig, overrides: dict) -> EnvConfig:
@@ -317,21 +445,23 @@ def with_overrides(cfg: EnvConfig, overrides: dict) -> EnvConfig:
     idx = _field_index()
     per_sec: dict[str, dict] = {}
     for key, value in overrides.items():
+        if not isinstance(key, str):
+            raise _unknown(repr(key))
         if "." in key:
             sec, name = key.split(".", 1)
             if sec not in _SECTIONS or name not in {f.name for f in dataclasses.fields(_SECTIONS[sec])}:
-                raise ValueError(f"unknown config field {key!r}; known fields: {', '.join(field_names())}")
+                raise _unknown(key)
         else:
             secs = idx.get(key)
             if not secs:
-                raise ValueError(f"unknown config field {key!r}; known fields: {', '.join(field_names())}")
+                raise _unknown(key)
             if len(secs) > 1:
-                raise ValueError(f"config field {key!r} is ambiguous; use one of "
-                                 f"{', '.join(s + '.' + key for s in secs)}")
+                raise ValueError(
+                    f"config field {key!r} is ambiguous; use one of {', '.join(s + '.' + key for s in secs)}"
+                )
             sec, name = secs[0], key
-        if isinstance(value, list):
-            value = tuple(tuple(v) if isinstance(v, list) else v for v in value)
-        per_sec.setdefault(sec, {})[name] = value
+        ftype = next(f.type for f in dataclasses.fields(_SECTIONS[sec]) if f.name == name)
+        per_sec.setdefault(sec, {})[name] = coerce_field(sec, name, str(ftype), value)
     changes = {sec: dataclasses.replace(getattr(cfg, sec), **kv) for sec, kv in per_sec.items()}
     return dataclasses.replace(cfg, **changes)
 
@@ -344,9 +474,12 @@ def _paper_train() -> EnvConfig:
     # The paper trains on a sphere (point-mass gravity); same GM distribution as the test asteroids
     # (G rho V with Table 4 ranges: GM ~ 0.47-37.7 m^3/s^2), landing site still on the ellipsoid.
     c = _paper()
-    return dataclasses.replace(c, preset="paper-train",
-                               asteroid=dataclasses.replace(c.asteroid, gravity_model="point_mass"),
-                               sim=dataclasses.replace(c.sim, dtype="float32"))
+    return dataclasses.replace(
+        c,
+        preset="paper-train",
+        asteroid=dataclasses.replace(c.asteroid, gravity_model="point_mass"),
+        sim=dataclasses.replace(c.sim, dtype="float32"),
+    )
 
 
 def _increased_variation() -> EnvConfig:
@@ -354,11 +487,13 @@ def _increased_variation() -> EnvConfig:
     # Table 4's 5e-4 maximum; we read it as 6e-4 (an increase), see docs.
     c = _paper()
     return dataclasses.replace(
-        c, preset="increased-variation",
+        c,
+        preset="increased-variation",
         asteroid=dataclasses.replace(c.asteroid, spin_rate_range_rads=(1e-6, 6e-4)),
         spacecraft=dataclasses.replace(c.spacecraft, failure_scale_range=(0.40, 1.0), com_offset_max_m=0.2),
-        sensors=dataclasses.replace(c.sensors, range_bias_max=0.1, angle_bias_max=0.1, attitude_bias_max=0.1,
-                                    rate_bias_max=0.1),
+        sensors=dataclasses.replace(
+            c.sensors, range_bias_max=0.1, angle_bias_max=0.1, attitude_bias_max=0.1, rate_bias_max=0.1
+        ),
     )
 
 
@@ -375,16 +510,26 @@ def _small_lander() -> EnvConfig:
     c = _paper()
     pos = tuple(tuple((0.1 if abs(v) == 1.0 else 0.01) * v for v in row) for row in c.spacecraft.thruster_positions_m)
     return dataclasses.replace(
-        c, preset="small-lander",
-        spacecraft=dataclasses.replace(c.spacecraft, side_m=0.2, mass_range_kg=(4.5, 5.0), thruster_positions_m=pos,
-                                       thrust_N=0.01, com_offset_max_m=0.001, tank_position_m=(0.0, 0.0, 0.05)),
+        c,
+        preset="small-lander",
+        spacecraft=dataclasses.replace(
+            c.spacecraft,
+            side_m=0.2,
+            mass_range_kg=(4.5, 5.0),
+            propellant_kg=0.2,  # the 500 kg craft's 20 kg, scaled by 0.01 with mass and thrust
+            thruster_positions_m=pos,
+            thrust_N=0.01,
+            com_offset_max_m=0.001,
+            tank_position_m=(0.0, 0.0, 0.05),
+        ),
     )
 
 
 def _reference_code() -> EnvConfig:
     c = _paper()
     return dataclasses.replace(
-        c, preset="reference-code",
+        c,
+        preset="reference-code",
         asteroid=dataclasses.replace(c.asteroid, srp_max_ms2=1e-6, b_equals_c=False, b_max_m=400.0, a_max_m=400.0),
         spacecraft=dataclasses.replace(c.spacecraft, isp_s=210.0),
     )

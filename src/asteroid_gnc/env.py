@@ -14,28 +14,74 @@ import numpy as np
 
 from . import scenario, sensors
 from .config import EnvConfig, make_config
-from .physics import dynamics, quaternion as quat, vec
+from .physics import dynamics, vec
+from .physics import quaternion as quat
 from .physics.dynamics import Model, PhysState
 from .scenario import EpisodeParams
 
 OBS_DIM = 13
-OBS_NAMES = ("theta_u", "theta_v", "theta_u_rate", "theta_v_rate", "v_error", "t_go",
-             "dq_w", "dq_x", "dq_y", "dq_z", "w_x", "w_y", "w_z")
+OBS_NAMES = (
+    "theta_u",
+    "theta_v",
+    "theta_u_rate",
+    "theta_v_rate",
+    "v_error",
+    "t_go",
+    "dq_w",
+    "dq_x",
+    "dq_y",
+    "dq_z",
+    "w_x",
+    "w_y",
+    "w_z",
+)
 #: physical observation = obs * OBS_SCALE (units: rad, rad, rad/s, rad/s, m/s, s, -, -, -, -, rad/s x3)
 OBS_SCALE = np.array([1.0, 1.0, 1e-3, 1e-3, 0.1, 1000.0, 1.0, 1.0, 1.0, 1.0, 0.01, 0.01, 0.01])
 OBS_CLIP = 1e4
 
-CAUSES = ("running", "landed", "rate_limit", "field_of_regard", "range_divergence", "numerical", "time_limit")
-RUNNING, LANDED, RATE, FOR, DIVERGE, NUMERICAL, TIME = range(7)
-VIOLATIONS = (RATE, FOR, DIVERGE, NUMERICAL)
+CAUSES = (
+    "running",
+    "landed",
+    "rate_limit",
+    "field_of_regard",
+    "range_divergence",
+    "numerical",
+    "time_limit",
+    "contact",
+)
+RUNNING, LANDED, RATE, FOR, DIVERGE, NUMERICAL, TIME, CONTACT = range(8)
+# Config fields the observation depends on besides the sensors: v_ref = v0 (1 - exp(-t_go/tau)) enters
+# v_error (Eq. obs). A policy sees a different observation when flown with other values, so it is flown
+# with the values it was trained with (``policies.observation_overrides``).
+OBSERVATION_FIELDS = ("reward.v0_ms", "reward.tau_s")
+# the terminal metrics of :meth:`Env.metrics`, in the order the packed transport and the CSV use
+METRICS = (
+    "position_error_m",
+    "miss_aim_point_m",
+    "arrival_angle_rad",
+    "speed_ms",
+    "max_rate_rads",
+    "worst_rate_rads",
+    "fuel_kg",
+    "range_m",
+)
+VIOLATIONS = (RATE, FOR, DIVERGE, NUMERICAL, CONTACT)
+#: landing criteria (:meth:`Env.good_landing`): "paper" as published (Table 8's | |r - r_site| - d | < 1 m),
+#: "aim" the paper's stated goal (within 1 m of the point d above the site along its outward normal)
+CRITERIA = ("paper", "aim")
 REWARD_TERMS = ("velocity", "seeker", "effort", "progress", "landing", "violation")
 _VC_MIN = 1e-3  # closing velocity floor for t_go [m/s]
-
 
 
 def _pick_rows(mask, new, old):
     """Pytree ``new`` where the batch row's ``mask`` (n,) is true, else ``old`` (leaves (n, ...))."""
     return jax.tree.map(lambda u, v: jnp.where(mask.reshape(mask.shape + (1,) * (u.ndim - 1)), u, v), new, old)
+
+
+def _all_finite(tree):
+    """True where every leaf of ``tree`` is finite (a scalar bool)."""
+    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(v)) for v in jax.tree.leaves(tree)]))
+
 
 class EnvState(NamedTuple):
     phys: PhysState
@@ -61,7 +107,8 @@ class Env:
     (Gaudet, Linares & Furfaro, AAS 19-628.)
 
     **Action space.** 12 on/off thruster commands (1 = fire, nominal 1 N each), held for the 6 s
-    guidance period (three 2 s RK4 steps).
+    guidance period (three 2 s RK4 steps). The tank holds ``spacecraft.propellant_kg`` (20 kg): when it
+    runs dry the thrust stops, and the mass never falls below the dry mass.
 
     **Observation space.** 13 values (Eq. obs), each divided by :data:`OBS_SCALE`:
     theta_u, theta_v [rad]; their rates [rad/s, /1e-3]; v_error = v_ref - v_c [m/s, /0.1];
@@ -79,12 +126,19 @@ class Env:
     **Starting state.** Table 3 initial conditions, then a 10 s open-loop burn of thrusters 11 and 12
     (push along -Z toward the target) before the first observation.
 
-    **Episode termination.** ``landed``: true range to the site reaches d (checked every 2 s RK4 step;
+    **Episode termination.** ``contact``: the hull (the 2 m cube at its attitude and centre-of-mass
+    offset) touches the ellipsoid, checked exactly at every 2 s RK4 step (:mod:`.physics.contact`; a
+    constraint violation; ``task.surface_contact=False`` gives the paper's simulator, which has no
+    surface); ``landed``: true range to the site reaches d (checked every 2 s RK4 step;
     ``landing_mode="plane"``: height above the site's tangent plane reaches d); ``rate_limit``: any
     |w_i| > 0.1 rad/s; ``field_of_regard``: |theta_u| or |theta_v| > 45 deg or target behind the
     platform; ``range_divergence``: range 150 m above its running minimum; ``numerical``: the state went
-    non-finite (the last finite state is kept). Truncation: ``time_limit`` at 5000 s. Good landing:
-    landed with | |r - r_site| - d | < 1 m, speed < 0.1 m/s and every |w_i| < 0.025 rad/s.
+    non-finite (the last finite state is kept). Truncation: ``time_limit`` at 5000 s. Contact takes
+    precedence over landing on the same step.
+
+    **Good landing**, two named criteria (:meth:`good_landing`), both needing cause ``landed`` (so no
+    contact), speed < 0.1 m/s and every |w_i| < 0.025 rad/s: ``paper`` (as published, Table 8):
+    | |r - r_site| - d | < 1 m; ``aim`` (the paper's stated goal): |r - (r_site + d n_site)| < 1 m.
     """
 
     def __init__(self, config: EnvConfig | str | None = None, **overrides):
@@ -92,17 +146,20 @@ class Env:
             config = make_config(config or "paper", **overrides)
         elif overrides:
             from .config import with_overrides
+
             config = with_overrides(config, overrides)
         self.config = config
         self.model = Model.from_config(config)
         self.dtype = jnp.dtype(config.sim.dtype)
         if self.dtype == jnp.float64 and not jax.config.jax_enable_x64:
-            raise ValueError("sim.dtype = 'float64' needs JAX x64: call asteroid_gnc.enable_x64() first "
-                             "(or use sim.dtype='float32')")
+            raise ValueError(
+                "sim.dtype = 'float64' needs JAX x64: call asteroid_gnc.enable_x64() first (or use sim.dtype='float32')"
+            )
         self.n_thrusters = config.spacecraft.n_thrusters
         t = config.task
-        self.max_steps = int(math.ceil((t.time_limit_s - config.initial.open_loop_burn_s)
-                                       / config.sim.guidance_period_s))
+        self.max_steps = int(
+            math.ceil((t.time_limit_s - config.initial.open_loop_burn_s) / config.sim.guidance_period_s)
+        )
         self._half_for = math.radians(0.5 * config.sensors.field_of_regard_deg)
 
     # ------------------------------------------------------------------ cached jitted batch functions
@@ -126,12 +183,22 @@ class Env:
         """jit(step) for one episode, built once per env."""
         return self._cached("_j_step1", lambda: jax.jit(self.step))
 
-    PACKED_FIELDS = ("reward", "terminated", "truncated", "cause", "good_landing", "t_s", "position_error_m",
-                     "miss_aim_point_m", "arrival_angle_rad", "speed_ms", "max_rate_rads", "worst_rate_rads",
-                     "fuel_kg", "range_m") + tuple(f"reward/{n}" for n in REWARD_TERMS)
+    PACKED_FIELDS = (
+        (
+            "reward",
+            "terminated",
+            "truncated",
+            "cause",
+            "good_landing",
+            "t_s",
+        )
+        + METRICS
+        + tuple(f"reward/{n}" for n in REWARD_TERMS)
+        + ("good_landing_aim",)
+    )
 
     def step_packed(self, key, state, action, params):
-        """:meth:`step` with obs, reward, flags and info packed into one array (13 + 20 values).
+        """:meth:`step` with obs, reward, flags and info packed into one array (13 + 21 values).
 
         One output array instead of ~30 cuts the Python dispatch cost of a single jitted call
         (the Gymnasium face uses it); unpack with :meth:`unpack`.
@@ -139,6 +206,7 @@ class Env:
         state, obs, reward, term, trunc, info = self.step(key, state, action, params)
         vals = [reward, term, trunc, info["cause"], info["good_landing"], info["t_s"]]
         vals += [info[k] for k in self.PACKED_FIELDS[6:14]] + [info["reward_terms"][n] for n in REWARD_TERMS]
+        vals.append(info["good_landing_aim"])
         return state, jnp.concatenate([obs, jnp.stack([jnp.asarray(v, self.dtype) for v in vals])])
 
     @property
@@ -153,18 +221,22 @@ class Env:
             (s, p), _ = jax.eval_shape(self.reset_autoreset, jax.random.PRNGKey(0))
             zeros = lambda t: jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), t)  # noqa: E731
             return ravel_pytree(zeros(s))[1], ravel_pytree(zeros(p))[1]
+
         return self._cached("_flat_codec_v", make)
 
     @property
     def jit_reset_flat(self):
         """key -> (state_flat, params_flat, obs): a new episode with state and params as flat vectors."""
+
         def make():
             from jax.flatten_util import ravel_pytree
 
             def f(key):
                 (s, p), obs = self.reset_autoreset(key)
                 return ravel_pytree(s)[0], ravel_pytree(p)[0], obs
+
             return jax.jit(f)
+
         return self._cached("_j_reset_flat", make)
 
     @property
@@ -172,6 +244,7 @@ class Env:
         """(key, state_flat, action, params_flat) -> (state_flat, packed): :meth:`step_packed` on flat
         vectors. Three small input arrays and two outputs instead of ~50 buffers make one call
         from Python about twice as fast (the Gymnasium face uses it)."""
+
         def make():
             from jax.flatten_util import ravel_pytree
 
@@ -180,7 +253,9 @@ class Env:
             def f(key, sf, action, pf):
                 st, packed = self.step_packed(key, unr_s(sf), action, unr_p(pf))
                 return ravel_pytree(st)[0], packed
+
             return jax.jit(f)
+
         return self._cached("_j_step_flat", make)
 
     def unflatten_params(self, params_flat):
@@ -199,6 +274,7 @@ class Env:
         reward, term, trunc = float(info.pop("reward")), bool(info.pop("terminated")), bool(info.pop("truncated"))
         info["cause"] = int(info["cause"])
         info["good_landing"] = bool(info["good_landing"])
+        info["good_landing_aim"] = bool(info["good_landing_aim"])
         info["cause_name"] = CAUSES[info["cause"]]
         return obs, reward, term, trunc, info
 
@@ -213,9 +289,18 @@ class Env:
         return scenario.sample_params(key, self.config)
 
     # ------------------------------------------------------------------ helpers
-    def _thrust(self, action, params: EpisodeParams):
+    def _thrust(self, action, params: EpisodeParams, m, period_s):
+        """On/off command (1 = fire) and the thrust [N] held over the next ``period_s`` seconds.
+
+        Propellant budget: with m_dry = m0 - ``spacecraft.propellant_kg``, the thrust is scaled by
+        min(1, (m - m_dry) / (sum(T) period / (Isp g_ref))), so the tank runs dry exactly at the end of
+        the period and the mass never falls below m_dry; an empty tank gives no thrust."""
         cmd = (jnp.asarray(action) > 0.5).astype(self.dtype)
-        return cmd, cmd * params.phys.thrust_max_N
+        thrust = cmd * params.phys.thrust_max_N
+        left = jnp.maximum(m - (params.phys.m0 - self.config.spacecraft.propellant_kg), 0.0)
+        need = jnp.sum(thrust) * period_s / self.model.isp_g0
+        scale = jnp.where(need > left, left / jnp.maximum(need, 1e-30), 1.0)
+        return cmd, thrust * scale
 
     def _landed_c(self, r, params: EpisodeParams):
         """Landing condition on the component-form position r = (x, y, z) [m]."""
@@ -225,16 +310,28 @@ class Env:
             return sum(rel[i] * params.normal_A[..., i] for i in range(3)) <= d
         return rel[0] * rel[0] + rel[1] * rel[1] + rel[2] * rel[2] <= d * d
 
+    def _stop_c(self, xc, params):
+        """Why the RK4 propagation freezes on this component-form state: 0 go on, 1 landed (the
+        landing condition), 2 contact (the hull touches the surface; it wins over 1)."""
+        landed = self._landed_c(xc[0], params).astype(jnp.int32)
+        if not self.config.task.surface_contact:
+            return landed
+        touch = dynamics.hull_level_c(self.model, params.phys, xc[0], xc[2], xc[5], xc[4]) <= 1.0
+        return jnp.where(touch, 2, landed).astype(jnp.int32)
+
     def _propagate(self, t, x, thrust, params, n):
-        """n RK4 steps; the state freezes at the first step that meets the landing condition."""
-        return dynamics.rk4_steps(self.model, params.phys, t, x, thrust, self.config.sim.dt_s, n,
-                                  stop=lambda xc: self._landed_c(xc[0], params))
+        """n RK4 steps; the state freezes at the first step that meets the landing condition or
+        where the hull touches the surface."""
+        return dynamics.rk4_steps(
+            self.model, params.phys, t, x, thrust, self.config.sim.dt_s, n, stop=lambda xc: self._stop_c(xc, params)
+        )
 
     def _measure(self, key, x, q_BN0, params, noise=None):
         dcm_SN = quat.to_dcm(q_BN0).T
         truth = sensors.seeker_truth(x.r_A, x.q_AN, params.site_A, dcm_SN)
-        tu, tv, rng = sensors.measure_seeker(key, truth, params.a_bias, params.r_bias,
-                                             self.config.sensors.angle_noise_rad, noise)
+        tu, tv, rng = sensors.measure_seeker(
+            key, truth, params.a_bias, params.r_bias, self.config.sensors.angle_noise_rad, noise
+        )
         meas = jnp.stack([tu, tv, rng - self.config.task.target_offset_m])
         return truth, meas
 
@@ -294,10 +391,19 @@ class Env:
         w_a, dw_a = dynamics.asteroid_rate(self.model, params.phys, state.t, x.w_A)
         dcm_NA = quat.to_dcm(x.q_AN)
         return {
-            "r_A": x.r_A, "v_A": x.v_A, "w_A": w_a, "dw_A": dw_a,
+            "r_A": x.r_A,
+            "v_A": x.v_A,
+            "w_A": w_a,
+            "dw_A": dw_a,
             "g_A": dynamics.gravity_A(self.model, params.phys, x.r_A),
-            "srp_A": vec.matTvec(dcm_NA, params.phys.srp_N), "q_BN": x.q_BN, "w_B": x.w_B, "m": x.m,
-            "dcm_NA": dcm_NA, "site_A": params.site_A, "normal_A": params.normal_A, "q_BN0": state.q_BN0,
+            "srp_A": vec.matTvec(dcm_NA, params.phys.srp_N),
+            "q_BN": x.q_BN,
+            "w_B": x.w_B,
+            "m": x.m,
+            "dcm_NA": dcm_NA,
+            "site_A": params.site_A,
+            "normal_A": params.normal_A,
+            "q_BN0": state.q_BN0,
             "thrust_max_N": params.phys.thrust_max_N,
         }
 
@@ -306,13 +412,18 @@ class Env:
         range [m] (bias and noise included), biased dq and body rate [rad/s]. For classical
         guidance in seeker-navigation mode."""
         dq, w = sensors.measure_attitude(state.phys.q_BN, state.q_BN0, state.phys.w_B, params.q_bias, params.w_bias)
-        return {"theta_u": state.prev_meas[0], "theta_v": state.prev_meas[1],
-                "range_m": state.prev_meas[2] + self.config.task.target_offset_m, "dq": dq, "w_B": w}
+        return {
+            "theta_u": state.prev_meas[0],
+            "theta_v": state.prev_meas[1],
+            "range_m": state.prev_meas[2] + self.config.task.target_offset_m,
+            "dq": dq,
+            "w_B": w,
+        }
 
     # ------------------------------------------------------------------ API
     def reset(self, key, params: EpisodeParams):
         """Start an episode: Table 3 initial state, the open-loop burn, first observation."""
-        U = scenario._Uniforms(key, 16, self.dtype)  # one threefry call: 12 initial-state + 4 noise draws
+        U = scenario.UniformBlock(key, 16, self.dtype)  # one threefry call: 12 initial-state + 4 noise draws
         x0 = scenario.sample_initial_state(None, self.config, params, U)
         z = U.normal((4,))
         q_BN0 = x0.q_BN
@@ -320,17 +431,29 @@ class Env:
         I = self.config.initial
         cmd = np.zeros(self.n_thrusters)
         cmd[[i - 1 for i in I.open_loop_thrusters]] = 1.0
-        _, thrust = self._thrust(jnp.asarray(cmd, self.dtype), params)
         n_burn = int(round(I.open_loop_burn_s / self.config.sim.dt_s))
+        _, thrust = self._thrust(jnp.asarray(cmd, self.dtype), params, x0.m, n_burn * self.config.sim.dt_s)
         t0 = jnp.zeros((), self.dtype)
         t, x, _ = self._propagate(t0, x0, thrust, params, n_burn)
+        # a burn that leaves a non-finite state (only extreme configs) ends the episode as numerical at once,
+        # from the last finite state (the drawn one): no observation is built from a non-finite state
+        finite = _all_finite(x) & _all_finite(x0)
+        x = jax.tree.map(lambda new, old: jnp.where(finite, new, old), x, x0)
+        t = jnp.where(finite, t, t0)
         _, meas = self._measure(None, x, q_BN0, params, (z[2], z[3]))
         period0 = I.open_loop_burn_s if I.open_loop_burn_s > 0 else self.config.sim.guidance_period_s
         obs = self._obs(meas, meas0, period0, x, q_BN0, params)
         rng = vec.norm(params.site_A - x.r_A)
-        state = EnvState(phys=x, t=t, steps=jnp.zeros((), jnp.int32), q_BN0=q_BN0, prev_meas=meas,
-                         min_range=jnp.minimum(rng, vec.norm(params.site_A - x0.r_A)),
-                         done=jnp.zeros((), bool), cause=jnp.zeros((), jnp.int32))
+        state = EnvState(
+            phys=x,
+            t=t,
+            steps=jnp.zeros((), jnp.int32),
+            q_BN0=q_BN0,
+            prev_meas=meas,
+            min_range=jnp.minimum(rng, vec.norm(params.site_A - x0.r_A)),
+            done=~finite,
+            cause=jnp.where(finite, RUNNING, NUMERICAL).astype(jnp.int32),
+        )
         return state, obs
 
     def step(self, key, state: EnvState, action, params: EpisodeParams):
@@ -340,11 +463,12 @@ class Env:
         """
         T, R = self.config.task, self.config.reward
         period = self.config.sim.guidance_period_s
-        cmd, thrust = self._thrust(action, params)
-        t, x, landed = self._propagate(state.t, state.phys, thrust, params, self.config.sim.substeps)
-        finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(v)) for v in jax.tree.leaves(x)]))
+        cmd, thrust = self._thrust(action, params, state.phys.m, period)
+        t, x, why = self._propagate(state.t, state.phys, thrust, params, self.config.sim.substeps)
+        finite = _all_finite(x)
         x = jax.tree.map(lambda new, old: jnp.where(finite, new, old), x, state.phys)
         t = jnp.where(finite, t, state.t)
+        touch, landed = why == 2, why == 1  # the reason the propagation froze (no recomputation)
         truth, meas = self._measure(key, x, state.q_BN0, params)
         obs = self._obs(meas, state.prev_meas, period, x, state.q_BN0, params)
         m = self.metrics(x, params)
@@ -352,10 +476,12 @@ class Env:
         for_bad = (jnp.maximum(jnp.abs(truth.theta_u), jnp.abs(truth.theta_v)) > self._half_for) | ~truth.in_front
         div_bad = truth.range_m > state.min_range + T.range_divergence_m
         cause = jnp.select(
-            [~finite, landed, rate_bad, for_bad, div_bad, t >= T.time_limit_s - 1e-9],
-            [NUMERICAL, LANDED, RATE, FOR, DIVERGE, TIME], RUNNING).astype(jnp.int32)
+            [~finite, touch, landed, rate_bad, for_bad, div_bad, t >= T.time_limit_s - 1e-9],
+            [NUMERICAL, CONTACT, LANDED, RATE, FOR, DIVERGE, TIME],
+            RUNNING,
+        ).astype(jnp.int32)
         bonus = self._good_landing(cause, m, R.bonus_margin)  # the landing bonus may ask for a margin
-        violation = (cause == RATE) | (cause == FOR) | (cause == DIVERGE) | (cause == NUMERICAL)
+        violation = jnp.isin(cause, jnp.asarray(VIOLATIONS, jnp.int32))
         v_err, s_err = self._truth_shaping(x, truth, params)
         terms = {
             "velocity": R.alpha * jnp.abs(v_err),
@@ -370,27 +496,54 @@ class Env:
         reward = sum(terms.values())
         terminated = (cause != RUNNING) & (cause != TIME)
         truncated = cause == TIME
-        new = EnvState(phys=x, t=t, steps=state.steps + 1, q_BN0=state.q_BN0, prev_meas=meas,
-                       min_range=jnp.minimum(state.min_range, truth.range_m), done=terminated | truncated,
-                       cause=cause)
+        new = EnvState(
+            phys=x,
+            t=t,
+            steps=state.steps + 1,
+            q_BN0=state.q_BN0,
+            prev_meas=meas,
+            min_range=jnp.minimum(state.min_range, truth.range_m),
+            done=terminated | truncated,
+            cause=cause,
+        )
         # an episode already over stays as it was
         was = state.done
         new = jax.tree.map(lambda o, n: jnp.where(was, o, n), state, new)
         reward = jnp.where(was, 0.0, reward).astype(self.dtype)
         terms = {k: jnp.where(was, 0.0, v).astype(self.dtype) for k, v in terms.items()}
-        info = {"cause": new.cause, "good_landing": self._good(new, params), "reward_terms": terms,
-                "t_s": new.t, **self.metrics(new.phys, params)}
+        m_new = self.metrics(new.phys, params)
+        info = {
+            "cause": new.cause,
+            "good_landing": self._good_landing(new.cause, m_new),
+            "good_landing_aim": self._good_landing(new.cause, m_new, criterion="aim"),
+            "reward_terms": terms,
+            "t_s": new.t,
+            **m_new,
+        }
         return new, obs, reward, new.done & (new.cause != TIME), new.done & (new.cause == TIME), info
 
-    def _good_landing(self, cause, m, margin=1.0):
-        """Landed with position error, speed and every body rate inside the landing limits (each limit
-        x ``margin``: the reward's landing bonus may ask for a margin, ``reward.bonus_margin``)."""
+    def _good_landing(self, cause, m, margin=1.0, criterion="paper"):
+        """Landed (hence no contact) with position, speed and every body rate inside the landing limits
+        (each limit x ``margin``: the reward's landing bonus may ask for one, ``reward.bonus_margin``).
+        Position: the paper's | |r - r_site| - d | (criterion "paper") or the miss from the aim point
+        (criterion "aim")."""
         T = self.config.task
-        return ((cause == LANDED) & (m["position_error_m"] < margin * T.good_position_m)
-                & (m["speed_ms"] < margin * T.good_speed_ms) & (m["max_rate_rads"] < margin * T.good_rate_rads))
+        pos = {"paper": "position_error_m", "aim": "miss_aim_point_m"}[criterion]
+        return (
+            (cause == LANDED)
+            & (m[pos] < margin * T.good_position_m)
+            & (m["speed_ms"] < margin * T.good_speed_ms)
+            & (m["max_rate_rads"] < margin * T.good_rate_rads)
+        )
 
-    def _good(self, state: EnvState, params):
-        return self._good_landing(state.cause, self.metrics(state.phys, params))
+    def good_landing(self, state: EnvState, params: EpisodeParams, criterion: str = "paper"):
+        """Good landing of a finished episode by a named criterion (:data:`CRITERIA`): ``"paper"``
+        as published, | |r - r_site| - d | < 1 m; ``"aim"``, the paper's stated goal,
+        |r - (r_site + d n_site)| < 1 m; both with cause ``landed`` (no contact), speed < 0.1 m/s and
+        every |w_i| < 0.025 rad/s (the ``task.good_*`` limits)."""
+        if criterion not in CRITERIA:
+            raise ValueError(f"criterion must be one of {CRITERIA}, got {criterion!r}")
+        return self._good_landing(state.cause, self.metrics(state.phys, params), criterion=criterion)
 
     # ------------------------------------------------------------------ auto-reset (training)
     def reset_autoreset(self, key):

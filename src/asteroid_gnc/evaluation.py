@@ -16,10 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .env import CAUSES, LANDED, Env
-
-METRICS = ("position_error_m", "miss_aim_point_m", "arrival_angle_rad", "speed_ms", "max_rate_rads",
-           "worst_rate_rads", "fuel_kg", "range_m")
+from .env import CAUSES, LANDED, METRICS, Env
 
 
 class Progress:
@@ -108,13 +105,27 @@ def record_episodes(env: Env, policy, seed: int = 0, episodes=(0,)) -> list[dict
             return tr.theta_u, tr.theta_v, th
 
         tu, tv, theta_bv = jax.vmap(extra)(x.r_A, x.v_A, x.q_BN, x.q_AN, new.q_BN0, params.site_A)
-        rec = {"t_s": new.t, "r_A": x.r_A, "v_A": x.v_A, "w_B": x.w_B, "q_BN": x.q_BN,
-               "theta_u": tu, "theta_v": tv, "obs": obs, "thrust": act, "reward": r,
-               "theta_bv": theta_bv, "done_before": state.done, "mass_kg": x.m}
+        rec = {
+            "t_s": new.t,
+            "r_A": x.r_A,
+            "v_A": x.v_A,
+            "w_B": x.w_B,
+            "q_BN": x.q_BN,
+            "theta_u": tu,
+            "theta_v": tv,
+            "obs": obs,
+            "thrust": act,
+            "reward": r,
+            "theta_bv": theta_bv,
+            "done_before": state.done,
+            "mass_kg": x.m,
+            "q_AN": x.q_AN,
+        }
         return (new, obs2, pcarry), rec
 
     (state, _, _), hist = jax.jit(lambda c: jax.lax.scan(body, c, jnp.arange(env.max_steps)))((state, obs, pcarry))
     hist = {k: np.asarray(v) for k, v in hist.items()}
+    good = np.asarray(jax.vmap(env.good_landing)(state, params))
     out = []
     for j in range(len(episodes)):
         n = int(np.sum(~hist["done_before"][:, j]))
@@ -123,19 +134,24 @@ def record_episodes(env: Env, policy, seed: int = 0, episodes=(0,)) -> list[dict
         o["axes_m"] = np.asarray(params.phys.axes_m[j])
         o["normal_A"] = np.asarray(params.normal_A[j])
         o["cause"] = CAUSES[int(state.cause[j])]
+        o["good_landing"] = bool(good[j])
+        o["com0_B"] = np.asarray(params.phys.com0_B[j])
+        o["m0_kg"] = float(params.phys.m0[j])
         out.append(o)
     return out
 
 
-def monte_carlo(env: Env, policy, episodes: int, seed: int = 0, chunk: int = 64, progress: bool = True,
-                label: str = "evaluate") -> dict:
+def monte_carlo(
+    env: Env, policy, episodes: int, seed: int = 0, chunk: int = 64, progress: bool = True, label: str = "evaluate"
+) -> dict:
     """Run ``episodes`` episodes of ``env`` under ``policy``; returns per-episode NumPy arrays.
 
     Episode i's random draws are determined by (seed, i) alone, whatever the batch size or device
     count; its trajectory then agrees across batch sizes to rounding (XLA's vectorization changes
     the last bits; in float64 final positions agree to ~1e-12 m, float32 amplifies it). The same
     seed, episode count and device count give bitwise-identical results.
-    Keys: ``cause`` (index into CAUSES), ``good_landing``, the terminal metrics, ``steps``,
+    Keys: ``cause`` (index into CAUSES), ``good_landing`` (criterion "paper"), ``good_landing_aim``
+    (criterion "aim"; see :meth:`Env.good_landing`), the terminal metrics, ``steps``,
     ``return``, ``wall_s``, ``env_steps`` and the sampled parameters under ``param/...``.
     """
     if not (isinstance(episodes, int) and episodes >= 1):
@@ -179,23 +195,38 @@ def monte_carlo(env: Env, policy, episodes: int, seed: int = 0, chunk: int = 64,
     bar.close()
     params, state, ret = _merge_devices(params), _merge_devices(state), _merge_devices(ret)
     m = jax.vmap(env.metrics)(state.phys, params)
-    good = jax.vmap(env._good)(state, params)
+    good = jax.vmap(env.good_landing)(state, params)
+    good_aim = jax.vmap(lambda s_, p_: env.good_landing(s_, p_, "aim"))(state, params)
     wall = time.perf_counter() - t0
     sl = slice(0, episodes)
     out = {k: np.asarray(v)[sl] for k, v in m.items()}
-    out.update(cause=np.asarray(state.cause)[sl], good_landing=np.asarray(good)[sl], steps=np.asarray(state.steps)[sl],
-               t_s=np.asarray(state.t)[sl], **{"return": np.asarray(ret)[sl]})
+    out.update(
+        cause=np.asarray(state.cause)[sl],
+        good_landing=np.asarray(good)[sl],
+        good_landing_aim=np.asarray(good_aim)[sl],
+        steps=np.asarray(state.steps)[sl],
+        t_s=np.asarray(state.t)[sl],
+        **{"return": np.asarray(ret)[sl]},
+    )
     p = params
-    out.update({
-        "param/a_m": np.asarray(p.phys.axes_m[:, 0])[sl], "param/b_m": np.asarray(p.phys.axes_m[:, 1])[sl],
-        "param/c_m": np.asarray(p.phys.axes_m[:, 2])[sl], "param/density_kgm3": np.asarray(p.density)[sl],
-        "param/mu_m3s2": np.asarray(p.phys.mu)[sl], "param/spin_rate_rads": np.asarray(p.phys.omega0)[sl],
-        "param/nutation_rad": np.asarray(p.phys.nutation)[sl], "param/mass_kg": np.asarray(p.phys.m0)[sl],
-        "param/fail_thruster": np.asarray(p.fail_index)[sl] + 1, "param/fail_scale": np.asarray(p.fail_scale)[sl],
-        "param/range_bias": np.asarray(p.r_bias)[sl], "param/angle_bias": np.asarray(p.a_bias)[sl],
-        **{f"param/com0_{ax}_m": np.asarray(p.phys.com0_B[:, i])[sl] for i, ax in enumerate("xyz")},
-        **{f"param/srp_{ax}_ms2": np.asarray(p.phys.srp_N[:, i])[sl] for i, ax in enumerate("xyz")},
-    })
+    out.update(
+        {
+            "param/a_m": np.asarray(p.phys.axes_m[:, 0])[sl],
+            "param/b_m": np.asarray(p.phys.axes_m[:, 1])[sl],
+            "param/c_m": np.asarray(p.phys.axes_m[:, 2])[sl],
+            "param/density_kgm3": np.asarray(p.density)[sl],
+            "param/mu_m3s2": np.asarray(p.phys.mu)[sl],
+            "param/spin_rate_rads": np.asarray(p.phys.omega0)[sl],
+            "param/nutation_rad": np.asarray(p.phys.nutation)[sl],
+            "param/mass_kg": np.asarray(p.phys.m0)[sl],
+            "param/fail_thruster": np.asarray(p.fail_index)[sl] + 1,
+            "param/fail_scale": np.asarray(p.fail_scale)[sl],
+            "param/range_bias": np.asarray(p.r_bias)[sl],
+            "param/angle_bias": np.asarray(p.a_bias)[sl],
+            **{f"param/com0_{ax}_m": np.asarray(p.phys.com0_B[:, i])[sl] for i, ax in enumerate("xyz")},
+            **{f"param/srp_{ax}_ms2": np.asarray(p.phys.srp_N[:, i])[sl] for i, ax in enumerate("xyz")},
+        }
+    )
     out["wall_s"] = wall
     out["env_steps"] = int(np.sum(out["steps"]))
     return out
@@ -203,17 +234,24 @@ def monte_carlo(env: Env, policy, episodes: int, seed: int = 0, chunk: int = 64,
 
 def per_episode_columns(results: dict) -> list[str]:
     """Column names of the per-episode table (outcome first, then the sampled parameters)."""
-    return (["episode", "cause", "good_landing", "steps", "t_s", "return"] + list(METRICS)
-            + sorted(k for k in results if k.startswith("param/")))
+    return (
+        ["episode", "cause", "good_landing", "good_landing_aim", "steps", "t_s", "return"]
+        + list(METRICS)
+        + sorted(k for k in results if k.startswith("param/"))
+    )
 
 
 def write_csv(results: dict, path) -> None:
-    """One row per episode: outcome, terminal metrics and the episode's sampled parameters."""
+    """One row per episode: outcome, terminal metrics and the episode's sampled parameters. Written
+    atomically (a temporary file in the same folder, then renamed over ``path``)."""
     import csv
+    import io
+
+    from .learning.checkpoint import atomic_write_bytes
 
     cols = per_episode_columns(results)
     n = len(results["cause"])
-    with open(path, "w", newline="") as f:
+    with io.StringIO(newline="") as f:
         w = csv.writer(f)
         w.writerow(cols)
         for i in range(n):
@@ -223,12 +261,16 @@ def write_csv(results: dict, path) -> None:
                     row.append(i)
                 elif c == "cause":
                     row.append(CAUSES[int(results["cause"][i])])
-                elif c == "good_landing":
-                    row.append(int(bool(results["good_landing"][i])))
+                elif c in ("good_landing", "good_landing_aim"):
+                    row.append(int(bool(results[c][i])))
                 else:
-                    row.append(repr(float(results[c][i])) if np.issubdtype(np.asarray(results[c]).dtype, np.floating)
-                               else int(results[c][i]))
+                    row.append(
+                        repr(float(results[c][i]))
+                        if np.issubdtype(np.asarray(results[c]).dtype, np.floating)
+                        else int(results[c][i])
+                    )
             w.writerow(row)
+        atomic_write_bytes(str(path), f.getvalue().encode())
 
 
 def wilson_interval(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
@@ -258,6 +300,8 @@ def summarize(results: dict) -> dict:
     landed = cause == LANDED
     k = int(np.sum(results["good_landing"]))
     lo, hi = wilson_interval(k, n)
+    k_aim = int(np.sum(results["good_landing_aim"]))
+    lo_aim, hi_aim = wilson_interval(k_aim, n)
     L = lambda key, s=1.0: _stats(np.asarray(results[key])[landed] * s)  # noqa: E731
     worst = np.asarray(results["worst_rate_rads"])[landed] * 1e3
     rot = _stats(worst)
@@ -268,6 +312,8 @@ def summarize(results: dict) -> dict:
         "landed": int(landed.sum()),
         "good_landing_pct": 100.0 * k / n,
         "good_landing_ci95": [100.0 * lo, 100.0 * hi],
+        "good_landing_aim_pct": 100.0 * k_aim / n,
+        "good_landing_aim_ci95": [100.0 * lo_aim, 100.0 * hi_aim],
         "terminal_position_cm": L("position_error_m", 100.0),
         "terminal_velocity_cms": L("speed_ms", 100.0),
         "rotational_velocity_mrads": rot,
@@ -285,9 +331,14 @@ def format_table(s: dict, title: str = "") -> str:
         lines.append(title)
     lines.append(f"{'Parameter':34s} {'Mean':>10s} {'Std':>10s} {'Max':>10s}")
     lines.append("-" * 67)
-    rows = [("Terminal Position (cm)", "terminal_position_cm"), ("Terminal Velocity (cm/s)", "terminal_velocity_cms"),
-            ("Rotational Velocity (mrad/s)", "rotational_velocity_mrads"), ("Fuel (kg)", "fuel_kg"),
-            ("Miss from aim point (cm)", "miss_aim_point_cm"), ("Arrival angle (deg)", "arrival_angle_deg")]
+    rows = [
+        ("Terminal Position (cm)", "terminal_position_cm"),
+        ("Terminal Velocity (cm/s)", "terminal_velocity_cms"),
+        ("Rotational Velocity (mrad/s)", "rotational_velocity_mrads"),
+        ("Fuel (kg)", "fuel_kg"),
+        ("Miss from aim point (cm)", "miss_aim_point_cm"),
+        ("Arrival angle (deg)", "arrival_angle_deg"),
+    ]
     for name, key in rows:
         st = s[key]
         if st["n"] == 0:
@@ -295,10 +346,21 @@ def format_table(s: dict, title: str = "") -> str:
         else:
             lines.append(f"{name:34.34s} {st['mean']:10.3f} {st['std']:10.3f} {st['max']:10.3f}")
     lo, hi = s["good_landing_ci95"]
-    lines.append(f"{'Good Landing (%)':34s} {s['good_landing_pct']:10.2f}   95% CI [{lo:.2f}, {hi:.2f}]")
-    lines.append(f"(statistics over the {s['landed']} of {s['episodes']} episodes that landed; "
-                 f"good landing over all {s['episodes']})")
+    lines.append(f"{'Good Landing, paper (%)':34s} {s['good_landing_pct']:10.2f}   95% CI [{lo:.2f}, {hi:.2f}]")
+    lo, hi = s["good_landing_aim_ci95"]
+    lines.append(f"{'Good Landing, aim (%)':34s} {s['good_landing_aim_pct']:10.2f}   95% CI [{lo:.2f}, {hi:.2f}]")
+    lines.append(
+        f"(statistics over the {s['landed']} of {s['episodes']} episodes that landed; "
+        f"good landing over all {s['episodes']})"
+    )
     lines.append("Termination causes: " + ", ".join(f"{c} {k}" for c, k in s["causes"].items()))
-    lines.append("Rotational velocity: signed worst-axis body rate (max is of |.|). Miss from aim point: distance "
-                 "from the point d above the site along its normal; arrival angle: from the site's local vertical.")
+    lines.append(
+        "Good landing (both: landed without surface contact, speed < 10 cm/s, every rate < 25 mrad/s): "
+        "paper = | |r - r_site| - d | < 1 m (Table 8); aim = within 1 m of the point d above the site "
+        "(the paper's stated goal)."
+    )
+    lines.append(
+        "Rotational velocity: signed worst-axis body rate (max is of |.|). Miss from aim point: distance "
+        "from the point d above the site along its normal; arrival angle: from the site's local vertical."
+    )
     return "\n".join(lines)

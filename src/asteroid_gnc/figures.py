@@ -22,12 +22,24 @@ def _plt():
     return plt
 
 
+def _write_png(fig, path: str, dpi: int) -> None:
+    """Render ``fig`` to PNG in memory and write it atomically (temporary file + rename)."""
+    import io
+
+    from .learning.checkpoint import atomic_write_bytes
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    atomic_write_bytes(path, buf.getvalue())
+
+
 def _save(plt, fig, path: str, title: str) -> str:
     fig.suptitle(title)
     fig.tight_layout()
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    try:
+        _write_png(fig, path, 90)
+    finally:
+        plt.close(fig)
     return path
 
 
@@ -52,8 +64,9 @@ def plot_trajectory(rec: dict, path: str, title: str = "") -> str:
     ax[4].plot(t, np.degrees(rec["theta_v"]), label="theta_v")
     ax[4].set_ylabel("seeker angles (true) [deg]")
     firing = rec["thrust"]
-    ax[5].imshow(firing.T, aspect="auto", interpolation="nearest", cmap="Greys",
-                 extent=[t[0], t[-1], firing.shape[1] + 0.5, 0.5])
+    ax[5].imshow(
+        firing.T, aspect="auto", interpolation="nearest", cmap="Greys", extent=[t[0], t[-1], firing.shape[1] + 0.5, 0.5]
+    )
     ax[5].set_ylabel("thruster firing (1-12)")
     ax[6].plot(t, np.degrees(rec["theta_bv"]))
     ax[6].set_ylabel("Theta_BV: body Z to velocity [deg]")
@@ -74,10 +87,14 @@ def plot_histograms(results: dict, path: str, title: str = "") -> str:
 
     plt = _plt()
     landed = np.asarray(results["cause"]) == LANDED
-    items = [("position_error_m", 100, "terminal position [cm]"), ("speed_ms", 100, "terminal velocity [cm/s]"),
-             ("max_rate_rads", 1e3, "worst-axis |rate| [mrad/s]"), ("fuel_kg", 1, "fuel [kg]"),
-             ("miss_aim_point_m", 100, "miss from aim point [cm]"), ("arrival_angle_rad", 180 / np.pi,
-                                                                     "arrival angle [deg]")]
+    items = [
+        ("position_error_m", 100, "terminal position [cm]"),
+        ("speed_ms", 100, "terminal velocity [cm/s]"),
+        ("max_rate_rads", 1e3, "worst-axis |rate| [mrad/s]"),
+        ("fuel_kg", 1, "fuel [kg]"),
+        ("miss_aim_point_m", 100, "miss from aim point [cm]"),
+        ("arrival_angle_rad", 180 / np.pi, "arrival angle [deg]"),
+    ]
     fig, ax = plt.subplots(2, 3, figsize=(12, 6))
     for a, (k, s, lab) in zip(ax.ravel(), items):
         x = np.asarray(results[k])[landed] * s
@@ -96,7 +113,15 @@ def read_log(run_dir: str) -> list[dict]:
     if not os.path.isfile(path):
         raise ValueError(f"{path}: no training log")
     with open(path) as f:
-        rows = [json.loads(ln) for ln in f if ln.strip()]
+        lines = [(i, ln) for i, ln in enumerate(f, start=1) if ln.strip()]
+    rows = []
+    for j, (i, ln) in enumerate(lines):
+        try:
+            rows.append(json.loads(ln))
+        except ValueError:
+            if j == len(lines) - 1:  # a torn last line: a trainer killed while writing it
+                break
+            raise ValueError(f"{path}: line {i} is not valid JSON (corrupt log)") from None
     if not rows:
         raise ValueError(f"{path}: empty training log")
     return rows
@@ -127,15 +152,21 @@ def plot_training(run_dir: str, out_dir: str | None = None) -> list[str]:
     fig, ax = plt.subplots(2, 2, figsize=(11, 7.5))
     a = ax[0, 0]
     a.plot(steps, col("episode_return"), label="mean")
-    a.fill_between(steps, col("episode_return") - col("episode_return_std"),
-                   col("episode_return") + col("episode_return_std"), alpha=0.25, label="+- 1 std")
+    a.fill_between(
+        steps,
+        col("episode_return") - col("episode_return_std"),
+        col("episode_return") + col("episode_return_std"),
+        alpha=0.25,
+        label="+- 1 std",
+    )
     a.plot(steps, col("episode_return_min"), lw=0.5, label="min")
     a.plot(steps, col("episode_return_max"), lw=0.5, label="max")
     a.set(xlabel="env-steps [M]", ylabel="episode reward", title="Rewards (Fig. 3)")
     a.legend(fontsize=7)
     for a, key, limit, ylabel, title in (
-            (ax[0, 1], "miss_landed", 1.0, "terminal position error [m]", "Terminal position (Fig. 4)"),
-            (ax[1, 0], "speed_landed", 0.1, "terminal speed [m/s]", "Terminal velocity (Fig. 5)")):
+        (ax[0, 1], "miss_landed", 1.0, "terminal position error [m]", "Terminal position (Fig. 4)"),
+        (ax[1, 0], "speed_landed", 0.1, "terminal speed [m/s]", "Terminal velocity (Fig. 5)"),
+    ):
         unit = "_m" if key == "miss_landed" else "_ms"
         a.semilogy(steps, tcol(key + unit), label="mean")
         a.semilogy(steps, tcol(key + "_max" + unit), lw=0.5, label="max")
@@ -146,18 +177,27 @@ def plot_training(run_dir: str, out_dir: str | None = None) -> list[str]:
     a.plot(steps, 100 * col("good_landing"), lw=0.6, label="training episodes (stochastic)")
     t = ~np.isnan(col("test/good_landing"))
     if t.any():
-        a.plot(steps[t], 100 * col("test/good_landing")[t], "o-", ms=3, label="greedy test (held-out episodes, test preset)")
+        a.plot(
+            steps[t],
+            100 * col("test/good_landing")[t],
+            "o-",
+            ms=3,
+            label="greedy test (held-out episodes, test preset)",
+        )
     a.set(xlabel="env-steps [M]", ylabel="good landing [%]", ylim=(0, 101), title="Good landing")
     a.legend(fontsize=7)
     wall_min = col("wall_s") / 60.0
     if len(steps) > 1 and np.all(np.diff(steps) > 0) and np.all(np.diff(wall_min) >= 0):
-        top = a.secondary_xaxis("top", functions=(lambda x: np.interp(x, steps, wall_min),
-                                                  lambda w: np.interp(w, wall_min, steps)))
+        top = a.secondary_xaxis(
+            "top", functions=(lambda x: np.interp(x, steps, wall_min), lambda w: np.interp(w, wall_min, steps))
+        )
         top.set_xlabel("wall time [min]", fontsize=8)
     fig.tight_layout()
     p1 = os.path.join(out_dir, "training.png")
-    fig.savefig(p1, dpi=110)
-    plt.close(fig)
+    try:
+        _write_png(fig, p1, 110)
+    finally:
+        plt.close(fig)
     return [p1]
 
 
@@ -165,18 +205,33 @@ def _draw_scene(ax, axes_m, site_A, traj_A, title=""):
     """Ellipsoid x^2/a^2 + y^2/b^2 + z^2/c^2 = 1 [m], the landing site and a path, asteroid frame."""
     a, b, c = (float(x) for x in axes_m)
     u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 40), np.linspace(0, np.pi, 20))
-    ax.plot_surface(a * np.cos(u) * np.sin(v), b * np.sin(u) * np.sin(v), c * np.cos(v), color="tan",
-                    alpha=0.35, linewidth=0.2, edgecolor="sienna", shade=True)
+    ax.plot_surface(
+        a * np.cos(u) * np.sin(v),
+        b * np.sin(u) * np.sin(v),
+        c * np.cos(v),
+        color="tan",
+        alpha=0.35,
+        linewidth=0.2,
+        edgecolor="sienna",
+        shade=True,
+    )
     ax.scatter(*site_A, color="red", s=25, label="landing site", depthshade=False)
     if traj_A is not None and len(traj_A):
         ax.plot(traj_A[:, 0], traj_A[:, 1], traj_A[:, 2], color="tab:blue", lw=1.2, label="spacecraft path")
         ax.scatter(*traj_A[-1], color="tab:blue", s=18, depthshade=False)
-    pts = np.vstack([np.array([[a, b, c], [-a, -b, -c]]), traj_A if traj_A is not None and len(traj_A) else
-                     np.zeros((0, 3))])
+    pts = np.vstack(
+        [np.array([[a, b, c], [-a, -b, -c]]), traj_A if traj_A is not None and len(traj_A) else np.zeros((0, 3))]
+    )
     lo, hi = pts.min(0), pts.max(0)
     mid, half = (lo + hi) / 2, (hi - lo).max() / 2
-    ax.set(xlim=(mid[0] - half, mid[0] + half), ylim=(mid[1] - half, mid[1] + half),
-           zlim=(mid[2] - half, mid[2] + half), xlabel="x_A [m]", ylabel="y_A [m]", zlabel="z_A [m]")
+    ax.set(
+        xlim=(mid[0] - half, mid[0] + half),
+        ylim=(mid[1] - half, mid[1] + half),
+        zlim=(mid[2] - half, mid[2] + half),
+        xlabel="x_A [m]",
+        ylabel="y_A [m]",
+        zlabel="z_A [m]",
+    )
     ax.set_box_aspect((1, 1, 1))
     if title:
         ax.set_title(title, fontsize=9)
@@ -189,18 +244,26 @@ def plot_asteroid_3d(rec: dict, others: list[dict], path: str, title: str = "") 
     plt = _plt()
     fig = plt.figure(figsize=(12, 5.5))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
-    _draw_scene(ax, rec["axes_m"], rec["site_A"], rec["r_A"],
-                f"episode 0: {rec['cause']}, axes {np.round(rec['axes_m']).astype(int)} m")
+    _draw_scene(
+        ax,
+        rec["axes_m"],
+        rec["site_A"],
+        rec["r_A"],
+        f"episode 0: {rec['cause']}, axes {np.round(rec['axes_m']).astype(int)} m",
+    )
     ax.legend(fontsize=7, loc="upper left")
     ax2 = fig.add_subplot(1, 2, 2)
-    for i, r in enumerate([rec] + list(others)):
+    for r in [rec, *others]:
         n = r["normal_A"] if "normal_A" in r else r["site_A"] / np.linalg.norm(r["site_A"])
         rel = r["r_A"] - r["site_A"]
         h = rel @ n
         horiz = np.linalg.norm(rel - np.outer(h, n), axis=1)
         ax2.plot(horiz, h, lw=0.8, color="tab:green" if r["cause"] == "landed" else "tab:red")
-    ax2.set(xlabel="horizontal distance from site [m]", ylabel="height above site along normal [m]",
-            title=f"{1 + len(others)} approaches, each on its own asteroid (green landed, red not)")
+    ax2.set(
+        xlabel="horizontal distance from site [m]",
+        ylabel="height above site along normal [m]",
+        title=f"{1 + len(others)} approaches, each on its own asteroid (green landed, red not)",
+    )
     ax2.grid(alpha=0.3)
     return _save(plt, fig, path, title)
 
@@ -223,10 +286,25 @@ def animate_episode(rec: dict, path: str, frames: int = 48, fps: int = 12) -> st
 
     n = len(rec["t_s"])
     idx = np.unique(np.linspace(1, n, min(frames, n)).astype(int))
-    imgs = [Image.fromarray(render_scene_rgb(rec["axes_m"], rec["site_A"], rec["r_A"][:k], 420,
-                                             f"t = {rec['t_s'][k - 1]:.0f} s, range "
-                                             f"{np.linalg.norm(rec['r_A'][k - 1] - rec['site_A']):.1f} m"))
-            for k in idx]
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    imgs[0].save(path, save_all=True, append_images=imgs[1:] + [imgs[-1]] * fps, duration=int(1000 / fps), loop=0)
+    imgs = [
+        Image.fromarray(
+            render_scene_rgb(
+                rec["axes_m"],
+                rec["site_A"],
+                rec["r_A"][:k],
+                420,
+                f"t = {rec['t_s'][k - 1]:.0f} s, range {np.linalg.norm(rec['r_A'][k - 1] - rec['site_A']):.1f} m",
+            )
+        )
+        for k in idx
+    ]
+    import io
+
+    from .learning.checkpoint import atomic_write_bytes
+
+    buf = io.BytesIO()
+    imgs[0].save(
+        buf, format="GIF", save_all=True, append_images=imgs[1:] + [imgs[-1]] * fps, duration=int(1000 / fps), loop=0
+    )
+    atomic_write_bytes(path, buf.getvalue())
     return path

@@ -21,7 +21,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
-from . import ENV_ID  # registered by the package on import
+from . import ENV_ID  # noqa: F401 (re-exported; registered by the package on import)
 from .env import CAUSES, OBS_CLIP, OBS_DIM, Env
 
 
@@ -108,8 +108,7 @@ class AsteroidLandingVectorEnv(gymnasium.vector.VectorEnv):
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.SAME_STEP}
 
-    def __init__(self, num_envs: int = 1, preset: str = "paper", dtype: str = "float32", render_mode=None,
-                 **overrides):
+    def __init__(self, num_envs: int = 1, preset: str = "paper", dtype: str = "float32", render_mode=None, **overrides):
         if not (isinstance(num_envs, int) and num_envs >= 1):
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         if render_mode is not None:
@@ -142,8 +141,9 @@ class AsteroidLandingVectorEnv(gymnasium.vector.VectorEnv):
         if a.shape != (self.num_envs, self.core.n_thrusters):
             raise ValueError(f"actions must have shape ({self.num_envs}, {self.core.n_thrusters}), got {a.shape}")
         self._key, k = jax.random.split(self._key)
-        self._carry, obs, r, term, trunc, info = self._step(jax.random.split(k, self.num_envs), self._carry,
-                                                            jnp.asarray(a, self.core.dtype))
+        self._carry, obs, r, term, trunc, info = self._step(
+            jax.random.split(k, self.num_envs), self._carry, jnp.asarray(a, self.core.dtype)
+        )
         term, trunc = np.asarray(term), np.asarray(trunc)
         done = term | trunc
         terminal = _np_info(info)
@@ -158,6 +158,6 @@ class AsteroidLandingVectorEnv(gymnasium.vector.VectorEnv):
 
 def register() -> None:
     """Register ``asteroid_gnc/AsteroidLanding-v0`` with Gymnasium (idempotent; done on import)."""
-    from . import _register_gymnasium
+    from . import register_gymnasium
 
-    _register_gymnasium()
+    register_gymnasium()

@@ -19,13 +19,26 @@ import time
 from .config import make_config, with_overrides
 
 #: The paper's Table 8 (5,000 episodes) and the authors' reference-code test (shared/notes).
-PAPER_TABLE8 = {"terminal_position_cm": (2.7, None, 20.2), "terminal_velocity_cms": (3.1, None, 11.0),
-                "rotational_velocity_mrads": (None, 3.6, 25.3), "fuel_kg": (1.43, 0.25, 2.80), "good_landing_pct": 99.78}
-REFERENCE_CODE = {"terminal_position_cm": (2.2, None, 17.0), "terminal_velocity_cms": (2.5, None, 10.6),
-                  "fuel_kg": (1.316, 0.200, 2.92), "good_landing_pct": 99.98}
+PAPER_TABLE8 = {
+    "terminal_position_cm": (2.7, None, 20.2),
+    "terminal_velocity_cms": (3.1, None, 11.0),
+    "rotational_velocity_mrads": (None, 3.6, 25.3),
+    "fuel_kg": (1.43, 0.25, 2.80),
+    "good_landing_pct": 99.78,
+}
+REFERENCE_CODE = {
+    "terminal_position_cm": (2.2, None, 17.0),
+    "terminal_velocity_cms": (2.5, None, 10.6),
+    "fuel_kg": (1.316, 0.200, 2.92),
+    "good_landing_pct": 99.98,
+}
 
-ROWS = (("Terminal Position (cm)", "terminal_position_cm"), ("Terminal Velocity (cm/s)", "terminal_velocity_cms"),
-        ("Rotational Velocity (mrad/s)", "rotational_velocity_mrads"), ("Fuel (kg)", "fuel_kg"))
+ROWS = (
+    ("Terminal Position (cm)", "terminal_position_cm"),
+    ("Terminal Velocity (cm/s)", "terminal_velocity_cms"),
+    ("Rotational Velocity (mrad/s)", "rotational_velocity_mrads"),
+    ("Fuel (kg)", "fuel_kg"),
+)
 
 
 def _f(x, fmt="{:.2f}"):
@@ -34,8 +47,10 @@ def _f(x, fmt="{:.2f}"):
 
 def beside_paper(s: dict, label: str = "ours") -> str:
     """Markdown table: our statistics beside the paper's Table 8 and the reference code's test."""
-    out = [f"| Parameter | {label} mean | std | max | paper mean | std | max | ref. code mean | max |",
-           "|---|---|---|---|---|---|---|---|---|"]
+    out = [
+        f"| Parameter | {label} mean | std | max | paper mean | std | max | ref. code mean | max |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for name, k in ROWS:
         st = s[k]
         p = PAPER_TABLE8.get(k, (None, None, None))
@@ -43,25 +58,47 @@ def beside_paper(s: dict, label: str = "ours") -> str:
         ours = ("n/a",) * 3 if st["n"] == 0 else (f"{st['mean']:.2f}", f"{st['std']:.2f}", f"{st['max']:.2f}")
         out.append(f"| {name} | {' | '.join(ours)} | {_f(p[0])} | {_f(p[1])} | {_f(p[2])} | {_f(r[0])} | {_f(r[2])} |")
     lo, hi = s["good_landing_ci95"]
-    out.append(f"| Good landing (%) | **{s['good_landing_pct']:.2f}** [{lo:.2f}, {hi:.2f}] | | | "
-               f"{PAPER_TABLE8['good_landing_pct']:.2f} | | | {REFERENCE_CODE['good_landing_pct']:.2f} | |")
+    out.append(
+        f"| Good landing, criterion paper (%) | **{s['good_landing_pct']:.2f}** [{lo:.2f}, {hi:.2f}] | | | "
+        f"{PAPER_TABLE8['good_landing_pct']:.2f} | | | {REFERENCE_CODE['good_landing_pct']:.2f} | |"
+    )
+    lo, hi = s["good_landing_aim_ci95"]
+    out.append(
+        f"| Good landing, criterion aim (%) | **{s['good_landing_aim_pct']:.2f}** [{lo:.2f}, {hi:.2f}] | | | "
+        "not measured | | | not measured | |"
+    )
     causes = ", ".join(f"{k} {v}" for k, v in s["causes"].items())
-    out.append(f"\n{s['episodes']} episodes, {s['landed']} landed; causes: {causes}. Statistics over landed "
-               "episodes; rotational velocity is the signed worst-axis body rate (paper reports its std).")
+    out.append(
+        f"\n{s['episodes']} episodes, {s['landed']} landed; causes: {causes}. Statistics over landed "
+        "episodes; rotational velocity is the signed worst-axis body rate (paper reports its std). " + CRITERIA_NOTE
+    )
     return "\n".join(out)
+
+
+CRITERIA_NOTE = (
+    "Good landing, both criteria: landed without touching the surface, speed < 10 cm/s, every body "
+    "rate < 25 mrad/s; criterion paper: | |r - r_site| - d | < 1 m (the paper's Table 8); criterion "
+    "aim: within 1 m of the point d above the site (the paper's stated goal)."
+)
 
 
 def _row(name: str, s: dict) -> str:
     lo, hi = s["good_landing_ci95"]
+    alo, ahi = s["good_landing_aim_ci95"]
     pos, spd, fuel = s["terminal_position_cm"], s["terminal_velocity_cms"], s["fuel_kg"]
     g = lambda st, k: "n/a" if st["n"] == 0 else f"{st[k]:.2f}"  # noqa: E731
     causes = ", ".join(f"{k} {v}" for k, v in s["causes"].items() if k != "landed")
-    return (f"| {name} | {s['good_landing_pct']:.2f} | [{lo:.2f}, {hi:.2f}] | {g(pos, 'mean')} / {g(pos, 'max')} | "
-            f"{g(spd, 'mean')} / {g(spd, 'max')} | {g(fuel, 'mean')} | {causes or '-'} |")
+    return (
+        f"| {name} | {s['good_landing_pct']:.2f} | [{lo:.2f}, {hi:.2f}] | {s['good_landing_aim_pct']:.2f} "
+        f"[{alo:.2f}, {ahi:.2f}] | {g(pos, 'mean')} / {g(pos, 'max')} | "
+        f"{g(spd, 'mean')} / {g(spd, 'max')} | {g(fuel, 'mean')} | {causes or '-'} |"
+    )
 
 
-HEADER = ("| case | good landing % | 95 % CI | position cm mean / max | speed cm/s mean / max | fuel kg | failures |\n"
-          "|---|---|---|---|---|---|---|")
+HEADER = (
+    "| case | good landing % (paper) | 95 % CI | good landing % (aim) [95 % CI] | position cm mean / max | "
+    "speed cm/s mean / max | fuel kg | failures |\n|---|---|---|---|---|---|---|---|"
+)
 
 
 class Runner:
@@ -70,17 +107,30 @@ class Runner:
     def __init__(self, episodes: int, seed: int = 0, dtype: str = "float64", progress: bool = True):
         self.episodes, self.seed, self.dtype, self.progress = episodes, seed, dtype, progress
 
-    def summary(self, policy: str, preset: str = "paper", overrides: dict | None = None, mode: str = "sample",
-                episodes: int | None = None):
+    def summary(
+        self,
+        policy: str,
+        preset: str = "paper",
+        overrides: dict | None = None,
+        mode: str = "sample",
+        episodes: int | None = None,
+    ):
         from .env import Env
         from .evaluation import monte_carlo, summarize
-        from .policies import make_policy
+        from .policies import make_policy, observation_overrides
 
-        cfg = with_overrides(make_config(preset), dict(overrides or {}, **{"sim.dtype": self.dtype}))
+        over = dict(observation_overrides(policy), **(overrides or {}), **{"sim.dtype": self.dtype})
+        cfg = with_overrides(make_config(preset), over)
         env = Env(cfg)
         pol = make_policy(policy, env, mode=mode)
-        res = monte_carlo(env, pol, episodes or self.episodes, seed=self.seed, progress=self.progress,
-                          label=f"{policy} {preset} {overrides or ''}"[:60])
+        res = monte_carlo(
+            env,
+            pol,
+            episodes or self.episodes,
+            seed=self.seed,
+            progress=self.progress,
+            label=f"{policy} {preset} {overrides or ''}"[:60],
+        )
         return summarize(res), res
 
 
@@ -90,35 +140,51 @@ def exp_table8(r: Runner) -> str:
     for pol in ("paper", "compact"):
         s, res = r.summary(pol)
         s2, _ = r.summary(pol, mode="greedy")
-        parts.append(f"### `{pol}` policy, sampled (thrusters drawn from the distribution it was trained with, seeded per episode)\n\n"
-                     + beside_paper(s, "sampled") + f"\n\nWall time: {res['wall_s']:.1f} s (compile included).\n\n"
-                     f"### `{pol}` policy, greedy (a thruster fires where its network output > 0: the paper's test)\n\n"
-                     + beside_paper(s2, "greedy"))
+        parts.append(
+            f"### `{pol}` policy, sampled (thrusters drawn from the distribution it was trained with, seeded per episode)\n\n"
+            + beside_paper(s, "sampled")
+            + f"\n\nWall time: {res['wall_s']:.1f} s (compile included).\n\n"
+            f"### `{pol}` policy, greedy (a thruster fires where its network output > 0: the paper's test)\n\n"
+            + beside_paper(s2, "greedy")
+        )
     for pol in ("paper", "compact"):
         s, _ = r.summary(pol, "increased-variation")
-        parts.append(f"### `{pol}` policy, sampled, preset `increased-variation` (its spin range, up to 6e-4 rad/s, "
-                     "was in the final training stages; its failure, centre-of-mass and bias ranges were not)\n\n"
-                     + beside_paper(s, "sampled"))
-    return (f"Shipped policies on preset `paper` (ellipsoid gravity), then on `increased-variation`, seed {r.seed}, "
-            "float64.\n\n" + "\n\n".join(parts))
+        parts.append(
+            f"### `{pol}` policy, sampled, preset `increased-variation` (its spin range, up to 6e-4 rad/s, "
+            "was in the final training stages; its failure, centre-of-mass and bias ranges were not)\n\n"
+            + beside_paper(s, "sampled")
+        )
+    return (
+        f"Shipped policies on preset `paper` (ellipsoid gravity), then on `increased-variation`, seed {r.seed}, "
+        "float64.\n\n" + "\n\n".join(parts)
+    )
 
 
 def exp_increased_variation(r: Runner) -> str:
-    cases = [("paper (Table 4/5 ranges)", {}),
-             ("sensor biases 0.1 (range, angle, attitude, rate)", {"sensors.range_bias_max": 0.1,
-                                                                   "sensors.angle_bias_max": 0.1,
-                                                                   "sensors.attitude_bias_max": 0.1,
-                                                                   "sensors.rate_bias_max": 0.1}),
-             ("failure scale U(0.40, 1)", {"spacecraft.failure_scale_range": (0.40, 1.0)}),
-             ("spin rate up to 6e-4 rad/s", {"asteroid.spin_rate_range_rads": (1e-6, 6e-4)}),
-             ("centre of mass +-0.2 m", {"spacecraft.com_offset_max_m": 0.2})]
+    cases = [
+        ("paper (Table 4/5 ranges)", {}),
+        (
+            "sensor biases 0.1 (range, angle, attitude, rate)",
+            {
+                "sensors.range_bias_max": 0.1,
+                "sensors.angle_bias_max": 0.1,
+                "sensors.attitude_bias_max": 0.1,
+                "sensors.rate_bias_max": 0.1,
+            },
+        ),
+        ("failure scale U(0.40, 1)", {"spacecraft.failure_scale_range": (0.40, 1.0)}),
+        ("spin rate up to 6e-4 rad/s", {"asteroid.spin_rate_range_rads": (1e-6, 6e-4)}),
+        ("centre of mass +-0.2 m", {"spacecraft.com_offset_max_m": 0.2}),
+    ]
     lines = []
     for pol in ("paper", "compact"):
         lines += [f"\n### policy `{pol}` (sampled)\n", HEADER]
         for name, ov in cases:
             lines.append(_row(name, r.summary(pol, "paper", ov)[0]))
         lines.append(_row("all together (preset `increased-variation`)", r.summary(pol, "increased-variation")[0]))
-    return "The paper's \"Increased Parameter Variation\" section: each change alone, then all together.\n" + "\n".join(lines)
+    return 'The paper\'s "Increased Parameter Variation" section: each change alone, then all together.\n' + "\n".join(
+        lines
+    )
 
 
 def exp_small_lander(r: Runner) -> str:
@@ -128,81 +194,139 @@ def exp_small_lander(r: Runner) -> str:
         return "No shipped `small-lander` policy: train one with `asteroid-gnc train --preset small-lander`."
     s, _ = r.summary("small-lander", "small-lander")
     s_p, _ = r.summary("paper", "small-lander")
-    return ("The paper's small-lander experiment (20 cm cube, 5 kg, 10 mN thrusters): its own policy, and the "
-            "500 kg spacecraft's `paper` policy flown on it.\n\n" + HEADER + "\n" + _row("`small-lander` policy", s)
-            + "\n" + _row("`paper` policy (not trained for it)", s_p))
+    return (
+        "The paper's small-lander experiment (20 cm cube, 5 kg, 10 mN thrusters): its own policy, and the "
+        "500 kg spacecraft's `paper` policy flown on it.\n\n"
+        + HEADER
+        + "\n"
+        + _row("`small-lander` policy", s)
+        + "\n"
+        + _row("`paper` policy (not trained for it)", s_p)
+    )
 
 
 def exp_target_offset(r: Runner) -> str:
     lines = [HEADER]
-    for d in (10.0, 7.5, 5.0, 2.5, 1.0):
+    for d in (10.0, 7.5, 5.0, 2.5):
         lines.append(_row(f"d = {d} m", r.summary("paper", "paper", {"task.target_offset_m": d})[0]))
-    lines.append(_row("d = 0 (stop at the site's tangent plane)", r.summary(
-        "paper", "paper", {"task.target_offset_m": 0.0, "task.landing_mode": "plane"})[0]))
-    return ("Target offset d (the policy was trained with d = 10 m; the observation's t_go uses the range "
-            "adjusted by d).\n\n" + "\n".join(lines))
+    no_surface = {"task.surface_contact": False}
+    lines.append(
+        _row(
+            "d = 1.0 m, no surface (the paper's simulator)",
+            r.summary("paper", "paper", {"task.target_offset_m": 1.0, **no_surface})[0],
+        )
+    )
+    lines.append(
+        _row(
+            "d = 0, stop at the site's tangent plane, no surface (the reference code)",
+            r.summary("paper", "paper", {"task.target_offset_m": 0.0, "task.landing_mode": "plane", **no_surface})[0],
+        )
+    )
+    return (
+        "Target offset d (the policy was trained with d = 10 m; the observation's t_go uses the range "
+        "adjusted by d). Below the hull's reach (~1.9 m: the cube's half-diagonal plus the centre-of-mass "
+        "offset) a stop is a touchdown, which the simulator does not model (no landing gear, no regolith): "
+        "those rows fly without the surface, as the paper's simulator does.\n\n" + "\n".join(lines)
+    )
 
 
 def exp_failure_floor(r: Runner) -> str:
     lines = [HEADER]
     for f in (0.50, 0.45, 0.40, 0.35):
-        lines.append(_row(f"failure scale U({f:.2f}, 1)", r.summary("paper", "paper", {"spacecraft.failure_scale_range": (f, 1.0)})[0]))
-    return "Failure floor: the failed thruster keeps a fraction U(f_min, 1) of its thrust (paper: 0.5).\n\n" + "\n".join(lines)
+        lines.append(
+            _row(
+                f"failure scale U({f:.2f}, 1)",
+                r.summary("paper", "paper", {"spacecraft.failure_scale_range": (f, 1.0)})[0],
+            )
+        )
+    return (
+        "Failure floor: the failed thruster keeps a fraction U(f_min, 1) of its thrust (paper: 0.5).\n\n"
+        + "\n".join(lines)
+    )
 
 
 def exp_spin_rate(r: Runner) -> str:
     lines = [HEADER]
     for w in (5e-4, 7.5e-4, 1e-3, 1.5e-3, 2e-3, 3e-3):
-        lines.append(_row(f"spin rate up to {w:.1e} rad/s", r.summary("paper", "paper", {"asteroid.spin_rate_range_rads": (1e-6, w)})[0]))
-    return "Spin rate: the asteroid's maximum spin rate raised until landing breaks (paper: 5e-4 rad/s).\n\n" + "\n".join(lines)
+        lines.append(
+            _row(
+                f"spin rate up to {w:.1e} rad/s",
+                r.summary("paper", "paper", {"asteroid.spin_rate_range_rads": (1e-6, w)})[0],
+            )
+        )
+    return (
+        "Spin rate: the asteroid's maximum spin rate raised until landing breaks (paper: 5e-4 rad/s).\n\n"
+        + "\n".join(lines)
+    )
 
 
 def exp_com(r: Runner) -> str:
     lines = [HEADER]
     for c in (0.05, 0.1, 0.2):
-        lines.append(_row(f"centre of mass +-{c} m", r.summary("paper", "paper", {"spacecraft.com_offset_max_m": c})[0]))
+        lines.append(
+            _row(f"centre of mass +-{c} m", r.summary("paper", "paper", {"spacecraft.com_offset_max_m": c})[0])
+        )
     return "Centre-of-mass variation, each axis U(+-max) (paper and training: 0.1 m).\n\n" + "\n".join(lines)
 
 
-EQUAL_BUDGET = {"paper": "runs/paper/policy_20M.npz", "compact": "runs/compact/policy_20M.npz",
-                "mlp": "runs/mlp/policy_20M.npz",
-                # the same with Bernoulli thrusters (--set dist=bernoulli; paper-bern stopped at 20.2 M)
-                "paper, Bernoulli": "runs/paper-bern/policy_20M.npz",
-                "compact, Bernoulli": "runs/compact-bern/policy_20M.npz"}
+# the 20 M env-step snapshots of one training config per architecture, kept in the repository
+_EB = os.path.join(
+    os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "reports", "data", "equal-budget"
+)
+EQUAL_BUDGET = {
+    "paper": os.path.join(_EB, "paper.npz"),
+    "compact": os.path.join(_EB, "compact.npz"),
+    "mlp": os.path.join(_EB, "mlp.npz"),
+    # the same with Bernoulli thrusters (--set dist=bernoulli; paper-bern stopped at 20.2 M)
+    "paper, Bernoulli": os.path.join(_EB, "paper-bern.npz"),
+    "compact, Bernoulli": os.path.join(_EB, "compact-bern.npz"),
+}
 
 
 def exp_recurrent_vs_mlp(r: Runner) -> str:
     """The three architectures after the same 20 M env-steps of the same training config."""
     here = {k: v for k, v in EQUAL_BUDGET.items() if os.path.isfile(v)}
     if not here:
-        return "The 20 M env-step snapshots (runs/*/policy_20M.npz) are not in this checkout."
+        return f"The 20 M env-step snapshots ({_EB}) are not in this checkout."
     lines = []
     for preset in ("paper", "increased-variation"):
         for mode in ("greedy", "sample"):
             lines += [f"\n### preset `{preset}`, {mode}\n", HEADER]
             for name, path in here.items():
-                lines.append(_row(f"`{name}` @ 20 M ({path})", r.summary(path, preset, mode=mode)[0]))
-    return ("Recurrent (GRU: `paper`, `compact`) against non-recurrent (`mlp`) policies, each after 20 M env-steps "
-            "of the default training config (Gaussian thrusters; the two Bernoulli rows: the same config with "
-            "`dist=bernoulli`), on the same episodes.\n" + "\n".join(lines))
+                lines.append(_row(f"`{name}` @ 20 M", r.summary(path, preset, mode=mode)[0]))
+    return (
+        "Recurrent (GRU: `paper`, `compact`) against non-recurrent (`mlp`) policies, each after 20 M env-steps "
+        "of the default training config (Gaussian thrusters; the two Bernoulli rows: the same config with "
+        "`dist=bernoulli`), on the same episodes.\n" + "\n".join(lines)
+    )
 
 
 def exp_baselines(r: Runner) -> str:
     lines = [HEADER]
     for pol in ("paper", "compact", "drdv", "zemzev", "drdv-seeker", "zemzev-seeker"):
         lines.append(_row(f"`{pol}`", r.summary(pol, "paper")[0]))
-    return ("Learned policies against the classical guidance laws (ideal navigation, and seeker-only navigation), "
-            "preset `paper`, same episodes.\n\n" + "\n".join(lines))
+    return (
+        "Learned policies against the classical guidance laws (ideal navigation, and seeker-only navigation), "
+        "preset `paper`, same episodes.\n\n" + "\n".join(lines)
+    )
 
 
 EXPERIMENTS = {
-    "table8": exp_table8, "increased-variation": exp_increased_variation, "small-lander": exp_small_lander,
-    "target-offset": exp_target_offset, "failure-floor": exp_failure_floor, "spin-rate": exp_spin_rate,
-    "com": exp_com, "recurrent-vs-mlp": exp_recurrent_vs_mlp, "baselines": exp_baselines,
+    "table8": exp_table8,
+    "increased-variation": exp_increased_variation,
+    "small-lander": exp_small_lander,
+    "target-offset": exp_target_offset,
+    "failure-floor": exp_failure_floor,
+    "spin-rate": exp_spin_rate,
+    "com": exp_com,
+    "recurrent-vs-mlp": exp_recurrent_vs_mlp,
+    "baselines": exp_baselines,
 }
 
 
-def reproduce(out_dir: str = "reports", episodes: int = 5000, only=None, seed: int = 0, progress: bool = True) -> list[str]:
+def reproduce(
+    out_dir: str = "reports", episodes: int = 5000, only=None, seed: int = 0, progress: bool = True
+) -> list[str]:
     """Run the experiments (all, or ``only``) and write their reports; returns the written paths."""
     names = list(only) if only else list(EXPERIMENTS)
     for n in names:
@@ -216,8 +340,10 @@ def reproduce(out_dir: str = "reports", episodes: int = 5000, only=None, seed: i
         body = EXPERIMENTS[n](r)
         wall = time.perf_counter() - t0
         cmd = f"asteroid-gnc reproduce --only {n} --episodes {episodes} --seed {seed}"
-        text = (f"# {n}\n\nMade by `{cmd}` ({episodes} episodes per row, float64, {wall:.0f} s on "
-                f"{os.cpu_count()} CPU cores).\n\n{body}\n")
+        text = (
+            f"# {n}\n\nMade by `{cmd}` ({episodes} episodes per row, float64, {wall:.0f} s on "
+            f"{os.cpu_count()} CPU cores).\n\n{body}\n"
+        )
         p = os.path.join(out_dir, f"{n}.md")
         with open(p, "w") as f:
             f.write(text)
@@ -229,9 +355,9 @@ def reproduce(out_dir: str = "reports", episodes: int = 5000, only=None, seed: i
     if os.path.isfile(readme):  # keep entries of experiments not rerun
         for ln in open(readme):
             if ln.startswith("- ["):
-                old[ln[3:ln.index("]")]] = ln.rstrip("\n")
+                old[ln[3 : ln.index("]")]] = ln.rstrip("\n")
     for ln in summary:
-        old[ln[3:ln.index("]")]] = ln
+        old[ln[3 : ln.index("]")]] = ln
     with open(readme, "w") as f:
         f.write("# Reports\n\nWritten by `asteroid-gnc reproduce`; one file per experiment.\n\n")
         f.write("\n".join(old[k] for k in EXPERIMENTS if k in old) + "\n")
@@ -239,8 +365,9 @@ def reproduce(out_dir: str = "reports", episodes: int = 5000, only=None, seed: i
     return paths
 
 
-def demo(policy: str = "compact", episodes: int = 500, seed: int = 0, out_dir: str = "reports/demo",
-         progress: bool = True) -> str:
+def demo(
+    policy: str = "compact", episodes: int = 500, seed: int = 0, out_dir: str = "reports/demo", progress: bool = True
+) -> str:
     """Fly the shipped policy, print the table beside the paper's, write the figures."""
     from .env import Env
     from .evaluation import format_table, monte_carlo, record_episodes, summarize
@@ -248,12 +375,19 @@ def demo(policy: str = "compact", episodes: int = 500, seed: int = 0, out_dir: s
     from .policies import make_policy
 
     t0 = time.perf_counter()
-    env = Env("paper", dtype="float64")
+    from .policies import observation_overrides
+
+    env = Env("paper", **{"sim.dtype": "float64", **observation_overrides(policy)})
     pol = make_policy(policy, env)
     res = monte_carlo(env, pol, episodes, seed=seed, progress=progress, label="demo")
     s = summarize(res)
-    print(format_table(s, f"policy={policy} (sampled, as trained) preset=paper episodes={episodes} seed={seed} "
-                          f"float64, {res['wall_s']:.1f} s (compile included)"))
+    print(
+        format_table(
+            s,
+            f"policy={policy} (sampled, as trained) preset=paper episodes={episodes} seed={seed} "
+            f"float64, {res['wall_s']:.1f} s (compile included)",
+        )
+    )
     print()
     print(beside_paper(s, "ours"))
     from .policies.trained import TrainedPolicy
@@ -261,19 +395,30 @@ def demo(policy: str = "compact", episodes: int = 500, seed: int = 0, out_dir: s
     if isinstance(pol, TrainedPolicy):
         g = summarize(monte_carlo(env, make_policy(policy, env, mode="greedy"), episodes, seed=seed, progress=False))
         lo, hi = g["good_landing_ci95"]
-        print(f"\nThe same episodes flown greedily (a thruster fires where its network output > 0, the paper's test): good "
-              f"landing {g['good_landing_pct']:.2f} % [{lo:.2f}, {hi:.2f}], fuel {g['fuel_kg']['mean']:.2f} kg.")
+        alo, ahi = g["good_landing_aim_ci95"]
+        print(
+            f"\nThe same episodes flown greedily (a thruster fires where its network output > 0, the paper's test): good "
+            f"landing {g['good_landing_pct']:.2f} % [{lo:.2f}, {hi:.2f}] by criterion paper, "
+            f"{g['good_landing_aim_pct']:.2f} % [{alo:.2f}, {ahi:.2f}] by criterion aim, "
+            f"fuel {g['fuel_kg']['mean']:.2f} kg."
+        )
     recs = record_episodes(env, pol, seed, range(8))
     os.makedirs(out_dir, exist_ok=True)
-    paths = [plot_trajectory(recs[0], os.path.join(out_dir, "trajectory.png"),
-                             f"{policy}: episode 0 of seed {seed} ({recs[0]['cause']})"),
-             plot_histograms(res, os.path.join(out_dir, "histograms.png"), f"{policy}: {episodes} episodes"),
-             plot_asteroid_3d(recs[0], recs[1:], os.path.join(out_dir, "asteroid.png"),
-                              f"{policy} on preset paper, seed {seed}"),
-             animate_episode(recs[0], os.path.join(out_dir, "episode.gif"))]
+    paths = [
+        plot_trajectory(
+            recs[0], os.path.join(out_dir, "trajectory.png"), f"{policy}: episode 0 of seed {seed} ({recs[0]['cause']})"
+        ),
+        plot_histograms(res, os.path.join(out_dir, "histograms.png"), f"{policy}: {episodes} episodes"),
+        plot_asteroid_3d(
+            recs[0], recs[1:], os.path.join(out_dir, "asteroid.png"), f"{policy} on preset paper, seed {seed}"
+        ),
+        animate_episode(recs[0], os.path.join(out_dir, "episode.gif")),
+    ]
     print(f"\nfigures: {', '.join(paths)}  (total {time.perf_counter() - t0:.0f} s)")
     cmd = " ".join(shlex.quote(a) for a in sys.argv)
     with open(os.path.join(out_dir, "README.md"), "w") as f:
-        f.write(f"# demo\n\nMade by `{cmd}`.\n\n{beside_paper(s)}\n\n![trajectory](trajectory.png)\n"
-                "![asteroid](asteroid.png)\n![episode](episode.gif)\n![histograms](histograms.png)\n")
+        f.write(
+            f"# demo\n\nMade by `{cmd}`.\n\n{beside_paper(s)}\n\n![trajectory](trajectory.png)\n"
+            "![asteroid](asteroid.png)\n![episode](episode.gif)\n![histograms](histograms.png)\n"
+        )
     return out_dir

@@ -27,19 +27,20 @@ import os
 
 import numpy as np
 
-_HERE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "policies")
+# NumPy-only module (no JAX): the policy-file format and its error class
+from .learning.checkpoint import CheckpointError, check_normalizer, check_numeric, load_arrays, resolve_policy
 
 
 def _load(path: str):
-    # learning.checkpoint imports only NumPy at module level, so this keeps the runtime JAX-free
-    from .learning.checkpoint import load_arrays
-
-    if os.sep not in path and not path.endswith(".npz"):
-        path = os.path.join(_HERE, f"{path}.npz")
+    path = resolve_policy(path)
     if not os.path.isfile(path):
-        raise ValueError(f"{path}: no such policy file")
+        raise CheckpointError(f"{path}: no such policy file")
     arrays, meta = load_arrays(path, kind="policy")
     return path, arrays, meta
+
+
+def _pos_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 1
 
 
 def _sigmoid(x):
@@ -53,44 +54,82 @@ class PolicyRuntime:
         if mode not in ("greedy", "sample"):
             raise ValueError(f"mode must be 'greedy' or 'sample', got {mode!r}")
         self.meta, self.mode, self.name = meta, mode, name
+        if not isinstance(meta, dict):
+            raise CheckpointError(f"{name}: metadata is not a JSON object")
         self.dist = meta.get("dist", "gaussian")
         if self.dist not in ("gaussian", "bernoulli"):
-            raise ValueError(f"{name}: unknown action distribution {self.dist!r}")
-        f32 = lambda k: np.ascontiguousarray(arrays[k], np.float32)  # noqa: E731
-        try:
-            self.w1, self.b1 = f32("policy.l1.weight"), f32("policy.l1.bias")
-            self.w3, self.b3 = f32("policy.l3.weight"), f32("policy.l3.bias")
-            self.wo, self.bo = f32("policy.out.weight"), f32("policy.out.bias")
-            self.recurrent = bool(meta["recurrent"])
-            if self.recurrent:
-                self.w_ih, self.w_hh = f32("policy.gru.weight_ih"), f32("policy.gru.weight_hh")
-                self.b_ih, self.b_n = f32("policy.gru.bias"), f32("policy.gru.bias_n")
-            else:
-                self.w2, self.b2 = f32("policy.gru.weight"), f32("policy.gru.bias")
-            self.std = np.exp(f32("log_std"))
-            count = float(arrays["obs_count"])
-            self.obs_mean = f32("obs_mean")
-            var = f32("obs_m2") / max(count, 1.0) if count > 0 else np.ones(13, np.float32)
-            self.obs_inv_std = (1.0 / np.sqrt(var + 1e-8)).astype(np.float32)
-        except KeyError as e:
-            raise ValueError(f"{name}: policy file lacks array {e}") from None
-        if not bool(meta.get("normalize_obs", True)):
+            raise CheckpointError(f"{name}: unknown action distribution {self.dist!r}")
+        missing = [k for k in ("recurrent", "sizes", "act_dim") if k not in meta]
+        if missing:
+            raise CheckpointError(f"{name}: policy metadata lacks {', '.join(map(repr, missing))}")
+        sizes, act, recurrent = meta["sizes"], meta["act_dim"], meta["recurrent"]
+        if not (isinstance(sizes, (list, tuple)) and len(sizes) == 3 and all(map(_pos_int, sizes))):
+            raise CheckpointError(f"{name}: metadata sizes = {sizes!r}, expected 3 positive integers")
+        if not _pos_int(act):
+            raise CheckpointError(f"{name}: metadata act_dim = {act!r}, expected a positive integer")
+        if not isinstance(recurrent, bool):
+            raise CheckpointError(f"{name}: metadata recurrent = {recurrent!r}, expected true or false")
+        if meta.get("obs_dim", 13) != 13:
+            raise CheckpointError(f"{name}: observation size {meta.get('obs_dim')!r}, this package's is 13")
+        normalize = meta.get("normalize_obs", True)
+        if not isinstance(normalize, bool):
+            raise CheckpointError(f"{name}: metadata normalize_obs = {normalize!r}, expected true or false")
+        n1, n2, n3 = sizes
+        # every array at exactly its shape (a bias of shape (1,) would broadcast), finite, as float32
+        want = {
+            "policy.l1.weight": (n1, 13),
+            "policy.l1.bias": (n1,),
+            "policy.l3.weight": (n3, n2),
+            "policy.l3.bias": (n3,),
+            "policy.out.weight": (act, n3),
+            "policy.out.bias": (act,),
+            "log_std": (act,),
+        }
+        if recurrent:
+            want.update(
+                {
+                    "policy.gru.weight_ih": (3 * n2, n1),
+                    "policy.gru.weight_hh": (3 * n2, n2),
+                    "policy.gru.bias": (3 * n2,),
+                    "policy.gru.bias_n": (n2,),
+                }
+            )
+        else:
+            want.update({"policy.gru.weight": (n2, n1), "policy.gru.bias": (n2,)})
+        w = {}
+        for k, shape in want.items():
+            if k not in arrays:
+                raise CheckpointError(f"{name}: policy file lacks array {k!r}")
+            if np.shape(arrays[k]) != shape:
+                raise CheckpointError(f"{name}: {k} has shape {np.shape(arrays[k])}, metadata says {shape}")
+            check_numeric(name, k, arrays[k])
+            w[k] = np.ascontiguousarray(arrays[k], np.float32)
+            check_numeric(name, k + " (as float32)", w[k])  # float64 beyond float32's range
+        check_normalizer(name, arrays, 13, used=normalize)
+        self.recurrent = recurrent
+        self.w1, self.b1 = w["policy.l1.weight"], w["policy.l1.bias"]
+        self.w3, self.b3 = w["policy.l3.weight"], w["policy.l3.bias"]
+        self.wo, self.bo = w["policy.out.weight"], w["policy.out.bias"]
+        if recurrent:
+            self.w_ih, self.w_hh = w["policy.gru.weight_ih"], w["policy.gru.weight_hh"]
+            self.b_ih, self.b_n = w["policy.gru.bias"], w["policy.gru.bias_n"]
+        else:
+            self.w2, self.b2 = w["policy.gru.weight"], w["policy.gru.bias"]
+        self.std = np.exp(w["log_std"])
+        count = float(arrays["obs_count"])
+        self.obs_mean = np.array(arrays["obs_mean"], np.float32)  # a copy: zeroed below without normalisation
+        m2 = np.ascontiguousarray(arrays["obs_m2"], np.float32)
+        var = m2 / max(count, 1.0) if count > 0 else np.ones(13, np.float32)
+        self.obs_inv_std = (1.0 / np.sqrt(var + 1e-8)).astype(np.float32)
+        if not normalize:
             self.obs_mean[:] = 0.0
             self.obs_inv_std[:] = 1.0
-        n1, n2, n3 = meta["sizes"]
-        act = int(meta["act_dim"])
-        want = {"w1": (n1, 13), "w3": (n3, n2), "wo": (act, n3), "std": (act,), "obs_mean": (13,)}
-        if self.recurrent:
-            want.update(w_ih=(3 * n2, n1), w_hh=(3 * n2, n2))
-        for k, shape in want.items():
-            if getattr(self, k).shape != shape:
-                raise ValueError(f"{name}: {k} has shape {getattr(self, k).shape}, metadata says {shape}")
         self.hidden_size = n2
         self.rng = np.random.default_rng(seed)
         self.hidden = np.zeros(n2, np.float32)
 
     @classmethod
-    def load(cls, path: str, mode: str = "greedy", seed: int = 0) -> "PolicyRuntime":
+    def load(cls, path: str, mode: str = "greedy", seed: int = 0) -> PolicyRuntime:
         """A policy file path, or a shipped policy name (``paper``, ``compact``, ...)."""
         path, arrays, meta = _load(path)
         return cls(arrays, meta, mode, seed, name=path)
@@ -98,7 +137,9 @@ class PolicyRuntime:
     @property
     def weights_bytes(self) -> int:
         """Bytes of the network's float32 weights and biases (normaliser and log-std excluded)."""
-        names = ["w1", "b1", "w3", "b3", "wo", "bo"] + (["w_ih", "w_hh", "b_ih", "b_n"] if self.recurrent else ["w2", "b2"])
+        names = ["w1", "b1", "w3", "b3", "wo", "bo"] + (
+            ["w_ih", "w_hh", "b_ih", "b_n"] if self.recurrent else ["w2", "b2"]
+        )
         return int(sum(getattr(self, k).nbytes for k in names))
 
     def reset(self) -> None:
@@ -118,8 +159,8 @@ class PolicyRuntime:
             gh = self.w_hh @ h
             n2 = self.hidden_size
             r = _sigmoid(gi[:n2] + gh[:n2])
-            z = _sigmoid(gi[n2:2 * n2] + gh[n2:2 * n2])
-            nn = np.tanh(gi[2 * n2:] + r * (gh[2 * n2:] + self.b_n))
+            z = _sigmoid(gi[n2 : 2 * n2] + gh[n2 : 2 * n2])
+            nn = np.tanh(gi[2 * n2 :] + r * (gh[2 * n2 :] + self.b_n))
             h = nn + z * (h - nn)
             self.hidden = h.astype(np.float32)
             y = self.hidden

@@ -21,7 +21,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .config import EnvConfig
-from .physics import asteroid, gravity, quaternion as quat, vec
+from .physics import asteroid, gravity, vec
+from .physics import quaternion as quat
 from .physics.dynamics import PhysParams, PhysState
 
 _N_SITE_CANDIDATES = 16
@@ -43,7 +44,14 @@ class EpisodeParams(NamedTuple):
     w_bias: jax.Array  # (3,) rate measurement bias
 
 
-class _Uniforms:
+def box_muller(u_a, u_b):
+    """Two independent N(0, 1) arrays from two U[0, 1) arrays (Box-Muller):
+    sqrt(-2 ln(1 - u_a)) (cos 2 pi u_b, sin 2 pi u_b)."""
+    rad = jnp.sqrt(-2.0 * jnp.log(1.0 - u_a))
+    return rad * jnp.cos(2 * np.pi * u_b), rad * jnp.sin(2 * np.pi * u_b)
+
+
+class UniformBlock:
     """Hands out slices of one block of U(0, 1) draws: one threefry call per function instead of one
     per variable, which keeps the compiled program (and its compile time) small."""
 
@@ -55,7 +63,7 @@ class _Uniforms:
         k = int(np.prod(shape)) if shape else 1
         if self.i + k > self.u.shape[0]:
             raise RuntimeError("internal: uniform block too small")
-        v = self.u[self.i:self.i + k].reshape(shape)
+        v = self.u[self.i : self.i + k].reshape(shape)
         self.i += k
         return lo + (hi - lo) * v
 
@@ -63,10 +71,9 @@ class _Uniforms:
         """Standard normal draws by Box-Muller from pairs of the block's uniforms."""
         k = int(np.prod(shape))
         m = (k + 1) // 2
-        u1 = 1.0 - self(0.0, 1.0, (m,))  # (0, 1]
+        u1 = self(0.0, 1.0, (m,))
         u2 = self(0.0, 1.0, (m,))
-        rad = jnp.sqrt(-2.0 * jnp.log(u1))
-        z = jnp.concatenate([rad * jnp.cos(2 * np.pi * u2), rad * jnp.sin(2 * np.pi * u2)])
+        z = jnp.concatenate(box_muller(u1, u2))
         return z[:k].reshape(shape)
 
 
@@ -83,17 +90,18 @@ def unit_orthogonal(axis):
 def cone_direction(axis, theta, phi):
     """Unit vector at angle ``theta`` [rad] from unit ``axis``, azimuth ``phi`` [rad] about it."""
     e1, e2 = unit_orthogonal(axis)
-    return (jnp.cos(theta)[..., None] * axis
-            + jnp.sin(theta)[..., None] * (jnp.cos(phi)[..., None] * e1 + jnp.sin(phi)[..., None] * e2))
+    return jnp.cos(theta)[..., None] * axis + jnp.sin(theta)[..., None] * (
+        jnp.cos(phi)[..., None] * e1 + jnp.sin(phi)[..., None] * e2
+    )
 
 
 def surface_point_uniform(key, axes, U=None):
     """A point uniform over the surface of the ellipsoid with semi-axes ``axes``, and its normal.
 
-    ``U`` (optional): a :class:`_Uniforms` block to draw from instead of ``key``.
+    ``U`` (optional): a :class:`UniformBlock` block to draw from instead of ``key``.
     """
     dt = axes.dtype
-    U = U if U is not None else _Uniforms(key, _N_SITE_CANDIDATES * 4, dt)
+    U = U if U is not None else UniformBlock(key, _N_SITE_CANDIDATES * 4, dt)
     u = U.normal((_N_SITE_CANDIDATES, 3))
     u = u / vec.norm(u)[:, None]
     a, b, c = axes[0], axes[1], axes[2]
@@ -111,7 +119,7 @@ def sample_params(key, cfg: EnvConfig) -> EpisodeParams:
     """Draw one episode's asteroid, site, spacecraft, failure and sensor biases."""
     dt = jnp.dtype(cfg.sim.dtype)
     A, S, Z = cfg.asteroid, cfg.spacecraft, cfg.sensors
-    U = _Uniforms(key, 32 + 4 * _N_SITE_CANDIDATES, dt)
+    U = UniformBlock(key, 32 + 4 * _N_SITE_CANDIDATES, dt)
     c = U(*A.c_range_m)
     b = c if A.b_equals_c else U(c, A.b_max_m)
     a = U(b, A.a_max_m)
@@ -138,10 +146,25 @@ def sample_params(key, cfg: EnvConfig) -> EpisodeParams:
     fail_scale = jnp.where(failed, scale, 1.0).astype(dt)
     thrust = jnp.full((k,), S.thrust_N, dtype=dt)
     thrust = jnp.where(jnp.arange(k) == fail_index, thrust * fail_scale, thrust)
-    phys = PhysParams(axes_m=axes, mu=mu, j_ast=j_ast, omega0=w0, nutation=nut, phase=phase, srp_N=srp, m0=m0,
-                      com0_B=com0, thrust_max_N=thrust)
+    phys = PhysParams(
+        axes_m=axes,
+        mu=mu,
+        j_ast=j_ast,
+        omega0=w0,
+        nutation=nut,
+        phase=phase,
+        srp_N=srp,
+        m0=m0,
+        com0_B=com0,
+        thrust_max_N=thrust,
+    )
     return EpisodeParams(
-        phys=phys, w_A0=w_A0, site_A=site, normal_A=normal, density=rho, fail_index=fail_index,
+        phys=phys,
+        w_A0=w_A0,
+        site_A=site,
+        normal_A=normal,
+        density=rho,
+        fail_index=fail_index,
         fail_scale=fail_scale,
         r_bias=U(-Z.range_bias_max, Z.range_bias_max),
         a_bias=U(-Z.angle_bias_max, Z.angle_bias_max),
@@ -154,7 +177,7 @@ def sample_initial_state(key, cfg: EnvConfig, params: EpisodeParams, U=None) -> 
     """Initial state at the start of the manoeuvre (before the open-loop burn), Table 3."""
     I = cfg.initial
     dt = params.site_A.dtype
-    U = U if U is not None else _Uniforms(key, 12, dt)
+    U = U if U is not None else UniformBlock(key, 12, dt)
     deg = lambda lo_hi: jnp.deg2rad(U(lo_hi[0], lo_hi[1]))  # noqa: E731
     azi = lambda: U(-np.pi, np.pi)  # noqa: E731
     r_at = params.site_A / vec.norm(params.site_A)
@@ -173,5 +196,12 @@ def sample_initial_state(key, cfg: EnvConfig, params: EpisodeParams, U=None) -> 
     dcm_NB = jnp.stack([x_B, y_B, z_B], axis=-1)  # columns: body axes in N
     q_BN = quat.from_dcm(dcm_NB)
     w_B = U(-I.body_rate_max_rads, I.body_rate_max_rads, (3,))
-    return PhysState(r_A=r_A, v_A=v_A, q_BN=q_BN, w_B=w_B, m=params.phys.m0,
-                     q_AN=jnp.asarray([1.0, 0.0, 0.0, 0.0], dtype=dt), w_A=params.w_A0)
+    return PhysState(
+        r_A=r_A,
+        v_A=v_A,
+        q_BN=q_BN,
+        w_B=w_B,
+        m=params.phys.m0,
+        q_AN=jnp.asarray([1.0, 0.0, 0.0, 0.0], dtype=dt),
+        w_A=params.w_A0,
+    )

@@ -21,7 +21,9 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from .physics import quaternion as quat, vec
+from .physics import quaternion as quat
+from .physics import vec
+from .scenario import box_muller
 
 
 class SeekerTruth(NamedTuple):
@@ -41,15 +43,16 @@ def seeker_truth(r_A, q_AN, site_A, dcm_SN) -> SeekerTruth:
     return SeekerTruth(
         theta_u=jnp.arcsin(jnp.clip(lam[..., 0], -1.0, 1.0)),
         theta_v=jnp.arcsin(jnp.clip(lam[..., 1], -1.0, 1.0)),
-        range_m=rng, in_front=lam[..., 2] < 0.0, los_S=lam,
+        range_m=rng,
+        in_front=lam[..., 2] < 0.0,
+        los_S=lam,
     )
 
 
 def gaussian_pair(key, dtype):
     """Two independent N(0, 1) draws by Box-Muller from one uniform draw (one threefry call)."""
     u = jax.random.uniform(key, (2,), dtype=dtype)
-    rad = jnp.sqrt(-2.0 * jnp.log(1.0 - u[0]))
-    return rad * jnp.cos(2 * jnp.pi * u[1]), rad * jnp.sin(2 * jnp.pi * u[1])
+    return box_muller(u[0], u[1])
 
 
 def measure_seeker(key, truth: SeekerTruth, a_bias, r_bias, angle_noise_rad, noise=None):
@@ -59,8 +62,11 @@ def measure_seeker(key, truth: SeekerTruth, a_bias, r_bias, angle_noise_rad, noi
     """
     n = noise if noise is not None else gaussian_pair(key, truth.theta_u.dtype)
     n = (n[0] * angle_noise_rad, n[1] * angle_noise_rad)
-    return (truth.theta_u * (1.0 + a_bias) + n[0], truth.theta_v * (1.0 + a_bias) + n[1],
-            truth.range_m * (1.0 + r_bias))
+    return (
+        truth.theta_u * (1.0 + a_bias) + n[0],
+        truth.theta_v * (1.0 + a_bias) + n[1],
+        truth.range_m * (1.0 + r_bias),
+    )
 
 
 def attitude_change(q_BN, q_BN0):

@@ -6,9 +6,18 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from asteroid_gnc.learning.networks import (ActorCritic, action_entropy, action_log_prob, bernoulli_entropy,
-                                           bernoulli_log_prob, count_params, gaussian_entropy, gaussian_log_prob,
-                                           sample_action, sizes)
+from asteroid_gnc.learning.networks import (
+    ActorCritic,
+    action_entropy,
+    action_log_prob,
+    bernoulli_entropy,
+    bernoulli_log_prob,
+    count_params,
+    gaussian_entropy,
+    gaussian_log_prob,
+    sample_action,
+    sizes,
+)
 
 
 def test_table6_sizes_and_parameter_count():

@@ -36,8 +36,10 @@ def test_flat_all_reduce_equals_the_per_leaf_mean():
     """One all-reduce of the concatenated gradients (``_pmean_flat``) gives each leaf, shape and
     dtype of the per-leaf ``lax.pmean``, bitwise; three devices stood in for by a named vmap axis."""
     k = jax.random.split(jax.random.PRNGKey(0), 4)
-    tree = ({"w": jax.random.normal(k[0], (3, 4, 5), jnp.float32), "b": jax.random.normal(k[1], (3, 5), jnp.float32)},
-            {"kl": jax.random.uniform(k[2], (3,), jnp.float32), "frac": jax.random.uniform(k[3], (3,), jnp.float32)})
+    tree = (
+        {"w": jax.random.normal(k[0], (3, 4, 5), jnp.float32), "b": jax.random.normal(k[1], (3, 5), jnp.float32)},
+        {"kl": jax.random.uniform(k[2], (3,), jnp.float32), "frac": jax.random.uniform(k[3], (3,), jnp.float32)},
+    )
     flat = jax.vmap(_pmean_flat, axis_name=AXIS)(tree)
     leafwise = jax.vmap(lambda t: jax.tree.map(lambda a: jax.lax.pmean(a, AXIS), t), axis_name=AXIS)(tree)
     assert jax.tree.structure(flat) == jax.tree.structure(tree)
@@ -133,6 +135,8 @@ def test_resume_is_bitwise_identical_and_errors_are_clear(tmp_path):
     b2 = _trainer(tmp_path / "b", 5 * per, resume=True)
     assert int(b2.state.updates[0]) == 3
     b2.run()
+    # the resumed budget is the run's own now (a later --resume without --total-env-steps keeps it)
+    assert json.load(open(tmp_path / "b" / "config.json"))["ppo"]["total_env_steps"] == 5 * per
     arr_a, meta_a = ck.load_arrays(str(tmp_path / "a" / "checkpoint.npz"), kind="checkpoint")
     arr_b, meta_b = ck.load_arrays(str(tmp_path / "b" / "checkpoint.npz"), kind="checkpoint")
     assert meta_a["updates"] == meta_b["updates"] == 5
@@ -200,7 +204,9 @@ def test_policy_file_flies_in_the_harness_like_the_greedy_test(tmp_path):
     np.testing.assert_allclose(res["fuel_kg"], np.asarray(out["fuel_kg"]), rtol=1e-5)
     # the checkpoint itself is a flyable policy too, with the same network
     pol2 = make_policy(str(tmp_path / "p" / "checkpoint.npz"), env)
-    for x, y in zip(jax.tree.leaves(eqx.filter(pol.net, eqx.is_array)), jax.tree.leaves(eqx.filter(pol2.net, eqx.is_array))):
+    for x, y in zip(
+        jax.tree.leaves(eqx.filter(pol.net, eqx.is_array)), jax.tree.leaves(eqx.filter(pol2.net, eqx.is_array))
+    ):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
     meta = json.load(open(tmp_path / "p" / "policy.json"))
     assert meta["arch"] == "compact" and meta["policy_params"] == 13948 and meta["updates"] == 2
@@ -225,8 +231,11 @@ def test_short_training_run_learns_to_stop_tumbling():
     policy trips the 0.1 rad/s rate limit within ~30 steps (reward -50); PPO learns to stop that,
     so the mean reward per step of the last two updates beats the first update's by >= 0.3
     (measured: -1.49 -> -0.78) and episodes last over 1.5x longer (measured 27 -> 114 steps)."""
-    L = Learner(PPOConfig(arch="compact", n_envs=64, rollout_steps=60, bptt_chunk=30, minibatches=4, epochs=4,
-                          test_every=0, seed=0))
+    L = Learner(
+        PPOConfig(
+            arch="compact", n_envs=64, rollout_steps=60, bptt_chunk=30, minibatches=4, epochs=4, test_every=0, seed=0
+        )
+    )
     ts = L.init_state()
     rows = []
     for _ in range(12):
@@ -322,7 +331,9 @@ def test_value_network_width_defaults_old_configs_and_init_from_mismatch(tmp_pat
     L48 = Learner(PPOConfig(**SMALL))
     small = L48.model(L48.params0).value
     # 13 -> 48 (tanh) -> GRU 15 -> 5 (tanh) -> 2
-    assert count_params(small) == (13 * 48 + 48) + (3 * 15 * 48 + 3 * 15 * 15 + 3 * 15 + 15) + (15 * 5 + 5) + (5 * 2 + 2)
+    assert count_params(small) == (13 * 48 + 48) + (3 * 15 * 48 + 3 * 15 * 15 + 3 * 15 + 15) + (15 * 5 + 5) + (
+        5 * 2 + 2
+    )
     assert small.hidden_size == 15
     table6 = Learner(PPOConfig(**dict(SMALL, value_width=130)))
     assert table6.model(table6.params0).value.hidden_size == 25
@@ -331,5 +342,184 @@ def test_value_network_width_defaults_old_configs_and_init_from_mismatch(tmp_pat
     from asteroid_gnc.learning.train import Trainer
 
     with pytest.raises(ckm.CheckpointError, match="value_width=130"):
-        Trainer(str(tmp_path / "v48"), PPOConfig(**dict(SMALL, total_env_steps=8 * 60)), progress=False,
-                tensorboard=False, init_from=str(tmp_path / "v130" / "checkpoint.npz"))
+        Trainer(
+            str(tmp_path / "v48"),
+            PPOConfig(**dict(SMALL, total_env_steps=8 * 60)),
+            progress=False,
+            tensorboard=False,
+            init_from=str(tmp_path / "v130" / "checkpoint.npz"),
+        )
+
+
+def test_json_outputs_are_strict():
+    """NaN / inf become null and NumPy values plain numbers: every JSON file written is strict JSON."""
+    text = ck.dumps_strict({"a": float("nan"), "b": [np.float32(np.inf), 1.5], "c": (1, 2), "d": np.arange(2)})
+    assert json.loads(text) == {"a": None, "b": [None, 1.5], "c": [1, 2], "d": [0, 1]}
+    assert "NaN" not in text and "Infinity" not in text
+
+
+def _bare_trainer(run):
+    """A Trainer shell (no learner, nothing compiled) to exercise its log handling."""
+    from asteroid_gnc.learning.train import Trainer
+
+    tr = Trainer.__new__(Trainer)
+    tr.run_dir, tr.log_path = str(run), str(run / "log.jsonl")
+    return tr
+
+
+def test_resume_drops_a_torn_last_log_line_and_refuses_a_corrupt_one(tmp_path, capsys):
+    rows = [json.dumps({"updates": u, "kl": 0.01 * u}) for u in range(1, 6)]
+    log = tmp_path / "log.jsonl"
+    # a kill during the write of row 6 leaves part of it, without its newline
+    log.write_text("\n".join(rows) + '\n{"updates": 6, "k')
+    _bare_trainer(tmp_path)._truncate_log(4)
+    assert [json.loads(x)["updates"] for x in log.read_text().splitlines()] == [1, 2, 3, 4]
+    assert "torn last line 6" in capsys.readouterr().err
+    # a damaged row before the last is not a torn write: the log is refused, naming file and line
+    log.write_text(rows[0] + "\n" + "{garbage\n" + rows[2] + "\n")
+    with pytest.raises(ck.CheckpointError, match=r"log\.jsonl: line 2"):
+        _bare_trainer(tmp_path)._truncate_log(4)
+    assert log.read_text().count("\n") == 3  # left as it was
+
+
+def test_resume_restores_the_runs_own_settings(tmp_path, capsys, monkeypatch):
+    """`train --run R --resume` restores the run's budget, cadences, architecture and preset from
+    its config.json unless the command line names them, says which, and its banner names the
+    run's architecture."""
+    from asteroid_gnc import cli
+    from asteroid_gnc.learning import train as T
+
+    run = tmp_path / "r"
+    run.mkdir()
+    saved = PPOConfig(
+        arch="compact",
+        preset="paper",
+        total_env_steps=12_345,
+        test_every=3,
+        test_episodes=16,
+        checkpoint_every=7,
+        seed=5,
+        lr_policy=1e-4,
+    )
+    (run / "config.json").write_text(json.dumps(T.run_config(saved, {"reward.zeta": 30.0})))
+    got = []
+
+    class FakeTrainer:  # records what the CLI would train with; nothing is built or compiled
+        def __init__(self, run_dir, cfg, env_overrides, resume, progress, init_from):
+            got.append((cfg, env_overrides, resume))
+            self.cfg = cfg
+            self.learner = type("L", (), {"n_devices": 2, "steps_per_update": 960})()
+
+        def run(self):
+            return {}
+
+    monkeypatch.setattr(T, "Trainer", FakeTrainer)
+    assert cli.main(["train", "--run", str(run), "--resume", "--quiet"]) == 0
+    cfg, env, resume = got[-1]
+    assert resume and cfg == saved
+    err = capsys.readouterr().err
+    assert "restored from" in err and "config.json" in err
+    for s in ("total_env_steps=12345", "test_every=3", "test_episodes=16", "checkpoint_every=7", "arch=compact"):
+        assert s in err, s
+    assert "resuming compact on paper" in err and "12,345 env-steps" in err
+    # what the command line names wins, the rest is still the run's
+    assert cli.main(["train", "--run", str(run), "--resume", "--total-env-steps", "999", "--quiet"]) == 0
+    cfg, _, _ = got[-1]
+    assert cfg.total_env_steps == 999 and cfg.test_every == 3 and cfg.arch == "compact" and cfg.lr_policy == 1e-4
+    err = capsys.readouterr().err
+    assert "total_env_steps=" not in err and "test_every=3" in err
+    # a corrupt config.json is a one-line error, exit 2
+    (run / "config.json").write_text("{not json")
+    assert cli.main(["train", "--run", str(run), "--resume", "--quiet"]) == 2
+    assert "config.json" in capsys.readouterr().err
+
+
+def test_two_trainers_cannot_share_a_run_folder(tmp_path, capsys):
+    """An exclusive flock on RUN/train.lock: a second trainer on the folder fails at once (before
+    anything is compiled), from the CLI with exit 2; a lock dies with its process, so a killed
+    trainer never leaves a stale one."""
+    import subprocess
+    import sys
+    import time
+
+    from asteroid_gnc import cli
+    from asteroid_gnc.learning.train import RunLock, RunLocked, Trainer
+
+    run = str(tmp_path / "r")
+    os.makedirs(run)
+    held = RunLock(run)
+    with pytest.raises(RunLocked, match="in use by another trainer"):
+        RunLock(run)  # flock locks belong to open file descriptions: this conflicts in one process too
+    t0 = time.perf_counter()
+    with pytest.raises(RunLocked, match="in use"):
+        Trainer(run, PPOConfig(**SMALL), progress=False, tensorboard=False)
+    assert time.perf_counter() - t0 < 5.0  # refused before the learner is built
+    assert cli.main(["train", "--run", run, "--arch", "compact", "--quiet"]) == 2
+    assert "in use" in capsys.readouterr().err
+    held.release()
+    RunLock(run).release()  # free again
+    # a trainer killed with SIGKILL: its lock goes with it
+    code = (
+        "import fcntl, sys, time\n"
+        f"f = open({os.path.join(run, 'train.lock')!r}, 'a+')\n"
+        "fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)\n"
+        "print('locked', flush=True)\n"
+        "time.sleep(60)\n"
+    )
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline().strip() == "locked"
+        with pytest.raises(RunLocked):
+            RunLock(run)
+    finally:
+        p.kill()
+        p.wait()
+    RunLock(run).release()
+
+
+def test_no_pickle_is_ever_loaded(tmp_path):
+    """Every checkpoint and policy file goes through one reader, np.load(allow_pickle=False): a file
+    holding a pickled object is refused and the pickle never runs."""
+    import pathlib
+
+    from asteroid_gnc.runtime import PolicyRuntime
+
+    marker = tmp_path / "pwned"
+
+    class Evil:
+        def __reduce__(self):
+            return (open, (str(marker), "w"))
+
+    bad = tmp_path / "evil.npz"
+    meta = json.dumps({"format_version": ck.FORMAT_VERSION, "kind": "policy"}).encode()
+    np.savez(bad, evil=np.array([Evil()], dtype=object), __meta__=np.frombuffer(meta, np.uint8))
+    with pytest.raises(ck.CheckpointError, match="readable"):
+        ck.load_arrays(str(bad))
+    with pytest.raises(ck.CheckpointError, match="readable"):
+        PolicyRuntime.load(str(bad))
+    assert not marker.exists()
+    # and no other loader exists: no module of the package unpickles anything
+    src = pathlib.Path(ck.__file__).resolve().parents[1]
+    for f in src.rglob("*.py"):
+        text = f.read_text()
+        for s in ("import pickle", "allow_pickle=True", "pickle.load", "joblib", "torch.load"):
+            assert s not in text, f"{f}: {s}"
+    assert "allow_pickle=False" in pathlib.Path(ck.__file__).read_text()
+
+
+def test_checkpoint_and_policy_files_are_written_atomically(tmp_path, monkeypatch):
+    """save_arrays / atomic_write_bytes (checkpoints, policy files, config.json, figures, --json,
+    --csv): a failure before the rename leaves the previous file whole and no temporary file."""
+    path = str(tmp_path / "checkpoint.npz")
+    ck.save_arrays(path, {"x": np.arange(3.0)}, {"kind": "checkpoint"})
+
+    def crash(src, dst):
+        raise OSError("killed before the rename")
+
+    monkeypatch.setattr(os, "replace", crash)
+    with pytest.raises(OSError, match="killed"):
+        ck.save_arrays(path, {"x": np.zeros(5)}, {"kind": "checkpoint"})
+    monkeypatch.undo()
+    arrays, meta = ck.load_arrays(path, kind="checkpoint")
+    np.testing.assert_array_equal(arrays["x"], np.arange(3.0))
+    assert os.listdir(tmp_path) == ["checkpoint.npz"]

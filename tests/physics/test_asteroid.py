@@ -44,6 +44,5 @@ def test_paper_spin_model_follows_its_formula():
     np.testing.assert_allclose(np.asarray(x.w_A), np.asarray(w), atol=1e-15)
     # and it is not a torque-free solution for the x-symmetric body: Euler's equation is violated
     dw_euler = asteroid.euler_torque_free(w, params.j_ast)
-    _, dw_paper = asteroid.paper_rate(jnp.asarray(2000.0), params.omega0, params.nutation, params.phase,
-                                      params.j_ast)
+    _, dw_paper = asteroid.paper_rate(jnp.asarray(2000.0), params.omega0, params.nutation, params.phase, params.j_ast)
     assert float(jnp.linalg.norm(dw_euler - dw_paper)) > 1e-3 * float(jnp.linalg.norm(dw_paper))

@@ -19,17 +19,33 @@ POS = spacecraft.PAPER_THRUSTER_POSITIONS_M
 
 
 def _model(grav="prolate", spin="torque_free"):
-    return Model(positions_m=tuple(map(tuple, POS)), side_m=2.0, tank_m=TANK, isp_g0=ISP_G0, gravity=grav,
-                 spin_model=spin)
+    return Model(
+        positions_m=tuple(map(tuple, POS)), side_m=2.0, tank_m=TANK, isp_g0=ISP_G0, gravity=grav, spin_model=spin
+    )
 
 
-def _params(srp=(3e-6, -2e-6, 1e-6), com0=(0.02, -0.01, 0.015), omega0=4e-4, nut=np.deg2rad(60), phase=0.3,
-            axes=AXES):
+def _params(
+    srp=(3e-6, -2e-6, 1e-6),
+    com0=(0.02, -0.01, 0.015),
+    omega0=4e-4,
+    nut=np.pi / 3,  # 60 deg
+    phase=0.3,
+    axes=AXES,
+):
     axes = np.asarray(axes, float)
     f = lambda v: jnp.asarray(v, jnp.float64)  # noqa: E731
-    return PhysParams(axes_m=f(axes), mu=f(MU), j_ast=asteroid.inertia_per_mass(f(axes)), omega0=f(omega0),
-                      nutation=f(nut), phase=f(phase), srp_N=f(srp), m0=f(475.0), com0_B=f(com0),
-                      thrust_max_N=f(np.ones(12)))
+    return PhysParams(
+        axes_m=f(axes),
+        mu=f(MU),
+        j_ast=asteroid.inertia_per_mass(f(axes)),
+        omega0=f(omega0),
+        nutation=f(nut),
+        phase=f(phase),
+        srp_N=f(srp),
+        m0=f(475.0),
+        com0_B=f(com0),
+        thrust_max_N=f(np.ones(12)),
+    )
 
 
 def _x0(params, w_B=(0.01, -0.02, 0.015), spin="torque_free"):
@@ -38,9 +54,15 @@ def _x0(params, w_B=(0.01, -0.02, 0.015), spin="torque_free"):
     else:
         w_A0 = asteroid.initial_rate_torque_free(params.omega0, params.nutation, params.phase)
     q = np.array([0.9, 0.1, -0.3, 0.2])
-    return PhysState(r_A=jnp.asarray([500.0, 300.0, -200.0]), v_A=jnp.asarray([-0.05, 0.02, 0.03]),
-                     q_BN=jnp.asarray(q / np.linalg.norm(q)), w_B=jnp.asarray(w_B), m=jnp.asarray(475.0),
-                     q_AN=jnp.asarray([1.0, 0.0, 0.0, 0.0]), w_A=w_A0)
+    return PhysState(
+        r_A=jnp.asarray([500.0, 300.0, -200.0]),
+        v_A=jnp.asarray([-0.05, 0.02, 0.03]),
+        q_BN=jnp.asarray(q / np.linalg.norm(q)),
+        w_B=jnp.asarray(w_B),
+        m=jnp.asarray(475.0),
+        q_AN=jnp.asarray([1.0, 0.0, 0.0, 0.0]),
+        w_A=w_A0,
+    )
 
 
 # ---------------------------------------------------------------- independent inertial reference
@@ -60,8 +82,9 @@ def _inertial_rhs(t, y, thrust, p, spin):
     if spin == "paper":  # the paper's Eqs. wa_a-wa_f, written out again
         w0, th, ph = float(p.omega0), float(p.nutation), float(p.phase)
         wn = (J_ast[2] - J_ast[0]) / J_ast[0] * w0 * np.cos(th)
-        w_A_true = np.array([w0 * np.sin(th) * np.cos(wn * t + ph), w0 * np.sin(th) * np.sin(wn * t + ph),
-                             w0 * np.cos(th)])
+        w_A_true = np.array(
+            [w0 * np.sin(th) * np.cos(wn * t + ph), w0 * np.sin(th) * np.sin(wn * t + ph), w0 * np.cos(th)]
+        )
         dw_A = np.array([-w0 * np.sin(th) * wn * np.sin(wn * t + ph), w0 * np.sin(th) * wn * np.cos(wn * t + ph), 0.0])
     else:
         w_A_true = w_A
@@ -108,13 +131,21 @@ def _fly_ours(model, params, x0, dt_s):
 def _fly_reference(params, x0, spin):
     w_true0 = np.asarray(x0.w_A)
     r_N, v_N = _to_inertial(x0, w_true0)
-    y = np.concatenate([r_N, v_N, np.asarray(x0.q_BN), np.asarray(x0.w_B), [float(x0.m)], np.asarray(x0.q_AN),
-                        np.asarray(x0.w_A)])
+    y = np.concatenate(
+        [r_N, v_N, np.asarray(x0.q_BN), np.asarray(x0.w_B), [float(x0.m)], np.asarray(x0.q_AN), np.asarray(x0.w_A)]
+    )
     for k, seg in enumerate(SCHEDULE):
         thrust = np.zeros(12)
         thrust[seg] = 1.0
-        sol = solve_ivp(_inertial_rhs, (100.0 * k, 100.0 * (k + 1)), y, method="DOP853", rtol=1e-12, atol=1e-12,
-                        args=(thrust, params, spin))
+        sol = solve_ivp(
+            _inertial_rhs,
+            (100.0 * k, 100.0 * (k + 1)),
+            y,
+            method="DOP853",
+            rtol=1e-12,
+            atol=1e-12,
+            args=(thrust, params, spin),
+        )
         y = sol.y[:, -1]
     return y
 
@@ -134,8 +165,9 @@ def test_rotating_frame_agrees_with_inertial_propagation(spin):
     for dt_s in (2.0, 1.0, 0.5):
         x = _fly_ours(model, params, x0, dt_s)
         if spin == "paper":
-            w_true, _ = asteroid.paper_rate(jnp.asarray(1000.0), params.omega0, params.nutation, params.phase,
-                                            params.j_ast)
+            w_true, _ = asteroid.paper_rate(
+                jnp.asarray(1000.0), params.omega0, params.nutation, params.phase, params.j_ast
+            )
         else:
             w_true = x.w_A
         r_N, v_N = _to_inertial(x, np.asarray(w_true))
@@ -225,8 +257,10 @@ def test_mass_properties_against_composite_body():
         np.testing.assert_allclose(np.asarray(r_com), r_ref, atol=1e-15)
         np.testing.assert_allclose(np.asarray(J), J_ref, rtol=1e-13, atol=1e-12)
         h = 1e-3
-        fd = (_ref_mass_props(m + h, 475.0, np.asarray(com0), TANK, 2.0)[1]
-              - _ref_mass_props(m - h, 475.0, np.asarray(com0), TANK, 2.0)[1]) / (2 * h)
+        fd = (
+            _ref_mass_props(m + h, 475.0, np.asarray(com0), TANK, 2.0)[1]
+            - _ref_mass_props(m - h, 475.0, np.asarray(com0), TANK, 2.0)[1]
+        ) / (2 * h)
         np.testing.assert_allclose(np.asarray(dJ), fd, atol=1e-7)
     # the component form used in the hot path agrees with the array form
     model = _model()
@@ -245,8 +279,14 @@ def test_thruster_geometry_and_mass_flow():
         k = np.argmax(np.abs(p))
         assert di[k] == -np.sign(p[k]) and np.count_nonzero(di) == 1
     # pairs on one face translate without torque about the cube centre (paper's description)
-    for pair, axis, sign in [((0, 1), 0, 1), ((2, 3), 0, -1), ((4, 5), 1, 1), ((6, 7), 1, -1), ((8, 9), 2, 1),
-                             ((10, 11), 2, -1)]:
+    for pair, axis, sign in [
+        ((0, 1), 0, 1),
+        ((2, 3), 0, -1),
+        ((4, 5), 1, 1),
+        ((6, 7), 1, -1),
+        ((8, 9), 2, 1),
+        ((10, 11), 2, -1),
+    ]:
         T = np.zeros(12)
         T[list(pair)] = 1.0
         F, L = spacecraft.force_torque(jnp.asarray(T), jnp.asarray(d), jnp.asarray(np.cross(POS, d)), jnp.zeros(3))

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 from dataclasses import dataclass
 
 from .networks import ARCHS, DISTS, policy_sizes
@@ -104,7 +105,7 @@ class PPOConfig:
     normalize_obs: bool = True
     """Scale observations by running mean and variance (saved with the policy)."""
     total_env_steps: int = 20_000_000
-    """Training budget in guidance steps (the issue's target: >= 99 % good landing within 20 M)."""
+    """Training budget in guidance steps (a 20 M env-step budget is the target for one policy)."""
     seed: int = 0
     """Seed of initialisation, rollouts and minibatching."""
     devices: int = 0
@@ -125,6 +126,14 @@ class PPOConfig:
         def bad(name, why):
             return ValueError(f"ppo.{name} = {getattr(self, name)!r}: {why}")
 
+        def num(v):  # a finite real number; bool and text are not numbers
+            if not isinstance(v, (int, float)) or isinstance(v, bool):
+                return False
+            try:
+                return math.isfinite(v)
+            except OverflowError:  # an int beyond float range
+                return False
+
         from ..config import PRESETS
 
         if self.preset not in PRESETS:
@@ -137,8 +146,17 @@ class PPOConfig:
             raise bad("dist", f"allowed: {', '.join(DISTS)}")
         if self.advantage not in ("mc", "gae"):
             raise bad("advantage", "allowed: mc, gae")
-        for n in ("n_envs", "rollout_steps", "bptt_chunk", "epochs", "minibatches", "total_env_steps",
-                  "checkpoint_every", "test_episodes", "std_cap_steps"):
+        for n in (
+            "n_envs",
+            "rollout_steps",
+            "bptt_chunk",
+            "epochs",
+            "minibatches",
+            "total_env_steps",
+            "checkpoint_every",
+            "test_episodes",
+            "std_cap_steps",
+        ):
             v = getattr(self, n)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 raise bad(n, "must be a positive integer")
@@ -146,26 +164,42 @@ class PPOConfig:
             v = getattr(self, n)
             if not isinstance(v, int) or isinstance(v, bool) or v < 0:
                 raise bad(n, "must be a non-negative integer")
+        for n in ("seed", "test_seed"):
+            if getattr(self, n) > 2**31 - 1:
+                raise bad(n, "must be <= 2**31 - 1")
+        if not isinstance(self.normalize_obs, bool):
+            raise bad("normalize_obs", "expected true or false")
         if self.rollout_steps % self.bptt_chunk:
             raise bad("bptt_chunk", f"must divide rollout_steps = {self.rollout_steps}")
-        for n in ("lr_policy", "lr_value", "max_grad_norm", "kl_target", "clip_init", "clip_min", "clip_max",
-                  "init_std", "value_coef", "value_scale", "std_cap_start"):
+        for n in (
+            "lr_policy",
+            "lr_value",
+            "max_grad_norm",
+            "kl_target",
+            "clip_init",
+            "clip_min",
+            "clip_max",
+            "init_std",
+            "value_coef",
+            "value_scale",
+            "std_cap_start",
+        ):
             v = getattr(self, n)
-            if not (isinstance(v, (int, float)) and v > 0 and v < float("inf")):
+            if not (num(v) and v > 0):
                 raise bad(n, "must be a finite number > 0")
         for n in ("gamma_shaping", "gamma_terminal", "gae_lambda"):
             v = getattr(self, n)
-            if not (isinstance(v, (int, float)) and 0 <= v <= 1):
+            if not (num(v) and 0 <= v <= 1):
                 raise bad(n, "must be in [0, 1]")
-        if not (isinstance(self.entropy_coef, (int, float)) and abs(self.entropy_coef) < float("inf")):
+        if not num(self.entropy_coef):
             raise bad("entropy_coef", "must be a finite number")
-        if not (isinstance(self.init_sharpen, (int, float)) and 1 <= self.init_sharpen < float("inf")):
+        if not (num(self.init_sharpen) and self.init_sharpen >= 1):
             raise bad("init_sharpen", "must be a finite number >= 1 (1: off)")
-        if not (isinstance(self.std_cap_final, (int, float)) and 0 <= self.std_cap_final < float("inf")):
+        if not (num(self.std_cap_final) and self.std_cap_final >= 0):
             raise bad("std_cap_final", "must be a finite number >= 0 (0: off)")
         if not self.clip_min <= self.clip_init <= self.clip_max:
             raise bad("clip_init", f"must lie in [clip_min, clip_max] = [{self.clip_min}, {self.clip_max}]")
-        if not (self.clip_factor > 1 and self.kl_stop > 1):
+        if not (num(self.clip_factor) and num(self.kl_stop) and self.clip_factor > 1 and self.kl_stop > 1):
             raise ValueError("ppo.clip_factor and ppo.kl_stop must be > 1")
 
     @property
@@ -185,7 +219,7 @@ class PPOConfig:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "PPOConfig":
+    def from_dict(cls, d: dict) -> PPOConfig:
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = set(d) - names
         if unknown:
@@ -194,7 +228,7 @@ class PPOConfig:
             d = dict(d, value_width=130)
         return cls(**d)
 
-    def replace(self, **kw) -> "PPOConfig":
+    def replace(self, **kw) -> PPOConfig:
         names = {f.name for f in dataclasses.fields(self)}
         for k in kw:
             if k not in names:

@@ -69,10 +69,12 @@ class RecurrentMLP(eqx.Module):
             return
         gru = eqx.nn.GRUCell(n1, n2, key=k2, dtype=dtype)
         kw1, kw2 = jax.random.split(k2)
-        gru = eqx.tree_at(lambda g: g.weight_ih, gru, math.sqrt(2.0 / (n1 + n2)) *
-                          jax.random.normal(kw1, gru.weight_ih.shape, dtype))
-        gru = eqx.tree_at(lambda g: g.weight_hh, gru, math.sqrt(2.0 / (2 * n2)) *
-                          jax.random.normal(kw2, gru.weight_hh.shape, dtype))
+        gru = eqx.tree_at(
+            lambda g: g.weight_ih, gru, math.sqrt(2.0 / (n1 + n2)) * jax.random.normal(kw1, gru.weight_ih.shape, dtype)
+        )
+        gru = eqx.tree_at(
+            lambda g: g.weight_hh, gru, math.sqrt(2.0 / (2 * n2)) * jax.random.normal(kw2, gru.weight_hh.shape, dtype)
+        )
         self.gru = gru
 
     @property
@@ -101,9 +103,10 @@ class RecurrentMLP(eqx.Module):
             g = self.gru
             H = g.hidden_size
             w_ih, b_ih, w_hh = g.weight_ih, g.bias, g.weight_hh
-            a_r, a_z, a_n = (x @ w_ih[k * H:(k + 1) * H].T + b_ih[k * H:(k + 1) * H] for k in range(3))
-            y = gru_scan(w_hh[:H].T, w_hh[H:2 * H].T, w_hh[2 * H:].T, g.bias_n, a_r, a_z, a_n, h0,
-                         jnp.swapaxes(reset, 0, 1))
+            a_r, a_z, a_n = (x @ w_ih[k * H : (k + 1) * H].T + b_ih[k * H : (k + 1) * H] for k in range(3))
+            y = gru_scan(
+                w_hh[:H].T, w_hh[H : 2 * H].T, w_hh[2 * H :].T, g.bias_n, a_r, a_z, a_n, h0, jnp.swapaxes(reset, 0, 1)
+            )
         else:
             y = jnp.tanh(x @ self.gru.weight.T + self.gru.bias)
         y = jnp.tanh(y @ self.l3.weight.T + self.l3.bias)
@@ -139,7 +142,7 @@ def gru_scan(w_r, w_z, w_n, b_n, a_r, a_z, a_n, h0, reset):
     hand (a reverse scan whose body holds only the three h-side matrix products; the weight gradients
     are one matrix product each over all steps after it): XLA on CPU ran the fused-gate scan (one
     (B, 3H) input per step, sliced into the gates) about twice as slow forward, its sigmoid / tanh of
-    slices of one per-step array ~7x slower per element (docs/learning.md, "Throughput, session 6").
+    slices of one per-step array ~7x slower per element (docs/learning.md, "Throughput").
     Equality with autodiff of Equinox's stepped ``GRUCell``: ``tests/learning/test_networks.py``."""
     return _gru_forward(w_r, w_z, w_n, b_n, a_r, a_z, a_n, h0, reset)[0]
 
@@ -167,10 +170,20 @@ def _gru_scan_bwd(res, d_hs):
         return d_prev, (d_ar, d_az, d_an, d_hn)
 
     d_h0, (d_ar, d_az, d_an, d_hn) = jax.lax.scan(
-        cell, jnp.zeros_like(h0), (d_hs, h_prev, r, z, n, hn, reset), reverse=True)
+        cell, jnp.zeros_like(h0), (d_hs, h_prev, r, z, n, hn, reset), reverse=True
+    )
     outer = lambda a, b: jnp.einsum("tbh,tbk->hk", a, b)  # noqa: E731  sum over steps and batch
-    return (outer(h_prev, d_ar), outer(h_prev, d_az), outer(h_prev, d_hn), jnp.sum(d_hn, (0, 1)),
-            d_ar, d_az, d_an, d_h0, None)
+    return (
+        outer(h_prev, d_ar),
+        outer(h_prev, d_az),
+        outer(h_prev, d_hn),
+        jnp.sum(d_hn, (0, 1)),
+        d_ar,
+        d_az,
+        d_an,
+        d_h0,
+        None,
+    )
 
 
 gru_scan.defvjp(_gru_scan_fwd, _gru_scan_bwd)
@@ -203,8 +216,17 @@ class ActorCritic(eqx.Module):
     value: RecurrentMLP
     log_std: jax.Array
 
-    def __init__(self, key, obs_dim: int = 13, act_dim: int = 12, init_std: float = 1.0, dtype=jnp.float32,
-                 arch: str = "paper", value_outputs: int = 1, value_width: int = 130):
+    def __init__(
+        self,
+        key,
+        obs_dim: int = 13,
+        act_dim: int = 12,
+        init_std: float = 1.0,
+        dtype=jnp.float32,
+        arch: str = "paper",
+        value_outputs: int = 1,
+        value_width: int = 130,
+    ):
         kp, kv = jax.random.split(key)
         (n1, n2, n3), recurrent = policy_sizes(arch, obs_dim, act_dim)
         self.policy = RecurrentMLP(kp, obs_dim, n1, n2, n3, act_dim, dtype, recurrent=recurrent)

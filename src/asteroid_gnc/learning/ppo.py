@@ -133,11 +133,23 @@ class Learner:
         self.n_local = cfg.n_envs // self.n_devices
         self.n_seq = self.n_local * (cfg.rollout_steps // cfg.bptt_chunk)
         if self.n_seq % cfg.minibatches:
-            raise ValueError(f"ppo.minibatches = {cfg.minibatches} must divide the {self.n_seq} sequences per device "
-                             f"(n_envs / devices x rollout_steps / bptt_chunk)")
-        model = ActorCritic(jax.random.PRNGKey(cfg.seed), obs_dim=13, act_dim=self.env.n_thrusters,
-                            init_std=cfg.init_std, arch=cfg.arch, value_outputs=2,
-                            value_width=cfg.value_width_resolved)
+            raise ValueError(
+                f"ppo.minibatches = {cfg.minibatches} must divide the {self.n_seq} sequences per device "
+                f"(n_envs / devices x rollout_steps / bptt_chunk)"
+            )
+        # built under one jit: eagerly, each random draw of the initialisation compiles on its own (~30
+        # small programs, ~15 s on 2 cores); same draws, values equal to float32 rounding
+        model = eqx.filter_jit(
+            lambda key: ActorCritic(
+                key,
+                obs_dim=13,
+                act_dim=self.env.n_thrusters,
+                init_std=cfg.init_std,
+                arch=cfg.arch,
+                value_outputs=2,
+                value_width=cfg.value_width_resolved,
+            )
+        )(jax.random.PRNGKey(cfg.seed))
         self.params0, self.static = eqx.partition(model, eqx.is_array)
         self.opt_policy = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(cfg.lr_policy))
         self.opt_value = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(cfg.lr_value))
@@ -157,13 +169,23 @@ class Learner:
         pol_part, val_part = _parts(self.params0)
         model = self.model(self.params0)
         return TrainState(
-            params=self.params0, opt_policy=self.opt_policy.init(pol_part), opt_value=self.opt_value.init(val_part),
-            obs_stats=nz.init(obs.shape[-1]), clip=jnp.asarray(cfg.clip_init, jnp.float32), key=k_next,
-            env_carry=env_carry, obs=obs, first=jnp.ones((n,), bool),
+            params=self.params0,
+            opt_policy=self.opt_policy.init(pol_part),
+            opt_value=self.opt_value.init(val_part),
+            obs_stats=nz.init(obs.shape[-1]),
+            clip=jnp.asarray(cfg.clip_init, jnp.float32),
+            key=k_next,
+            env_carry=env_carry,
+            obs=obs,
+            first=jnp.ones((n,), bool),
             h_policy=jnp.zeros((n, model.policy.hidden_size), jnp.float32),
             h_value=jnp.zeros((n, model.value.hidden_size), jnp.float32),
-            ep_terms=jnp.zeros((n, len(REWARD_TERMS)), jnp.float32), ep_len=jnp.zeros((n,), jnp.int32),
-            updates=jnp.zeros((), jnp.int32), env_steps=jnp.zeros((), jnp.int32), episodes=jnp.zeros((), jnp.int32))
+            ep_terms=jnp.zeros((n, len(REWARD_TERMS)), jnp.float32),
+            ep_len=jnp.zeros((n,), jnp.int32),
+            updates=jnp.zeros((), jnp.int32),
+            env_steps=jnp.zeros((), jnp.int32),
+            episodes=jnp.zeros((), jnp.int32),
+        )
 
     def init_state(self) -> TrainState:
         """A fresh training state (networks from ``seed``, episodes drawn from it too)."""
@@ -200,27 +222,47 @@ class Learner:
             fire = (u > 0).astype(jnp.float32)
             if pool:
                 env_carry, obs2, _, term, trunc, info, pool0 = env.step_autoreset_pooled(
-                    jax.random.split(k_env, n), env_carry, fire, pool[0])
+                    jax.random.split(k_env, n), env_carry, fire, pool[0]
+                )
                 pool = (pool0,)
             else:
                 env_carry, obs2, _, term, trunc, info = env.step_autoreset_batch(
-                    jax.random.split(k_env, n), env_carry, fire)
+                    jax.random.split(k_env, n), env_carry, fire
+                )
             done = term | trunc
             # V(final observation) bootstraps time-limit ends only: computed on steps that have one
             v_final = jax.lax.cond(
                 jnp.any(trunc),
-                lambda: cfg.value_scale * step_value(h_v2, _scale_obs(cfg, ts.obs_stats, info["final_obs"]),
-                                                     jnp.zeros((n,), bool))[1],
-                lambda: jnp.zeros_like(v))
+                lambda: (
+                    cfg.value_scale
+                    * step_value(h_v2, _scale_obs(cfg, ts.obs_stats, info["final_obs"]), jnp.zeros((n,), bool))[1]
+                ),
+                lambda: jnp.zeros_like(v),
+            )
             terms = jnp.stack([info["reward_terms"][t] for t in REWARD_TERMS], -1)
             ep_terms2, ep_len2 = ep_terms + terms, ep_len + 1
             out = {
-                "obs_raw": obs, "obs": o_n, "first": first, "u": u, "logp": logp, "v": v, "v_final": v_final,
+                "obs_raw": obs,
+                "obs": o_n,
+                "first": first,
+                "u": u,
+                "logp": logp,
+                "v": v,
+                "v_final": v_final,
                 "r": jnp.stack([terms[:, i_shape].sum(-1), terms[:, i_term].sum(-1)], -1),
-                "done": done, "trunc": trunc, "h_p": h_p, "h_v": h_v,
-                "ep_terms": ep_terms2, "ep_len": ep_len2, "good": info["good_landing"], "cause": info["cause"],
-                "miss": info["position_error_m"], "speed": info["speed_ms"], "fuel": info["fuel_kg"],
-                "fire": jnp.mean(u > 0, -1), "entropy": action_entropy(cfg.dist, mean, model.log_std),
+                "done": done,
+                "trunc": trunc,
+                "h_p": h_p,
+                "h_v": h_v,
+                "ep_terms": ep_terms2,
+                "ep_len": ep_len2,
+                "good": info["good_landing"],
+                "cause": info["cause"],
+                "miss": info["position_error_m"],
+                "speed": info["speed_ms"],
+                "fuel": info["fuel_kg"],
+                "fire": jnp.mean(u > 0, -1),
+                "entropy": action_entropy(cfg.dist, mean, model.log_std),
             }
             ep_terms2 = jnp.where(done[:, None], 0.0, ep_terms2)
             ep_len2 = jnp.where(done, 0, ep_len2)
@@ -234,8 +276,9 @@ class Learner:
         env_carry, obs, first, h_p, h_v, ep_terms, ep_len = c[:7]
         _, v_last = step_value(h_v, _scale_obs(cfg, ts.obs_stats, obs), first)
         v_last = cfg.value_scale * v_last
-        ts = ts._replace(env_carry=env_carry, obs=obs, first=first, h_policy=h_p, h_value=h_v,
-                         ep_terms=ep_terms, ep_len=ep_len)
+        ts = ts._replace(
+            env_carry=env_carry, obs=obs, first=first, h_policy=h_p, h_value=h_v, ep_terms=ep_terms, ep_len=ep_len
+        )
         return ts, traj, v_last
 
     def advantages(self, traj, v_last):
@@ -346,9 +389,16 @@ class Learner:
 
         metrics = self._metrics(traj, mb_aux, kl, ts.clip, params, adv, ret)
         n_done = jax.lax.psum(jnp.sum(traj["done"]), AXIS).astype(jnp.int32)
-        ts = ts._replace(params=params, opt_policy=opt_p, opt_value=opt_v, obs_stats=obs_stats, clip=clip,
-                         updates=ts.updates + 1, env_steps=ts.env_steps + self.steps_per_update,
-                         episodes=ts.episodes + n_done)
+        ts = ts._replace(
+            params=params,
+            opt_policy=opt_p,
+            opt_value=opt_v,
+            obs_stats=obs_stats,
+            clip=clip,
+            updates=ts.updates + 1,
+            env_steps=ts.env_steps + self.steps_per_update,
+            episodes=ts.episodes + n_done,
+        )
         metrics.update(updates=ts.updates, env_steps=ts.env_steps, episodes=ts.episodes, clip_next=clip)
         return ts, metrics
 
@@ -364,7 +414,8 @@ class Learner:
         landed = done & (traj["cause"] == LANDED)
         n_landed = psum(jnp.sum(landed))
         m = {
-            "episodes_done": n_done, "good_landing": ep_mean(traj["good"].astype(jnp.float32)),
+            "episodes_done": n_done,
+            "good_landing": ep_mean(traj["good"].astype(jnp.float32)),
             "landed": n_landed / denom,
             "miss_landed_m": psum(jnp.sum(jnp.where(landed, traj["miss"], 0.0))) / jnp.maximum(n_landed, 1),
             "speed_landed_ms": psum(jnp.sum(jnp.where(landed, traj["speed"], 0.0))) / jnp.maximum(n_landed, 1),
@@ -372,11 +423,15 @@ class Learner:
             "episode_length": ep_mean(traj["ep_len"].astype(jnp.float32)),
             "episode_return": ep_mean(jnp.sum(traj["ep_terms"], -1)),
             "step_reward": jax.lax.pmean(jnp.mean(jnp.sum(traj["r"], -1)), AXIS),
-            "kl": kl, "clip": clip, "std": jnp.mean(jnp.exp(params.log_std)),
+            "kl": kl,
+            "clip": clip,
+            "std": jnp.mean(jnp.exp(params.log_std)),
             "fire_fraction": jax.lax.pmean(jnp.mean(traj["fire"]), AXIS),
             "entropy": jax.lax.pmean(jnp.mean(traj["entropy"]), AXIS) / traj["u"].shape[-1],
-            "pg_loss": jnp.mean(mb_aux["pg_loss"]), "value_loss": jnp.mean(mb_aux["value_loss"]),
-            "clip_frac": jnp.mean(mb_aux["clip_frac"]), "epochs_done": jnp.mean(mb_aux["applied"]) * self.cfg.epochs,
+            "pg_loss": jnp.mean(mb_aux["pg_loss"]),
+            "value_loss": jnp.mean(mb_aux["value_loss"]),
+            "clip_frac": jnp.mean(mb_aux["clip_frac"]),
+            "epochs_done": jnp.mean(mb_aux["applied"]) * self.cfg.epochs,
         }
         ret_ep = jnp.sum(traj["ep_terms"], -1)
         big = jnp.asarray(1e30, jnp.float32)
@@ -426,6 +481,11 @@ def greedy_test_fn(env: Env, static, normalize_obs: bool = True):
 
         (state, _, _), _ = jax.lax.scan(body, (state, obs, h), jnp.arange(env.max_steps))
         m = jax.vmap(env.metrics)(state.phys, p)
-        return {"good_landing": jax.vmap(env._good)(state, p), "cause": state.cause, **m}
+        return {
+            "good_landing": jax.vmap(env.good_landing)(state, p),
+            "good_landing_aim": jax.vmap(lambda s_, p_: env.good_landing(s_, p_, "aim"))(state, p),
+            "cause": state.cause,
+            **m,
+        }
 
     return jax.jit(run)

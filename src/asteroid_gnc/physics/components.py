@@ -40,9 +40,11 @@ def dcm(q):
     w, x, y, z = q
     xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z
     wx, wy, wz = w * x, w * y, w * z
-    return ((1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy)),
-            (2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx)),
-            (2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)))
+    return (
+        (1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy)),
+        (2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx)),
+        (2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)),
+    )
 
 
 def mv(m, v):
@@ -59,8 +61,12 @@ def quat_derivative(q, w):
     """1/2 q (x) [0, w]."""
     qw, qx, qy, qz = q
     wx, wy, wz = w
-    return (-0.5 * (qx * wx + qy * wy + qz * wz), 0.5 * (qw * wx - qz * wy + qy * wz),
-            0.5 * (qz * wx + qw * wy - qx * wz), 0.5 * (-qy * wx + qx * wy + qw * wz))
+    return (
+        -0.5 * (qx * wx + qy * wy + qz * wz),
+        0.5 * (qw * wx - qz * wy + qy * wz),
+        0.5 * (qz * wx + qw * wy - qx * wz),
+        0.5 * (-qy * wx + qx * wy + qw * wz),
+    )
 
 
 def sym_mv(S, v):
@@ -79,8 +85,11 @@ def sym_solve(S, b):
     E = xy * xz - xx * yz
     F = xx * yy - xy * xy
     inv_det = 1.0 / (xx * A + xy * B + xz * C)
-    return ((A * b[0] + B * b[1] + C * b[2]) * inv_det, (B * b[0] + D * b[1] + E * b[2]) * inv_det,
-            (C * b[0] + E * b[1] + F * b[2]) * inv_det)
+    return (
+        (A * b[0] + B * b[1] + C * b[2]) * inv_det,
+        (B * b[0] + D * b[1] + E * b[2]) * inv_det,
+        (C * b[0] + E * b[1] + F * b[2]) * inv_det,
+    )
 
 
 def sym_parallel_axis(r):

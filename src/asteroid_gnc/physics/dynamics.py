@@ -30,7 +30,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import asteroid, components as C, gravity, spacecraft
+from . import asteroid, contact, gravity, spacecraft
+from . import components as C
 
 
 class PhysState(NamedTuple):
@@ -79,13 +80,18 @@ class Model:
         return np.cross(np.asarray(self.positions_m), self.directions)
 
     @classmethod
-    def from_config(cls, cfg) -> "Model":
+    def from_config(cls, cfg) -> Model:
         a = cfg.asteroid
         g = "point_mass" if a.gravity_model == "point_mass" else ("prolate" if a.prolate else "general")
         sc = cfg.spacecraft
-        return cls(positions_m=tuple(map(tuple, sc.thruster_positions_m)), side_m=float(sc.side_m),
-                   tank_m=tuple(float(v) for v in sc.tank_position_m), isp_g0=float(sc.isp_s * sc.g_ref_ms2),
-                   gravity=g, spin_model=a.spin_model)
+        return cls(
+            positions_m=tuple(map(tuple, sc.thruster_positions_m)),
+            side_m=float(sc.side_m),
+            tank_m=tuple(float(v) for v in sc.tank_position_m),
+            isp_g0=float(sc.isp_s * sc.g_ref_ms2),
+            gravity=g,
+            spin_model=a.spin_model,
+        )
 
 
 class _StepConst(NamedTuple):
@@ -122,10 +128,21 @@ def _step_const(model: Model, p: PhysParams, thrust_N) -> _StepConst:
     P0 = C.sym_parallel_axis(com0)
     J_O0 = tuple((j0 if i < 3 else 0.0) + p.m0 * P0[i] for i in range(6))
     return _StepConst(
-        a2=ax[0] ** 2, b2=ax[1] ** 2, c2=ax[2] ** 2, mu=p.mu,
-        euler_k=((ja[1] - ja[2]) / ja[0], (ja[2] - ja[0]) / ja[1], (ja[0] - ja[1]) / ja[2]), j_ast=ja,
-        omega0=p.omega0, nutation=p.nutation, phase=p.phase, srp_N=C.unstack(p.srp_N), m0=p.m0,
-        s0=C.scale(p.m0, com0), J_O0=J_O0, F_B=F_B, L_geo=L_geo,
+        a2=ax[0] ** 2,
+        b2=ax[1] ** 2,
+        c2=ax[2] ** 2,
+        mu=p.mu,
+        euler_k=((ja[1] - ja[2]) / ja[0], (ja[2] - ja[0]) / ja[1], (ja[0] - ja[1]) / ja[2]),
+        j_ast=ja,
+        omega0=p.omega0,
+        nutation=p.nutation,
+        phase=p.phase,
+        srp_N=C.unstack(p.srp_N),
+        m0=p.m0,
+        s0=C.scale(p.m0, com0),
+        J_O0=J_O0,
+        F_B=F_B,
+        L_geo=L_geo,
         m_dot=-sum(T) / model.isp_g0,
     )
 
@@ -157,10 +174,27 @@ def _mass_properties_c(model: Model, k: _StepConst, m):
     J = tuple(k.J_O0[i] - burnt * Pt[i] - Ps[i] * inv_m for i in range(6))
     st = C.dot(s, tank)
     # d/dm [P(s)/m] with ds/dm = tank: (2 (s.t) I - t s^T - s t^T)/m - P(s)/m^2
-    dP = (2 * st - 2 * s[0] * tank[0], 2 * st - 2 * s[1] * tank[1], 2 * st - 2 * s[2] * tank[2],
-          -(tank[0] * s[1] + s[0] * tank[1]), -(tank[0] * s[2] + s[0] * tank[2]), -(tank[1] * s[2] + s[1] * tank[2]))
+    dP = (
+        2 * st - 2 * s[0] * tank[0],
+        2 * st - 2 * s[1] * tank[1],
+        2 * st - 2 * s[2] * tank[2],
+        -(tank[0] * s[1] + s[0] * tank[1]),
+        -(tank[0] * s[2] + s[0] * tank[2]),
+        -(tank[1] * s[2] + s[1] * tank[2]),
+    )
     dJ = tuple(Pt[i] - dP[i] * inv_m + Ps[i] * inv_m * inv_m for i in range(6))
     return C.scale(inv_m, s), J, dJ
+
+
+def rotating_frame_terms_c(w, dw, r, v):
+    """(w x v, w x (w x r), dw x r) in component form: the Coriolis, centrifugal and Euler terms of the
+    acceleration in a frame turning at w with dw = dw/dt, a_A = ... - 2 w x v - w x (w x r) - dw x r."""
+    return C.cross(w, v), C.cross(w, C.cross(w, r)), C.cross(dw, r)
+
+
+def rotating_frame_terms(w, dw, r, v):
+    """Array form (..., 3) of :func:`rotating_frame_terms_c`."""
+    return tuple(jnp.stack(t, -1) for t in rotating_frame_terms_c(*(C.unstack(a, 3) for a in (w, dw, r, v))))
 
 
 def _deriv_c(model: Model, k: _StepConst, t, x):
@@ -173,9 +207,7 @@ def _deriv_c(model: Model, k: _StepConst, t, x):
     srp_A = C.mtv(C_NA, k.srp_N)
     g = _gravity_c(model, k, r)
     inv_m = 1.0 / m
-    cor = C.cross(wa, v)
-    cen = C.cross(wa, C.cross(wa, r))
-    eul = C.cross(dwa, r)
+    cor, cen, eul = rotating_frame_terms_c(wa, dwa, r, v)
     a = tuple(F_A[i] * inv_m + srp_A[i] + g[i] - 2.0 * cor[i] - cen[i] - eul[i] for i in range(3))
     r_com, J, dJ = _mass_properties_c(model, k, m)
     L = C.sub(k.L_geo, C.cross(r_com, k.F_B))
@@ -187,8 +219,15 @@ def _deriv_c(model: Model, k: _StepConst, t, x):
 
 
 def _to_c(x: PhysState):
-    return (C.unstack(x.r_A), C.unstack(x.v_A), C.unstack(x.q_BN), C.unstack(x.w_B), x.m, C.unstack(x.q_AN),
-            C.unstack(x.w_A))
+    return (
+        C.unstack(x.r_A),
+        C.unstack(x.v_A),
+        C.unstack(x.q_BN),
+        C.unstack(x.w_B),
+        x.m,
+        C.unstack(x.q_AN),
+        C.unstack(x.w_A),
+    )
 
 
 def _from_c(xc) -> PhysState:
@@ -239,6 +278,35 @@ def asteroid_rate(model: Model, params: PhysParams, t, w_A):
     return jnp.stack(w, axis=-1), jnp.stack(dw, axis=-1)
 
 
+def com_offset_B(model: Model, params: PhysParams, m):
+    """Centre-of-mass offset from the cube's geometric centre [m], body frame, at mass m [kg]:
+    r_com = (m0 com0 - (m0 - m) tank) / m (the fuel-flow model of :mod:`.spacecraft`)."""
+    burnt = params.m0 - m
+    return (params.m0 * params.com0_B - burnt[..., None] * jnp.asarray(model.tank_m, params.com0_B.dtype)) / m[
+        ..., None
+    ]
+
+
+def hull_level_c(model: Model, params: PhysParams, r, q_BN, q_AN, m):
+    """Component form of :func:`hull_level` (r, quaternions as tuples; m an array)."""
+    C_NA, C_NB = C.dcm(q_AN), C.dcm(q_BN)
+    dcm_AB = tuple(
+        tuple(C_NA[0][i] * C_NB[0][j] + C_NA[1][i] * C_NB[1][j] + C_NA[2][i] * C_NB[2][j] for j in range(3))
+        for i in range(3)
+    )
+    burnt = params.m0 - m
+    inv_m = 1.0 / m
+    r_com = tuple((params.m0 * params.com0_B[..., i] - burnt * model.tank_m[i]) * inv_m for i in range(3))
+    return contact.hull_level_c(C.unstack(params.axes_m), r, dcm_AB, r_com, model.side_m)
+
+
+def hull_level(model: Model, params: PhysParams, r_A, q_BN, q_AN, m):
+    """f_min of the hull against the asteroid (:func:`.contact.hull_level`): the spacecraft's cube of
+    side ``model.side_m`` at attitude q_BN, centre of mass r_A [m] in A, asteroid attitude q_AN, mass
+    m [kg]. The hull touches the surface iff the value is <= 1."""
+    return hull_level_c(model, params, C.unstack(r_A), C.unstack(q_BN), C.unstack(q_AN), m)
+
+
 def derivatives(model: Model, params: PhysParams, t, x: PhysState, thrust_N) -> PhysState:
     """Time derivative of the state for actual thruster thrusts ``thrust_N`` (k,) [N]."""
     return _from_c(_deriv_c(model, _step_const(model, params, thrust_N), t, _to_c(x)))
@@ -250,23 +318,26 @@ def rk4_step(model: Model, params: PhysParams, t, x: PhysState, thrust_N, dt_s) 
 
 
 def rk4_steps(model: Model, params: PhysParams, t, x: PhysState, thrust_N, dt_s, n: int, stop=None):
-    """``n`` RK4 steps (unrolled) with thrust held; returns (t, x, stopped).
+    """``n`` RK4 steps (unrolled) with thrust held; returns (t, x, code).
 
-    ``stop(x_components) -> bool`` (optional): the state freezes at the first step after which it is
-    true (used for the landing condition).
+    ``stop(x_components)`` (optional) -> a bool or an int32 reason code (0: go on): the state freezes at
+    the first step after which it is non-zero, and ``code`` is that step's value (int32; 0 if it never
+    stopped), so the caller knows why without recomputing the condition.
     """
     k = _step_const(model, params, thrust_N)
     xc = _to_c(x)
 
     def body(carry, _):
-        t, xc, stopped = carry
+        t, xc, code = carry
         xn = _rk4_c(model, k, t, xc, dt_s)
         if stop is None:
-            return (t + dt_s, xn, stopped), None
+            return (t + dt_s, xn, code), None
+        stopped = code != 0
         xc = jax.tree.map(lambda a, b: jnp.where(stopped, a, b), xc, xn)
         t = jnp.where(stopped, t, t + dt_s)
-        return (t, xc, stopped | stop(xc)), None
+        code = jnp.where(stopped, code, jnp.asarray(stop(xc)).astype(jnp.int32))
+        return (t, xc, code), None
 
-    stopped = jnp.zeros(jnp.shape(t), bool)
-    (t, xc, stopped), _ = jax.lax.scan(body, (t, xc, stopped), None, length=n)
-    return t, _from_c(xc), stopped
+    code = jnp.zeros(jnp.shape(t), jnp.int32)
+    (t, xc, code), _ = jax.lax.scan(body, (t, xc, code), None, length=n)
+    return t, _from_c(xc), code

@@ -197,8 +197,9 @@ def point_mass_components(x, y, z, mu):
 def ellipsoid_acceleration_general(r, axes, mu):
     """Acceleration [m/s^2] of a homogeneous triaxial ellipsoid a >= b >= c (Carlson R_D form)."""
     a2 = jnp.broadcast_to(jnp.asarray(axes, dtype=r.dtype) ** 2, r.shape)
-    g = general_components(r[..., 0], r[..., 1], r[..., 2], a2[..., 0], a2[..., 1], a2[..., 2],
-                           jnp.asarray(mu, dtype=r.dtype))
+    g = general_components(
+        r[..., 0], r[..., 1], r[..., 2], a2[..., 0], a2[..., 1], a2[..., 2], jnp.asarray(mu, dtype=r.dtype)
+    )
     return jnp.stack(g, axis=-1)
 
 

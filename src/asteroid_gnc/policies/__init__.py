@@ -44,6 +44,17 @@ def _from_file(spec: str, env):
     return pol
 
 
+def observation_overrides(name: str) -> dict:
+    """The observation-model fields (``env.OBSERVATION_FIELDS``) a trained policy was trained with,
+    as ``{"reward.v0_ms": ..., ...}`` overrides (the defaults where its training changed none); ``{}``
+    for a policy that is not a trained policy file."""
+    from .trained import shipped_names, training_observation
+
+    if name.endswith(".npz") or name in shipped_names():
+        return training_observation(name)
+    return {}
+
+
 def make_policy(name: str, env, mode: str = "sample"):
     """A registered policy by name (see ``REGISTRY``), a shipped trained policy (``paper``, ...),
     a policy file or training checkpoint (``.npz``), or ``file.py[:factory]`` returning one.
@@ -56,5 +67,7 @@ def make_policy(name: str, env, mode: str = "sample"):
         return _from_file(name, env)
     if name.endswith(".npz") or name in shipped_names():
         return TrainedPolicy(name, env, mode=mode)
-    raise ValueError(f"unknown policy {name!r}; allowed: {', '.join(sorted(REGISTRY) + shipped_names())}, "
-                     "a policy or checkpoint .npz, or a file.py[:factory]")
+    raise ValueError(
+        f"unknown policy {name!r}; allowed: {', '.join(sorted(REGISTRY) + shipped_names())}, "
+        "a policy or checkpoint .npz, or a file.py[:factory]"
+    )

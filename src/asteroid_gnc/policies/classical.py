@@ -34,8 +34,9 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
+from ..physics import dynamics
 from ..physics import quaternion as quat
-from .scripted import _deadband_sign, allocate
+from .scripted import allocate, deadband_sign
 
 
 def _tgo_quartic(r, v, g, gamma, lo=1.0, hi=2e5, iters=60):
@@ -70,8 +71,18 @@ class ClassicalGuidance:
 
     T_GO_FLOOR_S = 30.0
 
-    def __init__(self, env, law="drdv", nav="ideal", gamma=2e-6, aim_fraction=0.95, t_d_s=20.0, att_db=0.005,
-                 alpha=0.3, beta=0.02):
+    def __init__(
+        self,
+        env,
+        law="drdv",
+        nav="ideal",
+        gamma=2e-6,
+        aim_fraction=0.95,
+        t_d_s=20.0,
+        att_db=0.005,
+        alpha=0.3,
+        beta=0.02,
+    ):
         if law not in ("drdv", "zemzev") or nav not in ("ideal", "seeker"):
             raise ValueError(f"law must be drdv|zemzev and nav ideal|seeker, got {law!r}, {nav!r}")
         self.law, self.nav = law, nav
@@ -106,8 +117,8 @@ class ClassicalGuidance:
             aim = info["site_A"] + (self.aim_fraction * self.d) * info["normal_A"]
             r, v = info["r_A"] - aim, info["v_A"]
             w, dw, rA = info["w_A"], info["dw_A"], info["r_A"]
-            cr = jnp.cross
-            g = info["g_A"] + info["srp_A"] - 2.0 * cr(w, v) - cr(w, cr(w, rA)) - cr(dw, rA)
+            cor, cen, eul = dynamics.rotating_frame_terms(w, dw, rA, v)
+            g = info["g_A"] + info["srp_A"] - 2.0 * cor - cen - eul
             p_new, v_new = carry["p"], carry["v"]
             t_go, t_f = self._t_go(carry, r, v, g)
             a = guidance_accel(self.law, r, v, g, t_go)
@@ -137,9 +148,15 @@ class ClassicalGuidance:
             thrust = jnp.full((r.shape[0], len(self.dirs)), self.thrust_nominal, self.dtype)
             w_B = info["w_B"]
         att = 2.0 * dq[:, 1:4] * jnp.sign(dq[:, :1] + 1e-12) + self.t_d_s * w_B
-        residual, fire = self.modulate(carry["residual"], F_B, thrust, -_deadband_sign(att, self.att_db))
-        new = {"residual": residual, "p": p_new, "v": v_new, "started": jnp.ones_like(carry["started"]),
-               "t_f": t_f, "t": carry["t"] + self.period}
+        residual, fire = self.modulate(carry["residual"], F_B, thrust, -deadband_sign(att, self.att_db))
+        new = {
+            "residual": residual,
+            "p": p_new,
+            "v": v_new,
+            "started": jnp.ones_like(carry["started"]),
+            "t_f": t_f,
+            "t": carry["t"] + self.period,
+        }
         return new, fire
 
     def modulate(self, residual, F_B, thrust_N, torque_sign):

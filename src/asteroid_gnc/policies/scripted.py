@@ -32,7 +32,8 @@ def allocate(force_sign, torque_sign, directions, torque_arms):
     return ((a >= 0) & (b >= 0) & (a + b > 0)).astype(force_sign.dtype)
 
 
-def _deadband_sign(x, db):
+def deadband_sign(x, db):
+    """sign(x) outside the dead band |x| <= db, 0 inside (in x's dtype)."""
     return jnp.where(x > db, 1.0, jnp.where(x < -db, -1.0, 0.0)).astype(x.dtype)
 
 
@@ -44,7 +45,12 @@ class ScriptedSeekerPolicy:
         self.arms = env.model.torque_arms
         self.dtype = env.dtype
         self.t_lead_s, self.angle_db_rad, self.v_db_ms, self.t_d_s, self.att_db = (
-            t_lead_s, angle_db_rad, v_db_ms, t_d_s, att_db)
+            t_lead_s,
+            angle_db_rad,
+            v_db_ms,
+            t_d_s,
+            att_db,
+        )
 
     def init(self, key, n):
         return jnp.zeros((n,), self.dtype)
@@ -53,11 +59,11 @@ class ScriptedSeekerPolicy:
         raw = obs * jnp.asarray(OBS_SCALE, obs.dtype)
         th, dth, v_err = raw[:, 0:2], raw[:, 2:4], raw[:, 4]
         dq, w = raw[:, 6:10], raw[:, 10:13]
-        lat = _deadband_sign(th + self.t_lead_s * dth, self.angle_db_rad)  # toward the target: +x_S, +y_S
-        axial = -_deadband_sign(v_err, self.v_db_ms)  # speed up = push along -Z
+        lat = deadband_sign(th + self.t_lead_s * dth, self.angle_db_rad)  # toward the target: +x_S, +y_S
+        axial = -deadband_sign(v_err, self.v_db_ms)  # speed up = push along -Z
         force_sign = jnp.concatenate([lat, axial[:, None]], axis=1)
         att = 2.0 * dq[:, 1:4] * jnp.sign(dq[:, :1] + 1e-12) + self.t_d_s * w
-        torque_sign = -_deadband_sign(att, self.att_db)
+        torque_sign = -deadband_sign(att, self.att_db)
         return carry, allocate(force_sign, torque_sign, self.dirs, self.arms)
 
 

@@ -20,65 +20,50 @@ import numpy as np
 
 from ..learning import checkpoint as ck
 from ..learning import normalizer as nz
-from ..learning.networks import ARCHS, DISTS, RecurrentMLP, count_params, policy_sizes, sample_action
+from ..learning.networks import ARCHS, DISTS, RecurrentMLP, policy_sizes, sample_action
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-
-
-def shipped_path(name: str) -> str:
-    return os.path.join(HERE, f"{name}.npz")
-
-
-def shipped_names() -> list[str]:
-    return sorted(f[:-4] for f in os.listdir(HERE) if f.endswith(".npz"))
-
-
-def save_policy(prefix: str, model, obs_stats, arch: str, normalize_obs: bool, info: dict,
-                dist: str = "gaussian") -> None:
-    """Write ``prefix.npz`` (float32 arrays + embedded metadata) and ``prefix.json`` (the metadata)."""
-    import json
-
-    net = model.policy
-    arrays = {f"policy{k}": np.asarray(v, np.float32) for k, v in ck.tree_to_arrays(net).items()}
-    arrays["log_std"] = np.asarray(model.log_std, np.float32)
-    arrays["obs_count"] = np.asarray(obs_stats.count, np.float32)
-    arrays["obs_mean"] = np.asarray(obs_stats.mean, np.float32)
-    arrays["obs_m2"] = np.asarray(obs_stats.m2, np.float32)
-    (n1, n2, n3), recurrent = policy_sizes(arch, 13, int(model.log_std.shape[0]))
-    meta = {"kind": "policy", "arch": arch, "dist": dist, "obs_dim": 13, "act_dim": int(model.log_std.shape[0]),
-            "sizes": [n1, n2, n3], "recurrent": recurrent, "normalize_obs": bool(normalize_obs),
-            "policy_params": count_params(net), "weights_bytes_f32": int(sum(a.size for k, a in arrays.items()
-                                                                           if k.startswith("policy")) * 4),
-            **info}
-    ck.save_arrays(prefix + ".npz", arrays, meta)
-    from ..learning.checkpoint import atomic_write_bytes
-
-    atomic_write_bytes(prefix + ".json", (json.dumps(meta, indent=1, sort_keys=True) + "\n").encode())
+shipped_path, shipped_names = ck.shipped_path, ck.shipped_names  # re-exported
 
 
 def _policy_from_checkpoint(path: str):
     arrays, meta = ck.load_arrays(path, kind="checkpoint")
+    try:
+        return _policy_arrays_of_checkpoint(arrays, meta)
+    except (KeyError, IndexError, TypeError, AttributeError) as e:
+        raise ck.CheckpointError(f"{path}: checkpoint lacks {e} (or it is malformed)") from None
+
+
+def _policy_arrays_of_checkpoint(arrays: dict, meta: dict):
     arch = meta["arch"]
     pre = ".params.policy"
-    pol = {k[len(pre):]: v[0] for k, v in arrays.items() if k.startswith(pre)}
+    pol = {k[len(pre) :]: v[0] for k, v in arrays.items() if k.startswith(pre)}
     out = {f"policy{k}": v for k, v in pol.items()}
     out["log_std"] = arrays[".params.log_std"][0]
     out["obs_count"] = arrays[".obs_stats.count"][0]
     out["obs_mean"] = arrays[".obs_stats.mean"][0]
     out["obs_m2"] = arrays[".obs_stats.m2"][0]
-    info = {"kind": "policy", "arch": arch, "dist": meta["run_config"]["ppo"].get("dist", "gaussian"),
-            "obs_dim": 13, "act_dim": int(out["log_std"].shape[0]),
-            "normalize_obs": bool(meta["run_config"]["ppo"]["normalize_obs"]), "updates": meta["updates"],
-            "env_steps": meta["env_steps"], "env_preset": meta["env_preset"]}
+    info = {
+        "kind": "policy",
+        "arch": arch,
+        "dist": meta["run_config"]["ppo"].get("dist", "gaussian"),
+        "obs_dim": 13,
+        "act_dim": int(out["log_std"].shape[0]),
+        "normalize_obs": bool(meta["run_config"]["ppo"]["normalize_obs"]),
+        "updates": meta["updates"],
+        "env_steps": meta["env_steps"],
+        "env_preset": meta["env_preset"],
+        "env_overrides": dict(meta["run_config"].get("env_overrides") or {}),
+    }
     return out, info
 
 
 def read_policy(path: str):
     """(network, normaliser RunningStats, metadata) from a policy file or a checkpoint, checked."""
-    if not os.path.sep in path and not path.endswith(".npz") and path in shipped_names():
-        path = shipped_path(path)
+    path = ck.resolve_policy(path)
     if not os.path.isfile(path):
-        raise ck.CheckpointError(f"{path}: no such policy file (shipped policies: {', '.join(shipped_names()) or 'none'})")
+        raise ck.CheckpointError(
+            f"{path}: no such policy file (shipped policies: {', '.join(shipped_names()) or 'none'})"
+        )
     _, meta = ck.load_arrays(path)
     if meta.get("kind") == "checkpoint":
         arrays, meta = _policy_from_checkpoint(path)
@@ -88,26 +73,63 @@ def read_policy(path: str):
     if arch not in ARCHS:
         raise ck.CheckpointError(f"{path}: unknown architecture {arch!r}")
     if meta.get("dist", "gaussian") not in DISTS:
-        raise ck.CheckpointError(f"{path}: unknown action distribution {meta.get('dist')!r}; allowed: {', '.join(DISTS)}")
+        raise ck.CheckpointError(
+            f"{path}: unknown action distribution {meta.get('dist')!r}; allowed: {', '.join(DISTS)}"
+        )
     if meta.get("obs_dim") != 13:
         raise ck.CheckpointError(f"{path}: observation size {meta.get('obs_dim')}, this package's is 13")
-    act_dim = int(meta.get("act_dim", 0))
+    act_dim = meta.get("act_dim")
+    if not (isinstance(act_dim, int) and not isinstance(act_dim, bool) and act_dim >= 1):
+        raise ck.CheckpointError(f"{path}: metadata act_dim = {act_dim!r}, expected a positive integer")
+    normalize_obs = meta.get("normalize_obs", True)
+    if not isinstance(normalize_obs, bool):
+        raise ck.CheckpointError(f"{path}: metadata normalize_obs = {normalize_obs!r}, expected true or false")
     (n1, n2, n3), recurrent = policy_sizes(arch, 13, act_dim)
-    template = RecurrentMLP(jax.random.PRNGKey(0), 13, n1, n2, n3, act_dim, jnp.float32, recurrent=recurrent)
     import equinox as eqx
 
-    params_t, static = eqx.partition(template, eqx.is_array)
-    pol = {k[len("policy"):]: v for k, v in arrays.items() if k.startswith("policy")}
+    # shapes only: no initialisation is computed (or compiled) for a network the file overwrites
+    template = eqx.filter_eval_shape(
+        RecurrentMLP, jax.random.PRNGKey(0), 13, n1, n2, n3, act_dim, jnp.float32, recurrent=recurrent
+    )
+    params_t, static = eqx.partition(template, lambda x: isinstance(x, jax.ShapeDtypeStruct))
+    pol = {k[len("policy") :]: v for k, v in arrays.items() if k.startswith("policy")}
     params = ck.arrays_to_tree(pol, params_t, path)
     for k, shape in (("log_std", (act_dim,)), ("obs_mean", (13,)), ("obs_m2", (13,)), ("obs_count", ())):
         if k not in arrays or arrays[k].shape != shape:
             raise ck.CheckpointError(f"{path}: {k} missing or not of shape {shape}")
     for k, a in arrays.items():
-        if not np.all(np.isfinite(a)):
-            raise ck.CheckpointError(f"{path}: {k} holds non-finite values")
-    stats = nz.RunningStats(jnp.asarray(arrays["obs_count"]), jnp.asarray(arrays["obs_mean"]), jnp.asarray(arrays["obs_m2"]))
+        ck.check_numeric(path, k, a)
+    ck.check_normalizer(path, arrays, 13, used=normalize_obs)
+    stats = nz.RunningStats(
+        jnp.asarray(arrays["obs_count"]), jnp.asarray(arrays["obs_mean"]), jnp.asarray(arrays["obs_m2"])
+    )
     meta = dict(meta, log_std=np.asarray(arrays["log_std"]).tolist())
     return eqx.combine(params, static), stats, meta
+
+
+def training_observation(path: str, meta: dict | None = None) -> dict:
+    """``{field: value}`` of ``env.OBSERVATION_FIELDS`` in the policy's training environment (its
+    metadata's ``env_overrides``, else the defaults). ``meta``: the metadata :func:`read_policy`
+    returned, if already read."""
+    from ..config import make_config
+    from ..env import OBSERVATION_FIELDS
+
+    if meta is None:  # the metadata only (NumPy; no JAX array is made before the CLI sets JAX up)
+        _, meta = ck.load_arrays(ck.resolve_policy(path))
+        if meta.get("kind") == "checkpoint":
+            meta = {
+                "env_overrides": (meta.get("run_config") or {}).get("env_overrides"),
+                "env_preset": meta.get("env_preset"),
+            }
+    over = meta.get("env_overrides") or {}
+    if not isinstance(over, dict):
+        raise ck.CheckpointError(f"{path}: metadata env_overrides is not a table")
+    cfg = make_config(meta.get("env_preset") or "paper")
+    out = {}
+    for f in OBSERVATION_FIELDS:
+        sec, name = f.split(".")
+        out[f] = float(over.get(f, getattr(getattr(cfg, sec), name)))
+    return out
 
 
 MODES = ("greedy", "sample")
@@ -130,6 +152,15 @@ class TrainedPolicy:
         self.normalize_obs = bool(self.meta.get("normalize_obs", True))
         self.log_std = jnp.asarray(self.meta["log_std"], jnp.float32)
         self.dist = self.meta.get("dist", "gaussian")
+        if env is not None:
+            want = training_observation(path, self.meta)
+            have = {f: float(getattr(getattr(env.config, f.split(".")[0]), f.split(".")[1])) for f in want}
+            if want != have:
+                sets = " ".join(f"--set {k}={v:g}" for k, v in want.items())
+                raise ValueError(
+                    f"{path}: trained with observation fields {want}, this environment has {have}: the "
+                    f"policy would see another v_error (fly it with {sets})"
+                )
         if env is not None and env.n_thrusters != int(self.meta["act_dim"]):
             raise ValueError(f"{path}: policy has {self.meta['act_dim']} outputs, env has {env.n_thrusters} thrusters")
 

@@ -1,0 +1,393 @@
+"""Training recipes: one command from nothing to the policy file that ships.
+
+A recipe (TOML, ``src/asteroid_gnc/recipes/<name>.toml`` or any path) names the architecture, the
+training preset, the seed, shared PPO and environment overrides, a list of stages (each a budget and
+its own overrides: a sharpening, a learning-rate drop, a wider spin range) and the validation that
+picks the policy to ship::
+
+    name = "compact"
+    arch = "compact"
+    preset = "paper"
+    seed = 0
+    [ppo]                      # PPOConfig fields for every stage
+    dist = "bernoulli"
+    [env]                      # environment overrides for every stage (section.field = value)
+    "reward.zeta" = 30.0
+    [[stage]]
+    name = "main"
+    total_env_steps = 12_000_000
+    ppo = { test_episodes = 512, test_every = 20 }
+    [[stage]]
+    name = "sharpen"
+    total_env_steps = 8_000_000
+    ppo = { init_sharpen = 2.0, lr_policy = 5e-5 }
+    [validation]
+    preset = "paper"
+    seed = 2                   # held out: no training test (ppo.test_seed) and no reported test (0, 1)
+    episodes = 2048
+
+``run_recipe`` trains the stages in order in ``RUN/<i>-<name>/`` (each a :class:`.train.Trainer` run,
+each stage after the first starting from the previous stage's final checkpoint), flies every
+candidate (each stage's best periodic-test policy and the last stage's final one) greedily on the
+validation episodes, and writes the winner (best good landing by criterion ``paper``, then lower
+mean fuel) to ``RUN/policy.npz`` + ``.json`` with its provenance: the recipe and its hash, the
+commit, the seed, every candidate's validation figures. Killed at any moment, the same command
+continues where it stopped: a stage with a checkpoint resumes from it bit-exactly, a finished stage
+is skipped, the validation is recomputed (it is deterministic).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import subprocess
+import sys
+import tomllib
+
+import numpy as np
+
+HERE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "recipes")
+_TOP = {"name", "description", "arch", "preset", "seed", "ppo", "env", "stage", "validation"}
+_STAGE = {"name", "total_env_steps", "ppo", "env"}
+_VALID = {"preset", "seed", "episodes"}
+#: PPO fields a recipe must not set: the recipe owns them (arch, preset, seed, budget per stage)
+_OWNED = {"arch", "preset", "seed", "total_env_steps"}
+
+
+class RecipeError(ValueError):
+    """A recipe file that cannot be used (named, with the reason)."""
+
+
+class Interrupted(Exception):
+    """A stage stopped (SIGINT / SIGTERM) before its budget; the same command resumes it."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Stage:
+    name: str
+    total_env_steps: int
+    ppo: dict
+    env: dict
+
+
+@dataclasses.dataclass(frozen=True)
+class Recipe:
+    name: str
+    description: str
+    arch: str
+    preset: str
+    seed: int
+    ppo: dict
+    env: dict
+    stages: tuple
+    validation: dict
+    source: str  # the file's text (kept in the policy's provenance)
+    path: str
+
+    @property
+    def sha256(self) -> str:
+        return hashlib.sha256(self.source.encode()).hexdigest()[:16]
+
+    def stage_config(self, i: int, seed: int | None = None):
+        """(PPOConfig, environment overrides) of stage ``i`` (0-based)."""
+        from .learning.config import PPOConfig
+
+        st = self.stages[i]
+        kw = dict(
+            self.ppo,
+            **st.ppo,
+            arch=self.arch,
+            preset=self.preset,
+            seed=self.seed if seed is None else seed,
+            total_env_steps=st.total_env_steps,
+        )
+        return PPOConfig().replace(**kw), dict(self.env, **st.env)
+
+
+def recipe_names() -> list[str]:
+    """Recipes shipped with the package."""
+    return sorted(f[:-5] for f in os.listdir(HERE) if f.endswith(".toml"))
+
+
+def _check_keys(where: str, d: dict, allowed: set):
+    unknown = set(d) - allowed
+    if unknown:
+        raise RecipeError(f"{where}: unknown keys {', '.join(sorted(unknown))}; allowed: {', '.join(sorted(allowed))}")
+
+
+def load_recipe(name_or_path: str) -> Recipe:
+    """Read and check a recipe: a shipped name (:func:`recipe_names`) or a path to a TOML file.
+    Every stage's PPO config and environment overrides are validated here, before any training."""
+    from .config import make_config, with_overrides
+
+    path = name_or_path
+    if not os.path.isfile(path):
+        if os.sep in name_or_path or name_or_path.endswith(".toml"):
+            raise RecipeError(f"{name_or_path}: no such recipe file")
+        path = os.path.join(HERE, f"{name_or_path}.toml")
+        if not os.path.isfile(path):
+            raise RecipeError(
+                f"unknown recipe {name_or_path!r}; shipped recipes: {', '.join(recipe_names())} "
+                "(or pass a path to a .toml file)"
+            )
+    with open(path, "rb") as f:
+        source = f.read().decode()
+    try:
+        d = tomllib.loads(source)
+    except tomllib.TOMLDecodeError as e:
+        raise RecipeError(f"{path}: not valid TOML: {e}") from None
+    _check_keys(path, d, _TOP)
+    for k in ("name", "arch", "preset", "stage", "validation"):
+        if k not in d:
+            raise RecipeError(f"{path}: missing {k!r}")
+    stages = d["stage"]
+    if not isinstance(stages, list) or not stages:
+        raise RecipeError(f"{path}: 'stage' must be a non-empty array of tables ([[stage]])")
+    parsed = []
+    for i, st in enumerate(stages):
+        _check_keys(f"{path}: stage {i + 1}", st, _STAGE)
+        if "name" not in st or "total_env_steps" not in st:
+            raise RecipeError(f"{path}: stage {i + 1} needs 'name' and 'total_env_steps'")
+        if not str(st["name"]).replace("-", "").replace("_", "").isalnum():
+            raise RecipeError(f"{path}: stage name {st['name']!r}: letters, digits, '-' and '_' only")
+        parsed.append(Stage(str(st["name"]), st["total_env_steps"], dict(st.get("ppo", {})), dict(st.get("env", {}))))
+    val = dict(d["validation"])
+    _check_keys(f"{path}: validation", val, _VALID)
+    val = {"preset": val.get("preset", "paper"), "seed": val.get("seed", 2), "episodes": val.get("episodes", 2048)}
+    for k in ("seed", "episodes"):
+        if not isinstance(val[k], int) or isinstance(val[k], bool) or val[k] < (1 if k == "episodes" else 0):
+            raise RecipeError(
+                f"{path}: validation.{k} = {val[k]!r}: expected a {'positive' if k == 'episodes' else 'non-negative'} integer"
+            )
+    if not str(d["name"]).replace("-", "").replace("_", "").isalnum():
+        raise RecipeError(f"{path}: name {d['name']!r}: letters, digits, '-' and '_' only")
+    seed = d.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise RecipeError(f"{path}: seed = {seed!r}: expected a non-negative integer")
+    rec = Recipe(
+        name=str(d["name"]),
+        description=str(d.get("description", "")),
+        arch=d["arch"],
+        preset=d["preset"],
+        seed=seed,
+        ppo=dict(d.get("ppo", {})),
+        env=dict(d.get("env", {})),
+        stages=tuple(parsed),
+        validation=val,
+        source=source,
+        path=os.path.abspath(path),
+    )
+    owned = (_OWNED & set(rec.ppo)) | {k for s in rec.stages for k in _OWNED & set(s.ppo)}
+    if owned:
+        raise RecipeError(
+            f"{path}: {', '.join(sorted(owned))} belong to the recipe's top level or its stages, not to a [ppo] table"
+        )
+    try:
+        for i in range(len(rec.stages)):
+            cfg, env = rec.stage_config(i)
+            if i == 0 and cfg.init_sharpen != 1.0:
+                raise RecipeError(
+                    f"{path}: stage 1 has init_sharpen = {cfg.init_sharpen}: sharpening needs a previous stage"
+                )
+            with_overrides(make_config(cfg.preset), env)
+        with_overrides(make_config(val["preset"]), {})
+    except RecipeError:
+        raise
+    except ValueError as e:
+        raise RecipeError(f"{path}: {e}") from None
+    return rec
+
+
+def _commit() -> str:
+    here = os.path.dirname(os.path.abspath(__file__))
+    try:
+        out = subprocess.run(["git", "-C", here, "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10)
+        dirty = subprocess.run(
+            ["git", "-C", here, "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+        )
+        if out.returncode == 0:
+            return out.stdout.strip() + ("+modified" if dirty.stdout.strip() else "")
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return "unknown"
+
+
+def stage_dir(run_dir: str, i: int, stage: Stage) -> str:
+    return os.path.join(run_dir, f"{i + 1}-{stage.name}")
+
+
+def _stage_done(path: str, total: int) -> bool:
+    from .learning import checkpoint as ck
+
+    ckpt = os.path.join(path, "checkpoint.npz")
+    if not os.path.isfile(ckpt):
+        return False
+    _, meta = ck.load_arrays(ckpt, kind="checkpoint")
+    return int(meta["env_steps"]) >= total
+
+
+def validate(path: str, preset: str, seed: int, episodes: int, progress: bool = False) -> dict:
+    """Greedy Monte Carlo of the policy file ``path`` on ``episodes`` episodes of ``seed`` (float32):
+    good landing by both criteria, mean fuel, causes."""
+    from .config import make_config, with_overrides
+    from .env import Env
+    from .evaluation import monte_carlo, summarize
+    from .policies.trained import TrainedPolicy, training_observation
+
+    # the held-out episodes of the validation preset, observed as in training (env.OBSERVATION_FIELDS)
+    env = Env(with_overrides(make_config(preset, dtype="float32"), training_observation(path)))
+    res = monte_carlo(
+        env,
+        TrainedPolicy(path, env, mode="greedy"),
+        episodes,
+        seed=seed,
+        progress=progress,
+        label=f"validate {os.path.basename(os.path.dirname(path))}/{os.path.basename(path)}",
+    )
+    s = summarize(res)
+    fuel = s["fuel_kg"]["mean"]
+    return {
+        "good_landing_pct": s["good_landing_pct"],
+        "good_landing_aim_pct": s["good_landing_aim_pct"],
+        "fuel_kg_mean": fuel if np.isfinite(fuel) else None,  # None: nothing landed (strict JSON)
+        "causes": s["causes"],
+        "episodes": episodes,
+        "seed": seed,
+        "preset": preset,
+        "act": "greedy",
+        "dtype": "float32",
+    }
+
+
+def run_recipe(
+    recipe: Recipe,
+    run_dir: str,
+    seed: int | None = None,
+    progress: bool = True,
+    log=lambda msg: print(msg, file=sys.stderr),
+    tensorboard: bool = True,
+) -> dict:
+    """Train every stage of ``recipe`` in ``run_dir`` (resuming where a previous call stopped),
+    validate the candidates and write ``run_dir/policy.npz`` (+ ``.json``). Returns its metadata.
+    ``tensorboard``: also write each stage's TensorBoard events (``tb/``; the JSONL log is always written).
+    Holds ``run_dir``'s lock throughout (each stage's trainer locks its own folder): a second process on
+    the same folder fails at once with :class:`.train.RunLocked`."""
+    from .learning.train import RunLock
+
+    os.makedirs(run_dir, exist_ok=True)
+    lock = RunLock(run_dir)
+    try:
+        return _run_recipe(recipe, run_dir, seed, progress, log, tensorboard)
+    finally:
+        lock.release()
+
+
+def _run_recipe(recipe, run_dir, seed, progress, log, tensorboard) -> dict:
+    from .learning import checkpoint as ck
+    from .learning.train import Trainer
+
+    seed = recipe.seed if seed is None else seed
+    marker = os.path.join(run_dir, "recipe.json")
+    ident = {"recipe": recipe.name, "recipe_sha256": recipe.sha256, "seed": seed}
+    if os.path.isfile(marker):
+        with open(marker) as f:
+            old = json.load(f)
+        if {k: old.get(k) for k in ident} != ident:
+            raise RecipeError(
+                f"{run_dir} holds a run of {old.get('recipe')!r} (recipe hash "
+                f"{old.get('recipe_sha256')}, seed {old.get('seed')}), not of {recipe.name!r} "
+                f"({recipe.sha256}, seed {seed}): use another --run"
+            )
+        started_at = old.get("commit", "unknown")
+    else:
+        started_at = _commit()
+        ck.atomic_write_bytes(
+            marker, (json.dumps(dict(ident, commit=started_at, source=recipe.source), indent=1) + "\n").encode()
+        )
+    prev_ckpt = None
+    for i, st in enumerate(recipe.stages):
+        cfg, env_over = recipe.stage_config(i, seed)
+        sdir = stage_dir(run_dir, i, st)
+        if _stage_done(sdir, cfg.total_env_steps):
+            log(f"[{recipe.name}] stage {i + 1}/{len(recipe.stages)} {st.name}: done")
+        else:
+            resume = os.path.isfile(os.path.join(sdir, "checkpoint.npz"))
+            log(
+                f"[{recipe.name}] stage {i + 1}/{len(recipe.stages)} {st.name}: "
+                f"{'resuming' if resume else 'starting'} ({cfg.total_env_steps:,} env-steps)"
+            )
+            tr = Trainer(
+                sdir,
+                cfg,
+                env_over,
+                resume=resume,
+                progress=progress,
+                tensorboard=tensorboard,
+                init_from=None if resume else prev_ckpt,
+            )
+            tr.run()
+            if int(tr.state.env_steps[0]) < cfg.total_env_steps:
+                raise Interrupted(
+                    f"stage {st.name} stopped at {int(tr.state.env_steps[0]):,} env-steps; "
+                    "run the same command to resume"
+                )
+        prev_ckpt = os.path.join(sdir, "checkpoint.npz")
+    # validation: each stage's best periodic-test policy and the last stage's final policy
+    cands = [os.path.join(stage_dir(run_dir, i, st), "best.npz") for i, st in enumerate(recipe.stages)]
+    cands.append(os.path.join(stage_dir(run_dir, len(recipe.stages) - 1, recipe.stages[-1]), "policy.npz"))
+    cands = [c for c in cands if os.path.isfile(c)]
+    v = recipe.validation
+    results = {}
+    for c in cands:
+        results[os.path.relpath(c, run_dir)] = r = validate(c, v["preset"], v["seed"], v["episodes"], progress)
+        log(
+            f"[{recipe.name}] validation {os.path.relpath(c, run_dir)}: good landing {r['good_landing_pct']:.2f} % "
+            f"(aim {r['good_landing_aim_pct']:.2f} %), fuel {r['fuel_kg_mean'] or float('nan'):.3f} kg"
+        )
+    score = lambda k: (
+        results[k]["good_landing_pct"],  # noqa: E731
+        -(results[k]["fuel_kg_mean"] if results[k]["fuel_kg_mean"] is not None else 1e9),
+    )
+    chosen = max(results, key=score)
+    arrays, meta = ck.load_arrays(os.path.join(run_dir, chosen), kind="policy")
+    meta = dict(
+        meta,
+        provenance={
+            "recipe": recipe.name,
+            "recipe_sha256": recipe.sha256,
+            "recipe_source": recipe.source,
+            "command": f"asteroid-gnc train --recipe {recipe.name if recipe.path == os.path.join(HERE, recipe.name + '.toml') else recipe.path} "
+            f"--seed {seed} --run {run_dir}",
+            "commit": started_at,
+            "commit_at_selection": _commit(),
+            "seed": seed,
+            "chosen": chosen,
+            "selected_by": f"greedy validation, preset {v['preset']}, seed {v['seed']}, {v['episodes']} episodes "
+            "(criterion paper, then lower mean fuel)",
+            "validation": results,
+        },
+    )
+    prefix = os.path.join(run_dir, "policy")
+    ck.save_arrays(prefix + ".npz", arrays, meta)
+    ck.atomic_write_bytes(prefix + ".json", (ck.dumps_strict(meta, indent=1, sort_keys=True) + "\n").encode())
+    log(f"[{recipe.name}] wrote {prefix}.npz (chosen: {chosen})")
+    return meta
+
+
+def ship(prefix: str, name: str) -> list[str]:
+    """Install the policy file ``prefix.npz`` (+ ``.json``) as the package's shipped policy ``name``
+    (checked by loading it first); returns the written paths."""
+    from .learning import checkpoint as ck
+    from .policies.trained import read_policy, shipped_path
+
+    read_policy(prefix + ".npz")
+    arrays, meta = ck.load_arrays(prefix + ".npz", kind="policy")
+    dest = shipped_path(name)[:-4]
+    ck.save_arrays(dest + ".npz", arrays, meta)
+    ck.atomic_write_bytes(dest + ".json", (ck.dumps_strict(meta, indent=1, sort_keys=True) + "\n").encode())
+    return [dest + ".npz", dest + ".json"]

@@ -1,0 +1,168 @@
+"""Training recipes: file checks, a two-stage run end to end, bit-exact resume after a stop inside a
+stage, validation and the provenance of the policy file it writes."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from asteroid_gnc import recipe as R
+from asteroid_gnc.learning import checkpoint as ck
+
+TINY = """
+name = "tiny"
+description = "two tiny stages"
+arch = "compact"
+preset = "paper"
+seed = 3
+
+[ppo]
+dist = "bernoulli"
+n_envs = 8
+rollout_steps = 60
+bptt_chunk = 20
+minibatches = 2
+epochs = 1
+checkpoint_every = 1
+test_every = 1
+test_episodes = 4
+
+[env]
+"reward.zeta" = 30.0
+
+[[stage]]
+name = "main"
+total_env_steps = 960
+
+[[stage]]
+name = "sharpen"
+total_env_steps = 960
+ppo = { init_sharpen = 2.0 }  # same learning rates: stage 2 reuses stage 1's compiled update
+
+[validation]
+preset = "paper"
+seed = 2
+episodes = 4
+"""
+
+
+@pytest.fixture()
+def tiny(tmp_path):
+    p = tmp_path / "tiny.toml"
+    p.write_text(TINY)
+    return R.load_recipe(str(p))
+
+
+def test_shipped_recipes_load_and_stay_within_their_budgets():
+    names = R.recipe_names()
+    assert {"compact", "paper", "small-lander"} <= set(names)
+    for n in names:
+        rec = R.load_recipe(n)
+        total = sum(s.total_env_steps for s in rec.stages)
+        assert rec.name == n and total <= 40_000_000
+        assert rec.validation["seed"] not in (0, 1)  # the reported Monte Carlo seeds stay unseen
+        for i in range(len(rec.stages)):
+            cfg, _ = rec.stage_config(i)
+            assert cfg.test_seed != rec.validation["seed"]
+    assert sum(s.total_env_steps for s in R.load_recipe("compact").stages) <= 20_000_000
+
+
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        ('name = "x"\narch = "compact"\npreset = "paper"\n[validation]\n', "missing 'stage'"),
+        (TINY.replace('name = "main"', 'name = "main"\nbogus = 1'), "unknown keys bogus"),
+        (TINY.replace("epochs = 1", "epochs = 0"), "epochs"),
+        (TINY.replace('"reward.zeta" = 30.0', '"reward.no_such" = 1.0'), "no_such"),
+        (TINY.replace("[ppo]", "[ppo]\nseed = 4"), "belong to the recipe"),
+        (TINY.replace("episodes = 4", "episodes = 0"), "validation.episodes"),
+        (
+            TINY.replace(
+                'name = "main"\ntotal_env_steps = 960',
+                'name = "main"\ntotal_env_steps = 960\nppo = { init_sharpen = 2.0 }',
+            ),
+            "previous stage",
+        ),
+        ("name = [", "not valid TOML"),
+        (TINY.replace('name = "tiny"', 'name = "../x"'), "letters, digits"),
+    ],
+)
+def test_bad_recipes_are_rejected_with_the_reason(tmp_path, bad, match):
+    p = tmp_path / "bad.toml"
+    p.write_text(bad)
+    with pytest.raises(R.RecipeError, match=match):
+        R.load_recipe(str(p))
+    with pytest.raises(R.RecipeError, match="unknown recipe"):
+        R.load_recipe("no-such-recipe")
+
+
+def _arrays(path):
+    a, m = ck.load_arrays(path)
+    return a, m
+
+
+def test_recipe_runs_validates_and_resumes_bit_exactly(tmp_path, tiny, monkeypatch):
+    logs = []
+    meta = R.run_recipe(tiny, str(tmp_path / "a"), progress=False, log=logs.append, tensorboard=False)
+    pv = meta["provenance"]
+    assert pv["recipe"] == "tiny" and pv["seed"] == 3 and pv["recipe_sha256"] == tiny.sha256
+    assert pv["recipe_source"] == TINY and pv["chosen"] in pv["validation"]
+    assert set(pv["validation"]) == {"1-main/best.npz", "2-sharpen/best.npz", "2-sharpen/policy.npz"}
+    for v in pv["validation"].values():
+        assert v["episodes"] == 4 and v["seed"] == 2 and 0.0 <= v["good_landing_pct"] <= 100.0
+        assert "good_landing_aim_pct" in v
+    # the second stage started from the first one's final checkpoint
+    st2 = json.load(open(tmp_path / "a" / "2-sharpen" / "policy.json"))
+    assert st2["init_from"]["path"].endswith(os.path.join("1-main", "checkpoint.npz"))
+    assert st2["total_all_stages"]["env_steps"] == 2 * 960
+    with open(tmp_path / "a" / "policy.json") as f:
+        assert json.load(f)["provenance"]["chosen"] == pv["chosen"]
+
+    # b: the same recipe stopped inside stage 2 (its trainer dies after one update), then rerun
+    from asteroid_gnc.learning import train as T
+
+    real = T.Learner.update
+    calls = {"n": 0}
+
+    def dying(self, state):
+        calls["n"] += 1
+        if calls["n"] == 4:  # stage 1 has 2 updates; die in stage 2's second
+            raise RuntimeError("killed")
+        return real(self, state)
+
+    monkeypatch.setattr(T.Learner, "update", dying)
+    with pytest.raises(RuntimeError, match="killed"):
+        R.run_recipe(tiny, str(tmp_path / "b"), progress=False, log=logs.append, tensorboard=False)
+    monkeypatch.setattr(T.Learner, "update", real)
+    assert not os.path.exists(tmp_path / "b" / "policy.npz")
+    meta_b = R.run_recipe(tiny, str(tmp_path / "b"), progress=False, log=logs.append, tensorboard=False)
+    assert any("stage 1/2 main: done" in m for m in logs) and any("resuming" in m for m in logs)
+    for stage in ("1-main", "2-sharpen"):
+        a_arr, a_meta = _arrays(str(tmp_path / "a" / stage / "checkpoint.npz"))
+        b_arr, b_meta = _arrays(str(tmp_path / "b" / stage / "checkpoint.npz"))
+        assert a_meta["updates"] == b_meta["updates"] == 2
+        for k in a_arr:
+            np.testing.assert_array_equal(a_arr[k], b_arr[k], err_msg=f"{stage} {k}")
+    assert meta_b["provenance"]["validation"] == pv["validation"]
+    a_pol, _ = _arrays(str(tmp_path / "a" / "policy.npz"))
+    b_pol, _ = _arrays(str(tmp_path / "b" / "policy.npz"))
+    for k in a_pol:
+        np.testing.assert_array_equal(a_pol[k], b_pol[k], err_msg=k)
+    # a run folder belongs to one recipe and seed
+    with pytest.raises(R.RecipeError, match="seed 3"):
+        R.run_recipe(tiny, str(tmp_path / "b"), seed=4, progress=False, log=logs.append, tensorboard=False)
+
+
+def test_a_recipe_run_folder_in_use_is_refused_at_once(tmp_path, tiny):
+    from asteroid_gnc.learning.train import RunLock, RunLocked
+
+    run = str(tmp_path / "a")
+    os.makedirs(run)
+    held = RunLock(run)
+    try:
+        with pytest.raises(RunLocked, match="in use"):
+            R.run_recipe(tiny, run, progress=False, log=lambda m: None, tensorboard=False)
+    finally:
+        held.release()
+    assert not os.path.exists(os.path.join(run, "recipe.json"))  # nothing was started
