@@ -1,22 +1,54 @@
 """Physics tests run in float64.
 
+Compiled code is bounded per test process. XLA:CPU maps every compiled kernel into its own memory
+regions (~3 per kernel: code, read-only and writable data), and the jit caches keep them for as long as
+the process lives. One test process compiles thousands of programs (every test builds its own
+simulator, learner or Monte Carlo), and Linux caps a process at ``vm.max_map_count`` regions (65,530
+by default): past the cap the next compilation or executable load fails inside XLA and the process dies
+with SIGSEGV. After each test, when the process holds more than a third of the cap, the jit caches are
+cleared (``jax.clear_caches``), which unmaps every compiled program; later tests recompile what they
+need.
+
 ``ASTEROID_GNC_TEST_CACHE=DIR`` keeps compiled XLA programs in a persistent cache shared by the test
 processes (pytest-xdist workers and the CLI subprocesses some tests start): many tests build the same
-simulator or learner, so a warm cache makes a rerun ~3x faster. It is off by default: with this jaxlib,
-reading a cached pmapped Monte Carlo program back has ended a test process with SIGSEGV (inside
-``compilation_cache.get_executable_and_time``, in the recipe test).
+simulator or learner, so each such program is compiled once. The test command (scripts/test.sh) gives
+every run a fresh one; plain ``pytest`` runs without it unless the variable is set.
 """
 
 import os
 
 import jax
+import pytest
 
 _cache = os.environ.get("ASTEROID_GNC_TEST_CACHE")
 if _cache:
     jax.config.update("jax_compilation_cache_dir", _cache)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    # the CLI subprocesses some tests start read the same settings from their environment
+    os.environ.update(
+        JAX_COMPILATION_CACHE_DIR=_cache,
+        JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
+        JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0",
+    )
 
 import asteroid_gnc  # noqa: E402
+from asteroid_gnc.compiled import release_if_crowded  # noqa: E402
 
 asteroid_gnc.enable_x64()
+
+
+@pytest.fixture(autouse=True)
+def _bounded_compiled_code():
+    """Clear the jit caches after a test that leaves the process above a third of its region cap."""
+    yield
+    release_if_crowded()
+
+
+# hypothesis: the same examples on every run (a failure in CI reproduces locally);
+# HYPOTHESIS_PROFILE=explore draws new ones
+from hypothesis import settings  # noqa: E402
+
+settings.register_profile("default", derandomize=True, database=None)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))

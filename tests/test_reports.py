@@ -27,3 +27,30 @@ def test_demo_prints_the_table_beside_the_paper_and_writes_figures(tmp_path, cap
     for f in ("trajectory.png", "histograms.png", "asteroid.png", "episode.gif"):
         assert os.path.getsize(out / f) > 10_000, f
     assert "![episode](episode.gif)" in (out / "README.md").read_text()
+
+
+def test_report_files_are_written_atomically(tmp_path, monkeypatch):
+    """A failure while a report is being put in place leaves the previous report whole and no partial
+    file behind (the experiment itself is replaced by a stub: only the writing is under test)."""
+    from asteroid_gnc import reports
+
+    out = tmp_path / "reports"
+    monkeypatch.setitem(reports.EXPERIMENTS, "com", lambda r: "first body")
+    reports.reproduce(str(out), episodes=4, only=["com"], progress=False)
+    first = (out / "com.md").read_text()
+    index = (out / "README.md").read_text()
+    assert "first body" in first and "[com](com.md)" in index
+
+    def crash(src, dst):
+        raise OSError("disk full")
+
+    monkeypatch.setitem(reports.EXPERIMENTS, "com", lambda r: "second body")
+    monkeypatch.setattr(os, "replace", crash)
+    try:
+        reports.reproduce(str(out), episodes=4, only=["com"], progress=False)
+    except OSError as e:
+        assert "disk full" in str(e)
+    else:
+        raise AssertionError("the failing rename was not reached")
+    assert (out / "com.md").read_text() == first and (out / "README.md").read_text() == index
+    assert sorted(os.listdir(out)) == ["README.md", "com.md"]  # no temporary file left

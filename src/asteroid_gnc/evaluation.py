@@ -232,6 +232,65 @@ def monte_carlo(
     return out
 
 
+def numerics_campaign(
+    env: Env, policy, episodes: int, seed: int = 0, max_steps: int | None = None, chunk: int = 32
+) -> dict:
+    """Fly ``episodes`` episodes (the same episodes as :func:`monte_carlo` for ``seed``) for at most
+    ``max_steps`` guidance steps each and count what must never happen: observations or rewards with
+    a non-finite entry, handed out by ``reset`` or by a ``step`` of a running episode. Returns
+    ``episodes``, ``env_steps`` (steps of running episodes), ``nonfinite_obs``, ``nonfinite_reward``
+    and ``causes`` ({cause: episodes}; ``running`` for those cut at ``max_steps``). A robustness check
+    of the simulator over extreme configurations (random thrusters: ``make_policy("random", env)``)."""
+    if not (isinstance(episodes, int) and episodes >= 1):
+        raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
+    horizon = env.max_steps if max_steps is None else min(int(max_steps), env.max_steps)
+    base = jax.random.PRNGKey(seed)
+    ep_keys = jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(episodes))
+    kp, kr, kpol, ks = jax.vmap(lambda k: tuple(jax.random.split(k, 4)))(ep_keys)
+    bad_rows = lambda x: ~jnp.all(jnp.isfinite(x.reshape(x.shape[0], -1)), axis=-1)  # noqa: E731
+
+    @jax.jit
+    def start(kp, kr, kpol):
+        params = jax.vmap(env.sample_params)(kp)
+        state, obs = jax.vmap(env.reset)(kr, params)
+        return params, state, obs, policy_init(policy, kpol), jnp.sum(bad_rows(obs))
+
+    @jax.jit
+    def run_chunk(params, state, obs, pcarry, t_start):
+        def body(c, i):
+            state, obs, pcarry, n_obs, n_rew, n_steps = c
+            live = ~state.done & (t_start + i < horizon)
+            pcarry, act = policy_act(env, policy, pcarry, obs, state, params)
+            keys = jax.vmap(lambda k: jax.random.fold_in(k, t_start + i))(ks)
+            new, obs2, r, _, _, _ = jax.vmap(env.step)(keys, state, act, params)
+            state = jax.tree.map(lambda a, b: jnp.where(live.reshape((-1,) + (1,) * (a.ndim - 1)), a, b), new, state)
+            obs = jnp.where(live[:, None], obs2, obs)
+            n_obs += jnp.sum(live & bad_rows(obs2))
+            n_rew += jnp.sum(live & ~jnp.isfinite(r))
+            return (state, obs, pcarry, n_obs, n_rew, n_steps + jnp.sum(live)), None
+
+        zero = jnp.zeros((), jnp.int64 if jax.config.jax_enable_x64 else jnp.int32)
+        (state, obs, pcarry, n_obs, n_rew, n_steps), _ = jax.lax.scan(
+            body, (state, obs, pcarry, zero, zero, zero), jnp.arange(chunk)
+        )
+        return state, obs, pcarry, n_obs, n_rew, n_steps, jnp.sum(~state.done)
+
+    params, state, obs, pcarry, bad0 = start(kp, kr, kpol)
+    counts = {"nonfinite_obs": int(bad0), "nonfinite_reward": 0, "env_steps": 0}
+    t = 0
+    while t < horizon:
+        state, obs, pcarry, n_obs, n_rew, n_steps, running = run_chunk(params, state, obs, pcarry, t)
+        counts["nonfinite_obs"] += int(n_obs)
+        counts["nonfinite_reward"] += int(n_rew)
+        counts["env_steps"] += int(n_steps)
+        t += chunk
+        if int(running) == 0:
+            break
+    cause = np.asarray(state.cause)
+    names = [CAUSES[int(c)] for c in cause]
+    return dict(counts, episodes=episodes, causes={c: names.count(c) for c in sorted(set(names))})
+
+
 def per_episode_columns(results: dict) -> list[str]:
     """Column names of the per-episode table (outcome first, then the sampled parameters)."""
     return (

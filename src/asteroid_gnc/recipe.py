@@ -288,6 +288,7 @@ def run_recipe(
 
 
 def _run_recipe(recipe, run_dir, seed, progress, log, tensorboard) -> dict:
+    from .compiled import release_if_crowded
     from .learning import checkpoint as ck
     from .learning.train import Trainer
 
@@ -321,6 +322,7 @@ def _run_recipe(recipe, run_dir, seed, progress, log, tensorboard) -> dict:
                 f"[{recipe.name}] stage {i + 1}/{len(recipe.stages)} {st.name}: "
                 f"{'resuming' if resume else 'starting'} ({cfg.total_env_steps:,} env-steps)"
             )
+            release_if_crowded()
             tr = Trainer(
                 sdir,
                 cfg,
@@ -344,6 +346,7 @@ def _run_recipe(recipe, run_dir, seed, progress, log, tensorboard) -> dict:
     v = recipe.validation
     results = {}
     for c in cands:
+        release_if_crowded()
         results[os.path.relpath(c, run_dir)] = r = validate(c, v["preset"], v["seed"], v["episodes"], progress)
         log(
             f"[{recipe.name}] validation {os.path.relpath(c, run_dir)}: good landing {r['good_landing_pct']:.2f} % "

@@ -17,6 +17,7 @@ import sys
 import time
 
 from .config import make_config, with_overrides
+from .learning.checkpoint import atomic_write_bytes
 
 #: The paper's Table 8 (5,000 episodes) and the authors' reference-code test (shared/notes).
 PAPER_TABLE8 = {
@@ -115,10 +116,12 @@ class Runner:
         mode: str = "sample",
         episodes: int | None = None,
     ):
+        from .compiled import release_if_crowded
         from .env import Env
         from .evaluation import monte_carlo, summarize
         from .policies import make_policy, observation_overrides
 
+        release_if_crowded()  # a report of many cases compiles many programs (compiled.py)
         over = dict(observation_overrides(policy), **(overrides or {}), **{"sim.dtype": self.dtype})
         cfg = with_overrides(make_config(preset), over)
         env = Env(cfg)
@@ -345,8 +348,7 @@ def reproduce(
             f"{os.cpu_count()} CPU cores).\n\n{body}\n"
         )
         p = os.path.join(out_dir, f"{n}.md")
-        with open(p, "w") as f:
-            f.write(text)
+        atomic_write_bytes(p, text.encode())
         paths.append(p)
         summary.append(f"- [{n}]({n}.md): {body.splitlines()[0][:140]}")
         print(f"wrote {p} ({wall:.0f} s)", file=sys.stderr)
@@ -358,9 +360,14 @@ def reproduce(
                 old[ln[3 : ln.index("]")]] = ln.rstrip("\n")
     for ln in summary:
         old[ln[3 : ln.index("]")]] = ln
-    with open(readme, "w") as f:
-        f.write("# Reports\n\nWritten by `asteroid-gnc reproduce`; one file per experiment.\n\n")
-        f.write("\n".join(old[k] for k in EXPERIMENTS if k in old) + "\n")
+    atomic_write_bytes(
+        readme,
+        (
+            "# Reports\n\nWritten by `asteroid-gnc reproduce`; one file per experiment.\n\n"
+            + "\n".join(old[k] for k in EXPERIMENTS if k in old)
+            + "\n"
+        ).encode(),
+    )
     paths.append(readme)
     return paths
 
@@ -416,9 +423,11 @@ def demo(
     ]
     print(f"\nfigures: {', '.join(paths)}  (total {time.perf_counter() - t0:.0f} s)")
     cmd = " ".join(shlex.quote(a) for a in sys.argv)
-    with open(os.path.join(out_dir, "README.md"), "w") as f:
-        f.write(
+    atomic_write_bytes(
+        os.path.join(out_dir, "README.md"),
+        (
             f"# demo\n\nMade by `{cmd}`.\n\n{beside_paper(s)}\n\n![trajectory](trajectory.png)\n"
             "![asteroid](asteroid.png)\n![episode](episode.gif)\n![histograms](histograms.png)\n"
-        )
+        ).encode(),
+    )
     return out_dir

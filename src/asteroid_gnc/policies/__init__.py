@@ -11,7 +11,7 @@ from __future__ import annotations
 from functools import partial
 
 from .classical import ClassicalGuidance
-from .scripted import NullPolicy, ScriptedSeekerPolicy
+from .scripted import NullPolicy, RandomPolicy, ScriptedSeekerPolicy
 
 REGISTRY = {
     "drdv": partial(ClassicalGuidance, law="drdv", nav="ideal"),
@@ -20,6 +20,7 @@ REGISTRY = {
     "zemzev-seeker": partial(ClassicalGuidance, law="zemzev", nav="seeker"),
     "scripted": ScriptedSeekerPolicy,
     "null": NullPolicy,
+    "random": RandomPolicy,
 }
 
 

@@ -15,6 +15,7 @@ neither its force nor its torque opposes the demand and at least one of them hel
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -65,6 +66,29 @@ class ScriptedSeekerPolicy:
         att = 2.0 * dq[:, 1:4] * jnp.sign(dq[:, :1] + 1e-12) + self.t_d_s * w
         torque_sign = -deadband_sign(att, self.att_db)
         return carry, allocate(force_sign, torque_sign, self.dirs, self.arms)
+
+
+class RandomPolicy:
+    """Fires each thruster independently with probability ``p_fire`` at every guidance step: the floor
+    any learned policy must beat, and the input of the random-action robustness campaign. Each
+    episode draws from its own key (``init_from_keys``), so an episode's commands do not depend on the
+    batch it is flown in."""
+
+    def __init__(self, env, p_fire: float = 0.5):
+        if not (0.0 <= float(p_fire) <= 1.0):
+            raise ValueError(f"p_fire must be in [0, 1], got {p_fire!r}")
+        self.k, self.p_fire = env.n_thrusters, float(p_fire)
+
+    def init_from_keys(self, keys):
+        return keys
+
+    def init(self, key, n):
+        return jax.random.split(key, n)
+
+    def act(self, carry, obs):
+        split = jax.vmap(jax.random.split)(carry)  # (n, 2, 2): next key, this step's key
+        fire = jax.vmap(lambda k: jax.random.bernoulli(k, self.p_fire, (self.k,)))(split[:, 1])
+        return split[:, 0], fire.astype(obs.dtype)
 
 
 class NullPolicy:
