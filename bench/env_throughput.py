@@ -69,8 +69,11 @@ def throughput(preset, grav, dtype, n, reps, **overrides):
     rate = reps * CHUNK * n / (time.perf_counter() - t0)
     extra = ""
     if n == 1:
-        step = env.jit_step_flat
-        s1, p1, _ = env.jit_reset_flat(jax.random.PRNGKey(0))
+        from asteroid_gnc.gym import PackedCore
+
+        packed = PackedCore(env)
+        step = packed.step
+        s1, p1, _ = packed.reset(jax.random.PRNGKey(0))
         a1 = jnp.zeros(env.n_thrusters, env.dtype)
         k1 = jax.random.PRNGKey(1)
         jax.block_until_ready(step(k1, s1, a1, p1))

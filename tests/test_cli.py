@@ -58,7 +58,9 @@ def test_bad_set_items_exit_2_with_one_line(cmd, item, said, capsys, tmp_path, m
     def no_work(*a, **k):
         raise AssertionError("an input error must stop the command before any work")
 
-    monkeypatch.setattr(asteroid_gnc.env, "Env", no_work)
+    # the class itself, not the module attribute: a module first imported during the test would keep
+    # a patched name after the test (``from .env import Env``), for every later test in this process
+    monkeypatch.setattr(asteroid_gnc.env.Env, "__init__", no_work)
     cmd = [str(tmp_path / "run") if c == "RUN" else c for c in cmd]
     assert cli.main(cmd + ["--set", item, "--quiet"]) == 2
     assert said in _one_error_line(capsys)
@@ -85,8 +87,9 @@ def test_output_destinations_are_checked_before_any_work(tmp_path, capsys, monke
     def no_work(*a, **k):
         raise AssertionError("the destination must be checked before any work")
 
-    for mod, name in ((asteroid_gnc.env, "Env"), (asteroid_gnc.reports, "demo"), (asteroid_gnc.reports, "reproduce")):
-        monkeypatch.setattr(mod, name, no_work)
+    monkeypatch.setattr(asteroid_gnc.env.Env, "__init__", no_work)  # the class (see test_bad_set_items...)
+    for name in ("demo", "reproduce"):
+        monkeypatch.setattr(asteroid_gnc.reports, name, no_work)
     a_file = tmp_path / "file.txt"
     a_file.write_text("x")
     missing = tmp_path / "no" / "such" / "folder"
@@ -135,7 +138,7 @@ def test_evaluate_json_is_strict_when_nothing_landed(tmp_path, capsys, monkeypat
         "wall_s": 0.1,
         "env_steps": 40,
     }
-    monkeypatch.setattr(asteroid_gnc.env, "Env", lambda cfg: object())
+    monkeypatch.setattr(asteroid_gnc.env.Env, "__init__", lambda self, cfg: None)  # the class (see above)
     monkeypatch.setattr(asteroid_gnc.policies, "make_policy", lambda *a, **k: object())
     monkeypatch.setattr(asteroid_gnc.evaluation, "monte_carlo", lambda *a, **k: res)
     out = tmp_path / "s.json"
@@ -149,3 +152,84 @@ def test_evaluate_json_is_strict_when_nothing_landed(tmp_path, capsys, monkeypat
     assert doc["terminal_position_cm"]["mean"] is None and doc["fuel_kg"]["n"] == 0
     assert doc["good_landing_pct"] == 0.0 and sum(doc["causes"].values()) == n
     assert [p.name for p in tmp_path.iterdir()] == ["s.json"]
+
+
+def _stub_monte_carlo(monkeypatch, n=4):
+    import asteroid_gnc.env
+    import asteroid_gnc.evaluation
+    import asteroid_gnc.policies
+
+    res = {
+        "cause": np.full(n, 1),
+        "good_landing": np.ones(n, bool),
+        "good_landing_aim": np.zeros(n, bool),
+        **{
+            k: np.ones(n)
+            for k in (
+                "position_error_m",
+                "speed_ms",
+                "worst_rate_rads",
+                "fuel_kg",
+                "miss_aim_point_m",
+                "arrival_angle_rad",
+            )
+        },
+        "wall_s": 0.1,
+        "env_steps": 40,
+    }
+    monkeypatch.setattr(asteroid_gnc.env.Env, "__init__", lambda self, cfg: None)  # the class (see above)
+    monkeypatch.setattr(asteroid_gnc.policies, "make_policy", lambda *a, **k: object())
+    monkeypatch.setattr(asteroid_gnc.evaluation, "monte_carlo", lambda *a, **k: res)
+
+
+def test_the_printed_preset_says_when_it_was_overridden(tmp_path, capsys, monkeypatch):
+    _stub_monte_carlo(monkeypatch)
+    out = tmp_path / "s.json"
+    argv = ["evaluate", "--policy", "null", "--episodes", "4", "--quiet", "--json", str(out)]
+    assert cli.main(argv) == 0
+    assert "preset=paper episodes=4" in capsys.readouterr().out
+    assert json.loads(out.read_text())["overrides"] == {}
+    assert cli.main(argv + ["--set", "asteroid.srp_max_ms2=1e-5", "--set", "kappa=-40"]) == 0
+    text = capsys.readouterr().out
+    assert "preset=paper (overridden: asteroid.srp_max_ms2=1e-05, reward.kappa=-40" in text
+    assert json.loads(out.read_text())["overrides"] == {"asteroid.srp_max_ms2": 1e-5, "reward.kappa": -40}
+    # the same value as the preset's is no override
+    assert cli.main(argv + ["--set", "asteroid.srp_max_ms2=1e-4"]) == 0
+    assert "overridden" not in capsys.readouterr().out
+
+
+def test_fields_lists_every_field_with_its_value_and_description(capsys):
+    from asteroid_gnc.config import field_names, make_config
+    from asteroid_gnc.learning.config import PPOConfig
+
+    assert cli.main(["fields", "--preset", "small-lander"]) == 0
+    text = capsys.readouterr().out
+    lines = text.splitlines()
+    small = make_config("small-lander")
+    for name in field_names():
+        sec, f = name.split(".")
+        (ln,) = [x for x in lines if x.strip().startswith(f"{name} = ")]
+        assert repr(getattr(getattr(small, sec), f)) in ln
+    assert "spacecraft.side_m = 0.2" in text and "[m]" in text
+    import dataclasses
+
+    for f in dataclasses.fields(PPOConfig):
+        assert f"ppo.{f.name} = " in text
+    assert cli.main(["fields", "--preset", "nope"]) == 2
+    assert "unknown preset" in _one_error_line(capsys)
+
+
+def test_set_routing_never_sends_a_name_to_the_wrong_config(monkeypatch):
+    import asteroid_gnc.config as C
+
+    ppo, env = cli._split_sets(["ppo.epochs=3", "lr_policy=1e-4", "env.reward.zeta=30", "srp_max_ms2=1e-6"])
+    assert ppo == {"epochs": 3, "lr_policy": 1e-4}
+    assert env == {"reward.zeta": 30, "srp_max_ms2": 1e-6}
+    with pytest.raises(ValueError, match="unknown PPO config field"):
+        cli._split_sets(["ppo.zeta=1"])
+    # a bare name that both configs have is refused, never guessed
+    real = C.field_names
+    monkeypatch.setattr(C, "field_names", lambda: real() + ["reward.epochs"])
+    with pytest.raises(ValueError, match="both a PPO and an environment field"):
+        cli._split_sets(["epochs=3"])
+    assert cli._split_sets(["ppo.epochs=3"])[0] == {"epochs": 3}

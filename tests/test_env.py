@@ -1,5 +1,7 @@
 """Environment: shapes, determinism, initial conditions, seeker geometry, rewards, terminations."""
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -12,10 +14,29 @@ from asteroid_gnc.env import Env
 from asteroid_gnc.physics import quaternion as quat
 
 
+@functools.cache
+def _jits(env):
+    """jit(vmap(sample_params)), jit(vmap(reset)), jit(vmap(step)) and jit(step), once per env."""
+    return (
+        jax.jit(jax.vmap(env.sample_params)),
+        jax.jit(jax.vmap(env.reset)),
+        jax.jit(jax.vmap(env.step)),
+        jax.jit(env.step),
+    )
+
+
+def batch_step(env):
+    return _jits(env)[2]
+
+
+def jit_step(env):
+    return _jits(env)[3]
+
+
 def _batch(env, n, seed=0):
     keys = jax.random.split(jax.random.PRNGKey(seed), n)
-    params = env.batch_sample_params(keys)
-    state, obs = env.batch_reset(keys, params)
+    params = _jits(env)[0](keys)
+    state, obs = _jits(env)[1](keys, params)
     return keys, params, state, obs
 
 
@@ -29,7 +50,7 @@ def test_reset_and_step_every_preset(preset, dtype):
     env = Env(preset, dtype=dtype)
     keys, params, state, obs = _batch(env, 8)
     assert obs.shape == (8, E.OBS_DIM) and obs.dtype == jnp.dtype(dtype)
-    step = env.batch_step
+    step = batch_step(env)
     for i in range(3):
         act = jax.random.bernoulli(jax.random.PRNGKey(i), 0.3, (8, 12)).astype(dtype)
         state, obs, r, term, trunc, info = step(keys, state, act, params)
@@ -42,7 +63,7 @@ def test_reset_and_step_every_preset(preset, dtype):
 def test_same_seed_gives_bitwise_identical_trajectories(env64):
     def roll(seed):
         keys, params, state, obs = _batch(env64, 16, seed)
-        step = env64.batch_step
+        step = batch_step(env64)
         traj = [np.asarray(obs)]
         for i in range(20):
             act = jax.random.bernoulli(jax.random.PRNGKey(100 + i), 0.3, (16, 12)).astype(jnp.float64)
@@ -145,13 +166,13 @@ def test_good_landing_terminates_with_bonus_on_the_substep(env64):
     p = jax.tree.map(lambda a: a[0], params)
     s = jax.tree.map(lambda a: a[0], state)
     s = _near_landing_state(env64, p, s, 10.05, 0.04)  # crosses 10 m after 2 s
-    s2, obs, r, term, trunc, info = env64.jit_step(keys[0], s, jnp.zeros(12), p)
+    s2, obs, r, term, trunc, info = jit_step(env64)(keys[0], s, jnp.zeros(12), p)
     assert bool(term) and not bool(trunc) and int(info["cause"]) == E.LANDED and bool(info["good_landing"])
     assert float(s2.t - s.t) == 2.0  # froze at the first 2 s RK4 step inside the 10 m sphere
     assert float(info["reward_terms"]["landing"]) == env64.config.reward.zeta
     assert float(info["position_error_m"]) < 0.04 * 2.0
     # stepping again is a no-op
-    s3, _, r3, term3, _, _ = env64.jit_step(keys[0], s2, jnp.ones(12), p)
+    s3, _, r3, term3, _, _ = jit_step(env64)(keys[0], s2, jnp.ones(12), p)
     assert bool(term3) and float(r3) == 0.0 and np.array_equal(np.asarray(s3.phys.r_A), np.asarray(s2.phys.r_A))
 
 
@@ -159,7 +180,7 @@ def test_fast_landing_is_not_good_and_rate_violation_is_penalized(env64):
     keys, params, state, _ = _batch(env64, 1, 8)
     p = jax.tree.map(lambda a: a[0], params)
     s = jax.tree.map(lambda a: a[0], state)
-    step = env64.jit_step
+    step = jit_step(env64)
     s_fast = _near_landing_state(env64, p, s, 10.3, 0.2)
     _, _, r, term, _, info = step(keys[0], s_fast, jnp.zeros(12), p)
     assert bool(term) and int(info["cause"]) == E.LANDED and not bool(info["good_landing"])
@@ -175,7 +196,7 @@ def test_non_finite_state_ends_episode_as_numerical(env64):
     p = jax.tree.map(lambda a: a[0], params)
     s = jax.tree.map(lambda a: a[0], state)
     bad = s._replace(phys=s.phys._replace(v_A=jnp.asarray([jnp.inf, 0.0, 0.0])))
-    s2, obs, r, term, trunc, info = env64.jit_step(keys[0], bad, jnp.zeros(12), p)
+    s2, obs, r, term, trunc, info = jit_step(env64)(keys[0], bad, jnp.zeros(12), p)
     assert bool(term) and int(info["cause"]) == E.NUMERICAL
     assert np.all(np.isfinite(np.asarray(obs))) and np.isfinite(float(r))
     assert np.array_equal(np.asarray(s2.phys.r_A), np.asarray(bad.phys.r_A))  # not propagated further
@@ -206,15 +227,15 @@ def test_empty_tank_stops_the_thrust_and_the_mass_stays_at_the_dry_mass():
     dry = float(p.phys.m0) - 2.0
     assert float(s.phys.m) == pytest.approx(float(p.phys.m0), abs=1e-12)
     on = jnp.ones(12)
-    s1, *_ = env.jit_step(keys[0], s, on, p)
+    s1, *_ = jit_step(env)(keys[0], s, on, p)
     assert float(s1.phys.m) == pytest.approx(dry, abs=1e-9) and float(s1.phys.m) >= dry - 1e-9
-    s2, *_ = env.jit_step(keys[0], s1, on, p)
-    s2_off, *_ = env.jit_step(keys[0], s1, jnp.zeros(12), p)
+    s2, *_ = jit_step(env)(keys[0], s1, on, p)
+    s2_off, *_ = jit_step(env)(keys[0], s1, jnp.zeros(12), p)
     assert float(s2.phys.m) == pytest.approx(dry, abs=1e-9)
     np.testing.assert_allclose(np.asarray(s2.phys.v_A), np.asarray(s2_off.phys.v_A), rtol=0, atol=1e-12)
     # with propellant to spare the same command burns the full 7.3 kg
     env_full = Env("paper", **{"spacecraft.isp_s": 1.0, "initial.open_loop_burn_s": 0.0})
-    s_f, *_ = env_full.jit_step(keys[0], s, on, p)
+    s_f, *_ = jit_step(env_full)(keys[0], s, on, p)
     assert float(p.phys.m0) - float(s_f.phys.m) == pytest.approx(
         float(jnp.sum(p.phys.thrust_max_N)) * 6.0 / 9.8, rel=1e-9
     )
@@ -226,7 +247,7 @@ def test_observation_safe_when_receding_or_at_zero_range(env64):
     s = jax.tree.map(lambda a: a[0], state)
     rec = _near_landing_state(env64, p, s, 200.0, -0.05)  # moving away: v_c < 0
     rec = rec._replace(prev_meas=rec.prev_meas.at[2].set(100.0))  # measured range grew: v_c < 0
-    _, obs, _, _, _, _ = env64.jit_step(keys[0], rec, jnp.zeros(12), p)
+    _, obs, _, _, _, _ = jit_step(env64)(keys[0], rec, jnp.zeros(12), p)
     raw = np.asarray(obs) * E.OBS_SCALE
     assert np.all(np.isfinite(raw)) and raw[5] == env64.config.task.time_limit_s
     zero = s._replace(prev_meas=jnp.zeros(3))
@@ -234,83 +255,11 @@ def test_observation_safe_when_receding_or_at_zero_range(env64):
     assert np.all(np.isfinite(np.asarray(obs0)))
 
 
-def test_autoreset_draws_a_new_episode(env64):
-    carry, obs = jax.jit(env64.reset_autoreset)(jax.random.PRNGKey(11))
-    state, params = carry
-    spin = _near_landing_state(env64, params, state, 300.0, 0.05, w=(0.2, 0.0, 0.0))
-    carry2, obs2, r, term, trunc, info = jax.jit(env64.step_autoreset)(
-        jax.random.PRNGKey(12), (spin, params), jnp.zeros(12)
-    )
-    s2, p2 = carry2
-    assert bool(term) and int(info["cause"]) == E.RATE
-    assert float(s2.t) == env64.config.initial.open_loop_burn_s and int(s2.steps) == 0 and not bool(s2.done)
-    assert not np.array_equal(np.asarray(p2.site_A), np.asarray(params.site_A))
-    assert not np.array_equal(np.asarray(obs2), np.asarray(info["final_obs"]))
-
-
-def test_batched_autoreset_equals_the_per_episode_one(env64):
-    """step_autoreset_batch (new episodes drawn only on steps where one ended) gives exactly the
-    per-episode step_autoreset, on a batch where one episode ends and on one where none does."""
-    keys = jax.random.split(jax.random.PRNGKey(30), 3)
-    carry, obs = jax.vmap(env64.reset_autoreset)(keys)
-    state, params = carry
-    spin = _near_landing_state(
-        env64, jax.tree.map(lambda a: a[1], params), jax.tree.map(lambda a: a[1], state), 300.0, 0.05, w=(0.2, 0.0, 0.0)
-    )
-    state_end = jax.tree.map(lambda a, b: a.at[1].set(b), state, spin)  # episode 1 trips the rate limit
-    step_keys = jax.random.split(jax.random.PRNGKey(31), 3)
-    act = jnp.zeros((3, 12))
-    for st, n_done in ((state_end, 1), (state, 0)):
-        a = jax.jit(jax.vmap(env64.step_autoreset))(step_keys, (st, params), act)
-        b = jax.jit(env64.step_autoreset_batch)(step_keys, (st, params), act)
-        assert int(np.sum(np.asarray(a[3]) | np.asarray(a[4]))) == n_done
-        for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
-            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
-
-
-def test_pooled_autoreset_hands_out_pool_entries_in_order_then_draws(env64):
-    """step_autoreset_pooled: episodes that end take the next unused pool entries in batch order
-    (exactly draw_pool's episodes), the others continue exactly as in step_autoreset_batch, and
-    once the pool is used up an ended episode gets step_autoreset_batch's own fresh draw."""
-    keys = jax.random.split(jax.random.PRNGKey(40), 3)
-    (state, params), obs = jax.vmap(env64.reset_autoreset)(keys)
-    one = lambda t, i: jax.tree.map(lambda a: a[i], t)  # noqa: E731
-    for i in (0, 2):  # episodes 0 and 2 trip the rate limit on this step, episode 1 does not
-        spin = _near_landing_state(env64, one(params, i), one(state, i), 300.0, 0.05, w=(0.2, 0.0, 0.0))
-        state = jax.tree.map(lambda a, b: a.at[i].set(b), state, spin)
-    step_keys = jax.random.split(jax.random.PRNGKey(41), 3)
-    act = jnp.zeros((3, 12))
-    ref = jax.jit(env64.step_autoreset_batch)(step_keys, (state, params), act)
-    assert np.asarray(ref[3]).tolist() == [True, False, True]
-    pooled = jax.jit(env64.step_autoreset_pooled)
-    (pool_carry, pool_obs), taken0 = env64.draw_pool(jax.random.PRNGKey(42), 3)
-    assert int(taken0) == 0
-    leaves_eq = lambda a, b: all(
-        np.array_equal(np.asarray(x), np.asarray(y))  # noqa: E731
-        for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b))
-    )
-    # (taken before, pool entry expected by episode 0, by episode 2; None: the batch draw)
-    for taken, e0, e2 in ((0, 0, 1), (1, 1, 2), (2, 2, None), (3, None, None)):
-        pool = ((pool_carry, pool_obs), jnp.asarray(taken, jnp.int32))
-        carry, o, r, term, trunc, info, pool2 = pooled(step_keys, (state, params), act, pool)
-        assert int(pool2[1]) == min(taken + 2, 3)
-        assert leaves_eq((r, term, trunc, info), ref[2:])  # the step itself is the same
-        for i, e in ((0, e0), (2, e2)):
-            want = (one(pool_carry, e), one(pool_obs, e)) if e is not None else (one(ref[0], i), one(ref[1], i))
-            assert leaves_eq((one(carry, i), one(o, i)), want)
-        assert leaves_eq((one(carry, 1), one(o, 1)), (one(ref[0], 1), one(ref[1], 1)))  # continues
-    # the pool's episodes are draw_pool's: entry j = reset_autoreset(split(key, size)[j]) (one episode
-    # alone rather than vmapped: the same to rounding)
-    j1 = jax.jit(env64.reset_autoreset)(jax.random.split(jax.random.PRNGKey(42), 3)[1])
-    for x, y in zip(jax.tree.leaves(j1), jax.tree.leaves((one(pool_carry, 1), one(pool_obs, 1)))):
-        np.testing.assert_allclose(np.asarray(x, float), np.asarray(y, float), rtol=1e-12, atol=1e-12)
-
-
 def test_field_of_regard_divergence_and_time_limit(env64):
     keys, params, state, _ = _batch(env64, 1, 13)
     p = jax.tree.map(lambda a: a[0], params)
     s = jax.tree.map(lambda a: a[0], state)
-    step = env64.jit_step
+    step = jit_step(env64)
     # target 60 deg off the boresight: field of regard lost, penalized
     dcm_NB0 = np.asarray(quat.to_dcm(s.q_BN0))
     los_N = dcm_NB0 @ np.array([np.sin(np.radians(60)), 0.0, -np.cos(np.radians(60))])
@@ -345,25 +294,9 @@ def test_plane_landing_mode():
     e1 /= np.linalg.norm(e1)
     r = p.site_A + 0.1 * p.normal_A + 5.0 * jnp.asarray(e1)
     s = s._replace(phys=s.phys._replace(r_A=r, v_A=-0.04 * p.normal_A, w_B=jnp.zeros(3)), min_range=jnp.asarray(5.0))
-    _, _, _, term, _, info = env.jit_step(keys[0], s, jnp.zeros(12), p)
+    _, _, _, term, _, info = jit_step(env)(keys[0], s, jnp.zeros(12), p)
     assert bool(term) and int(info["cause"]) == E.LANDED
     assert abs(float(info["range_m"]) - 5.0) < 0.01
-
-
-def test_flat_and_packed_step_equal_the_plain_step():
-    env = Env("paper", dtype="float32")
-    sf, pf, obs_f = env.jit_reset_flat(jax.random.PRNGKey(21))
-    (s, p), obs = jax.jit(env.reset_autoreset)(jax.random.PRNGKey(21))
-    assert np.array_equal(np.asarray(obs_f), np.asarray(obs))
-    a = jnp.asarray([1, 1, 0, 0, 1, 0, 0, 0, 0, 0, 1, 1], jnp.float32)
-    s2, obs2, r2, te2, tr2, info2 = env.jit_step(jax.random.PRNGKey(3), s, a, p)
-    sf2, packed = env.jit_step_flat(jax.random.PRNGKey(3), sf, a, pf)
-    o, r, te, tr, info = env.unpack(packed)
-    assert np.array_equal(o, np.asarray(obs2)) and r == float(r2) and te == bool(te2) and tr == bool(tr2)
-    assert info["cause"] == int(info2["cause"]) and info["fuel_kg"] == float(info2["fuel_kg"])
-    s_back = env.unflatten_state(sf2)
-    for x, y in zip(jax.tree.leaves(s_back), jax.tree.leaves(s2)):
-        assert x.dtype == y.dtype and np.array_equal(np.asarray(x), np.asarray(y))
 
 
 def test_landing_bonus_margin_pays_only_inside_the_tighter_limits():
@@ -375,7 +308,7 @@ def test_landing_bonus_margin_pays_only_inside_the_tighter_limits():
     s = jax.tree.map(lambda a: a[0], state)
     for speed, bonus in ((0.09, False), (0.04, True)):
         sl = _near_landing_state(env, p, s, 10.0 + 0.5 * speed, speed)
-        _, _, _, term, _, info = env.jit_step(keys[0], sl, jnp.zeros(12), p)
+        _, _, _, term, _, info = jit_step(env)(keys[0], sl, jnp.zeros(12), p)
         assert bool(term) and int(info["cause"]) == E.LANDED and bool(info["good_landing"])
         assert float(info["speed_ms"]) < 0.1
         assert float(info["reward_terms"]["landing"]) == (env.config.reward.zeta if bonus else 0.0)

@@ -1,13 +1,16 @@
 """Gymnasium faces: env_checker, native VectorEnv with SAME_STEP autoreset."""
 
 import gymnasium
+import jax
+import jax.numpy as jnp
 import numpy as np
 from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import AutoresetMode
 
 import asteroid_gnc  # noqa: F401  (registers the environment)
-from asteroid_gnc.env import CAUSES, LANDED
-from asteroid_gnc.gym import ENV_ID, AsteroidLandingVectorEnv
+from asteroid_gnc.env import CAUSES, LANDED, Env
+from asteroid_gnc.gym import ENV_ID, AsteroidLandingVectorEnv, PackedCore
+from asteroid_gnc.wrappers import AutoReset
 
 
 def test_make_passes_env_checker():
@@ -74,3 +77,20 @@ def test_rgb_array_render_shows_the_episode():
         raise AssertionError("expected a ValueError")
     except ValueError as e:
         assert "rgb_array" in str(e)
+
+
+def test_flat_and_packed_step_equal_the_plain_step():
+    env = Env("paper", dtype="float32")
+    packed_core = PackedCore(env)
+    sf, pf, obs_f = packed_core.reset(jax.random.PRNGKey(21))
+    (s, p), obs = jax.jit(AutoReset(env).reset)(jax.random.PRNGKey(21))
+    assert np.array_equal(np.asarray(obs_f), np.asarray(obs))
+    a = jnp.asarray([1, 1, 0, 0, 1, 0, 0, 0, 0, 0, 1, 1], jnp.float32)
+    s2, obs2, r2, te2, tr2, info2 = jax.jit(env.step)(jax.random.PRNGKey(3), s, a, p)
+    sf2, packed = packed_core.step(jax.random.PRNGKey(3), sf, a, pf)
+    o, r, te, tr, info = packed_core.unpack(packed)
+    assert np.array_equal(o, np.asarray(obs2)) and r == float(r2) and te == bool(te2) and tr == bool(tr2)
+    assert info["cause"] == int(info2["cause"]) and info["fuel_kg"] == float(info2["fuel_kg"])
+    s_back = packed_core.unflatten_state(sf2)
+    for x, y in zip(jax.tree.leaves(s_back), jax.tree.leaves(s2)):
+        assert x.dtype == y.dtype and np.array_equal(np.asarray(x), np.asarray(y))

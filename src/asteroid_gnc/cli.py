@@ -101,7 +101,7 @@ def _parse_sets(items):
 
 
 def cmd_evaluate(args) -> int:
-    from .config import make_config, with_overrides
+    from .config import changed_fields, make_config, preset_label, with_overrides
 
     try:
         cfg = make_config(args.preset)
@@ -138,7 +138,7 @@ def cmd_evaluate(args) -> int:
 
     mode = f" act={args.act}" if isinstance(policy, TrainedPolicy) else ""
     title = (
-        f"policy={args.policy}{mode} preset={cfg.preset} episodes={args.episodes} seed={args.seed} "
+        f"policy={args.policy}{mode} preset={preset_label(cfg)} episodes={args.episodes} seed={args.seed} "
         f"dtype={cfg.sim.dtype}  wall {res['wall_s']:.1f} s (compile included), {res['env_steps']} env-steps"
     )
     print(format_table(s, title))
@@ -166,6 +166,8 @@ def cmd_evaluate(args) -> int:
         doc = {
             "policy": args.policy,
             "preset": cfg.preset,
+            "overrides": {k: v for k, v in changed_fields(cfg).items() if k != "sim.dtype"},  # vs the preset
+            "dtype": cfg.sim.dtype,
             "episodes": args.episodes,
             "seed": args.seed,
             **{
@@ -186,7 +188,6 @@ def cmd_evaluate(args) -> int:
             },
             "wall_s": res["wall_s"],
             "env_steps": res["env_steps"],
-            "overrides": sets,
         }
         from .learning.checkpoint import atomic_write_bytes, dumps_strict
 
@@ -195,22 +196,29 @@ def cmd_evaluate(args) -> int:
 
 
 def _split_sets(items):
-    """--set items -> (PPO config overrides, environment overrides); PPO fields may be prefixed 'ppo.'."""
+    """--set items -> (PPO config overrides, environment overrides). ``ppo.FIELD`` is a PPO field and
+    ``env.SECTION.FIELD`` (or ``SECTION.FIELD``) an environment field; a bare name goes where it
+    exists, and a bare name that exists in both is refused (never routed to the wrong config)."""
     import dataclasses
 
-    from .config import coerce_field
+    from .config import coerce_field, field_names
     from .learning.config import PPOConfig
 
     sets = _parse_sets(items)
     ppo, env = {}, {}
     types = {f.name: str(f.type) for f in dataclasses.fields(PPOConfig)}
+    env_bare = {n.split(".", 1)[1] for n in field_names()}
     for k, v in sets.items():
         if k.startswith("ppo."):
             k = k[4:]
             if k not in types:
                 raise ValueError(f"unknown PPO config field {k!r}; allowed: {', '.join(sorted(types))}")
             ppo[k] = coerce_field("ppo", k, types[k], v)
+        elif k.startswith("env."):
+            env[k[4:]] = v
         elif k in types and "." not in k:
+            if k in env_bare:
+                raise ValueError(f"--set {k}: both a PPO and an environment field; write ppo.{k} or env.SECTION.{k}")
             ppo[k] = coerce_field("ppo", k, types[k], v)
         else:
             env[k] = v
@@ -321,6 +329,33 @@ def cmd_train(args) -> int:
                 {k: last[k] for k in ("updates", "env_steps", "episodes", "wall_s", "good_landing") if k in last}
             )
         )
+    return 0
+
+
+def cmd_fields(args) -> int:
+    """Every field --set accepts: the environment's (value in --preset) and the trainer's (PPOConfig)."""
+    import dataclasses
+
+    from .config import describe_fields, field_docs
+    from .learning.config import PPOConfig
+
+    try:
+        rows = describe_fields(args.preset)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    w = 46
+
+    def line(left: str, doc: str) -> str:
+        return f"  {left.ljust(w)}  {doc}" if len(left) <= w else f"  {left}\n  {' ' * w}  {doc}"
+
+    print(f"Environment (evaluate, demo, train: --set SECTION.FIELD=VALUE; values of preset {args.preset}):")
+    for n, v, d in rows:
+        print(line(f"{n} = {v!r}", d))
+    docs, ppo = field_docs(PPOConfig), PPOConfig()
+    print("\nTraining (train only: --set ppo.FIELD=VALUE; defaults):")
+    for f in dataclasses.fields(PPOConfig):
+        print(line(f"ppo.{f.name} = {getattr(ppo, f.name)!r}", docs.get(f.name, "")))
     return 0
 
 
@@ -455,7 +490,8 @@ def main(argv=None) -> int:
     rp.add_argument("--list", action="store_true", help="list the experiments")
     rp.add_argument("--quiet", action="store_true")
     sub.add_parser("presets", help="list presets")
-    sub.add_parser("fields", help="list config fields that --set accepts")
+    fl = sub.add_parser("fields", help="list the config fields --set accepts, with their defaults and units")
+    fl.add_argument("--preset", default="paper", help="show this preset's values (default: paper)")
     args = p.parse_args(argv)
     if args.cmd is None:
         args = p.parse_args(["demo"] + (argv or []))
@@ -465,10 +501,7 @@ def main(argv=None) -> int:
         print("\n".join(PRESETS))
         return 0
     if args.cmd == "fields":
-        from .config import field_names
-
-        print("\n".join(field_names()))
-        return 0
+        return cmd_fields(args)
     if args.cmd == "train":
         return cmd_train(args)
     if args.cmd in ("demo", "reproduce"):

@@ -375,6 +375,61 @@ def field_names() -> list[str]:
     return [f"{s}.{f.name}" for s, c in _SECTIONS.items() for f in dataclasses.fields(c)]
 
 
+def field_docs(cls) -> dict[str, str]:
+    """{field: its description} of a config dataclass, from its source: the comment on the field's line
+    (the environment's sections) or the string literal after it (``PPOConfig``)."""
+    import inspect
+    import io
+    import textwrap
+    import tokenize
+
+    src = textwrap.dedent(inspect.getsource(cls))
+    comments = {}
+    for tok in tokenize.generate_tokens(io.StringIO(src).readline):
+        if tok.type == tokenize.COMMENT:
+            comments[tok.start[0]] = tok.string.lstrip("#").strip()
+    body = ast.parse(src).body[0].body
+    out = {}
+    for i, node in enumerate(body):
+        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            text = comments.get(node.end_lineno, "")
+            nxt = body[i + 1] if i + 1 < len(body) else None
+            if not text and isinstance(nxt, ast.Expr) and isinstance(getattr(nxt, "value", None), ast.Constant):
+                text = " ".join(str(nxt.value.value).split())
+            out[node.target.id] = text
+    return out
+
+
+def describe_fields(preset: str = "paper") -> list[tuple[str, object, str]]:
+    """(``section.field``, its value in ``preset``, description) of every environment field."""
+    cfg = make_config(preset)
+    return [
+        (f"{s}.{f.name}", getattr(getattr(cfg, s), f.name), field_docs(c).get(f.name, ""))
+        for s, c in _SECTIONS.items()
+        for f in dataclasses.fields(c)
+    ]
+
+
+def changed_fields(cfg: EnvConfig, preset: str | None = None) -> dict:
+    """{``section.field``: value} of the fields where ``cfg`` differs from its preset (or ``preset``)."""
+    base = make_config(preset or cfg.preset)
+    return {
+        f"{s}.{f.name}": getattr(getattr(cfg, s), f.name)
+        for s in _SECTIONS
+        for f in dataclasses.fields(_SECTIONS[s])
+        if getattr(getattr(cfg, s), f.name) != getattr(getattr(base, s), f.name)
+    }
+
+
+def preset_label(cfg: EnvConfig) -> str:
+    """``paper``, or ``paper (overridden: asteroid.srp_max_ms2=1e-05, ...)`` where fields differ from
+    the preset (the numeric type ``sim.dtype`` excepted: it is reported on its own)."""
+    ch = {k: v for k, v in changed_fields(cfg).items() if k != "sim.dtype"}
+    if not ch:
+        return cfg.preset
+    return f"{cfg.preset} (overridden: {', '.join(f'{k}={v!r}' for k, v in ch.items())})"
+
+
 def parse_value(text: str):
     """Parse a CLI override value: a Python literal (number, tuple, bool, None), ``true`` / ``false``
     in any case, or a bare string (checked against the field's type by :func:`with_overrides`)."""

@@ -11,11 +11,13 @@ from __future__ import annotations
 import math
 import sys
 import time
+from functools import partial
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import rollout
 from .env import CAUSES, LANDED, METRICS, Env
 
 
@@ -80,20 +82,11 @@ def record_episodes(env: Env, policy, seed: int = 0, episodes=(0,)) -> list[dict
     from .sensors import seeker_truth
 
     episodes = [int(e) for e in episodes]
-    base = jax.random.PRNGKey(seed)
-    ks4 = [jax.random.split(jax.random.fold_in(base, e), 4) for e in episodes]
-    kp = jnp.stack([k[0] for k in ks4])
-    kr = jnp.stack([k[1] for k in ks4])
-    ks = jnp.stack([k[3] for k in ks4])
-    params = jax.vmap(env.sample_params)(kp)
-    state, obs = jax.vmap(env.reset)(kr, params)
-    pcarry = policy_init(policy, jnp.stack([k[2] for k in ks4]))
+    kp, kr, kpol, ks = rollout.episode_keys(seed, jnp.asarray(episodes, jnp.int32))
+    params, state, obs = rollout.start(env, kp, kr)
+    pcarry = policy_init(policy, kpol)
 
-    def body(c, i):
-        state, obs, pcarry = c
-        pcarry, act = policy_act(env, policy, pcarry, obs, state, params)
-        keys = jax.vmap(lambda k: jax.random.fold_in(k, i))(ks)
-        new, obs2, r, _, _, info = jax.vmap(env.step)(keys, state, act, params)
+    def record(state, new, obs, act, r, next_obs, info):
         x = new.phys
 
         def extra(r_A, v_A, q_BN, q_AN, q_BN0, site_A):
@@ -105,7 +98,7 @@ def record_episodes(env: Env, policy, seed: int = 0, episodes=(0,)) -> list[dict
             return tr.theta_u, tr.theta_v, th
 
         tu, tv, theta_bv = jax.vmap(extra)(x.r_A, x.v_A, x.q_BN, x.q_AN, new.q_BN0, params.site_A)
-        rec = {
+        return {
             "t_s": new.t,
             "r_A": x.r_A,
             "v_A": x.v_A,
@@ -121,9 +114,13 @@ def record_episodes(env: Env, policy, seed: int = 0, episodes=(0,)) -> list[dict
             "mass_kg": x.m,
             "q_AN": x.q_AN,
         }
-        return (new, obs2, pcarry), rec
 
-    (state, _, _), hist = jax.jit(lambda c: jax.lax.scan(body, c, jnp.arange(env.max_steps)))((state, obs, pcarry))
+    def act(carry, obs, state):
+        return policy_act(env, policy, carry, obs, state, params)
+
+    (state, _, _, _), hist = jax.jit(
+        lambda st, ob, pc: rollout.run(env, act, pc, st, ob, params, ks, 0, env.max_steps, record=record)
+    )(state, obs, pcarry)
     hist = {k: np.asarray(v) for k, v in hist.items()}
     good = np.asarray(jax.vmap(env.good_landing)(state, params))
     out = []
@@ -159,24 +156,17 @@ def monte_carlo(
     d = jax.local_device_count()
     n = int(math.ceil(episodes / d) * d)
     t0 = time.perf_counter()
-    base = jax.random.PRNGKey(seed)
-    ep_keys = jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(n))
-    kp, kr, kpol, ks = jax.vmap(lambda k: tuple(jax.random.split(k, 4)))(ep_keys)
+    kp, kr, kpol, ks = rollout.episode_keys(seed, jnp.arange(n))
 
     def start(kp, kr, kpol):
-        params = jax.vmap(env.sample_params)(kp)
-        state, obs = jax.vmap(env.reset)(kr, params)
+        params, state, obs = rollout.start(env, kp, kr)
         return params, state, obs, policy_init(policy, kpol), jnp.zeros(kp.shape[0], env.dtype)
 
     def run_chunk(params, state, obs, pcarry, ret, ks, t_start):
-        def body(c, i):
-            state, obs, pcarry, ret = c
-            pcarry, act = policy_act(env, policy, pcarry, obs, state, params)
-            keys = jax.vmap(lambda k: jax.random.fold_in(k, t_start + i))(ks)
-            state, obs, r, _, _, _ = jax.vmap(env.step)(keys, state, act, params)
-            return (state, obs, pcarry, ret + r), None
+        def act(carry, obs, state):
+            return policy_act(env, policy, carry, obs, state, params)
 
-        (state, obs, pcarry, ret), _ = jax.lax.scan(body, (state, obs, pcarry, ret), jnp.arange(chunk))
+        (state, obs, pcarry, ret), _ = rollout.run(env, act, pcarry, state, obs, params, ks, t_start, chunk, ret)
         return state, obs, pcarry, ret, jnp.sum(~state.done)
 
     pstart = jax.pmap(start)
@@ -233,7 +223,7 @@ def monte_carlo(
 
 
 def numerics_campaign(
-    env: Env, policy, episodes: int, seed: int = 0, max_steps: int | None = None, chunk: int = 32
+    env: Env, policy, episodes: int, seed: int = 0, max_steps: int | None = None, chunk: int = 64
 ) -> dict:
     """Fly ``episodes`` episodes (the same episodes as :func:`monte_carlo` for ``seed``) for at most
     ``max_steps`` guidance steps each and count what must never happen: observations or rewards with
@@ -244,46 +234,38 @@ def numerics_campaign(
     if not (isinstance(episodes, int) and episodes >= 1):
         raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
     horizon = env.max_steps if max_steps is None else min(int(max_steps), env.max_steps)
-    base = jax.random.PRNGKey(seed)
-    ep_keys = jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(episodes))
-    kp, kr, kpol, ks = jax.vmap(lambda k: tuple(jax.random.split(k, 4)))(ep_keys)
+    kp, kr, kpol, ks = rollout.episode_keys(seed, jnp.arange(episodes))
     bad_rows = lambda x: ~jnp.all(jnp.isfinite(x.reshape(x.shape[0], -1)), axis=-1)  # noqa: E731
 
     @jax.jit
     def start(kp, kr, kpol):
-        params = jax.vmap(env.sample_params)(kp)
-        state, obs = jax.vmap(env.reset)(kr, params)
+        params, state, obs = rollout.start(env, kp, kr)
         return params, state, obs, policy_init(policy, kpol), jnp.sum(bad_rows(obs))
 
-    @jax.jit
-    def run_chunk(params, state, obs, pcarry, t_start):
-        def body(c, i):
-            state, obs, pcarry, n_obs, n_rew, n_steps = c
-            live = ~state.done & (t_start + i < horizon)
-            pcarry, act = policy_act(env, policy, pcarry, obs, state, params)
-            keys = jax.vmap(lambda k: jax.random.fold_in(k, t_start + i))(ks)
-            new, obs2, r, _, _, _ = jax.vmap(env.step)(keys, state, act, params)
-            state = jax.tree.map(lambda a, b: jnp.where(live.reshape((-1,) + (1,) * (a.ndim - 1)), a, b), new, state)
-            obs = jnp.where(live[:, None], obs2, obs)
-            n_obs += jnp.sum(live & bad_rows(obs2))
-            n_rew += jnp.sum(live & ~jnp.isfinite(r))
-            return (state, obs, pcarry, n_obs, n_rew, n_steps + jnp.sum(live)), None
+    def count(state, new, obs, act, r, next_obs, info):  # per step: only episodes running before it
+        live = ~state.done
+        return jnp.sum(live & bad_rows(next_obs)), jnp.sum(live & ~jnp.isfinite(r)), jnp.sum(live)
 
-        zero = jnp.zeros((), jnp.int64 if jax.config.jax_enable_x64 else jnp.int32)
-        (state, obs, pcarry, n_obs, n_rew, n_steps), _ = jax.lax.scan(
-            body, (state, obs, pcarry, zero, zero, zero), jnp.arange(chunk)
+    @partial(jax.jit, static_argnums=5)
+    def run_chunk(params, state, obs, pcarry, t_start, length):
+        def act(carry, obs, state):
+            return policy_act(env, policy, carry, obs, state, params)
+
+        (state, obs, pcarry, _), (n_obs, n_rew, n_steps) = rollout.run(
+            env, act, pcarry, state, obs, params, ks, t_start, length, record=count
         )
-        return state, obs, pcarry, n_obs, n_rew, n_steps, jnp.sum(~state.done)
+        return state, obs, pcarry, jnp.sum(n_obs), jnp.sum(n_rew), jnp.sum(n_steps), jnp.sum(~state.done)
 
     params, state, obs, pcarry, bad0 = start(kp, kr, kpol)
     counts = {"nonfinite_obs": int(bad0), "nonfinite_reward": 0, "env_steps": 0}
     t = 0
     while t < horizon:
-        state, obs, pcarry, n_obs, n_rew, n_steps, running = run_chunk(params, state, obs, pcarry, t)
+        length = min(chunk, horizon - t)
+        state, obs, pcarry, n_obs, n_rew, n_steps, running = run_chunk(params, state, obs, pcarry, t, length)
         counts["nonfinite_obs"] += int(n_obs)
         counts["nonfinite_reward"] += int(n_rew)
         counts["env_steps"] += int(n_steps)
-        t += chunk
+        t += length
         if int(running) == 0:
             break
     cause = np.asarray(state.cause)

@@ -22,7 +22,72 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from . import ENV_ID  # noqa: F401 (re-exported; registered by the package on import)
-from .env import CAUSES, OBS_CLIP, OBS_DIM, Env
+from .env import CAUSES, METRICS, OBS_CLIP, OBS_DIM, REWARD_TERMS, Env
+from .wrappers import AutoReset
+
+#: The values after the observation in a packed step output, in order.
+PACKED_FIELDS = (
+    ("reward", "terminated", "truncated", "cause", "good_landing", "t_s")
+    + METRICS
+    + tuple(f"reward/{n}" for n in REWARD_TERMS)
+    + ("good_landing_aim",)
+)
+
+
+class PackedCore:
+    """The single-episode env's transport to the jitted core: state and parameters as two flat vectors,
+    and a step's observation, reward, flags and info packed into one array. Three small inputs and two
+    outputs instead of ~50 buffers make one call from Python about twice as fast."""
+
+    def __init__(self, env: Env):
+        from jax.flatten_util import ravel_pytree
+
+        self.env, auto = env, AutoReset(env)
+        (s0, p0), _ = jax.eval_shape(auto.reset, jax.random.PRNGKey(0))
+        zeros = lambda t: jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), t)  # noqa: E731
+        self._unravel_state, self._unravel_params = ravel_pytree(zeros(s0))[1], ravel_pytree(zeros(p0))[1]
+
+        def reset(key):
+            (s, p), obs = auto.reset(key)
+            return ravel_pytree(s)[0], ravel_pytree(p)[0], obs
+
+        def step(key, sf, action, pf):
+            st, packed = self.step_packed(key, self._unravel_state(sf), action, self._unravel_params(pf))
+            return ravel_pytree(st)[0], packed
+
+        self.reset = jax.jit(reset)  # key -> (state_flat, params_flat, obs): a new episode
+        self.step = jax.jit(step)  # (key, state_flat, action, params_flat) -> (state_flat, packed)
+
+    def step_packed(self, key, state, action, params):
+        """:meth:`.env.Env.step` with obs, reward, flags and info packed into one array
+        (13 + ``len(PACKED_FIELDS)`` values)."""
+        env = self.env
+        state, obs, reward, term, trunc, info = env.step(key, state, action, params)
+        vals = [reward, term, trunc, info["cause"], info["good_landing"], info["t_s"]]
+        vals += [info[k] for k in METRICS] + [info["reward_terms"][n] for n in REWARD_TERMS]
+        vals.append(info["good_landing_aim"])
+        return state, jnp.concatenate([obs, jnp.stack([jnp.asarray(v, env.dtype) for v in vals])])
+
+    def unflatten_state(self, state_flat):
+        """EnvState from a flat state vector."""
+        return self._unravel_state(state_flat)
+
+    def unflatten_params(self, params_flat):
+        """EpisodeParams from a flat parameter vector."""
+        return self._unravel_params(params_flat)
+
+    @staticmethod
+    def unpack(packed):
+        """(obs, reward, terminated, truncated, info) as NumPy values from a packed step output."""
+        packed = np.asarray(packed)
+        obs, rest = packed[:OBS_DIM], packed[OBS_DIM:]
+        info = {k: rest[i] for i, k in enumerate(PACKED_FIELDS)}
+        reward, term, trunc = float(info.pop("reward")), bool(info.pop("terminated")), bool(info.pop("truncated"))
+        info["cause"] = int(info["cause"])
+        info["good_landing"] = bool(info["good_landing"])
+        info["good_landing_aim"] = bool(info["good_landing_aim"])
+        info["cause_name"] = CAUSES[info["cause"]]
+        return obs, reward, term, trunc, info
 
 
 def _core(preset, dtype, overrides) -> Env:
@@ -63,8 +128,8 @@ class AsteroidLandingEnv(gymnasium.Env):
         self._path = []
         self.observation_space = _obs_space()
         self.action_space = spaces.MultiBinary(self.core.n_thrusters)
-        self._reset = self.core.jit_reset_flat
-        self._step = self.core.jit_step_flat
+        self._packed = PackedCore(self.core)
+        self._reset, self._step = self._packed.reset, self._packed.step
         self._key = None
         self._state = None
 
@@ -77,7 +142,7 @@ class AsteroidLandingEnv(gymnasium.Env):
         return np.asarray(obs, dtype=np.float32), {"preset": self.core.config.preset}
 
     def _position(self):
-        return np.asarray(self.core.unflatten_state(self._state).phys.r_A, float)
+        return np.asarray(self._packed.unflatten_state(self._state).phys.r_A, float)
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -86,7 +151,7 @@ class AsteroidLandingEnv(gymnasium.Env):
             raise RuntimeError("call reset() before render()")
         from .figures import render_scene_rgb
 
-        p = self.core.unflatten_params(self._params)
+        p = self._packed.unflatten_params(self._params)
         return render_scene_rgb(np.asarray(p.phys.axes_m), np.asarray(p.site_A), np.asarray(self._path))
 
     def step(self, action):
@@ -97,7 +162,7 @@ class AsteroidLandingEnv(gymnasium.Env):
             raise ValueError(f"action must have shape ({self.core.n_thrusters},), got {a.shape}")
         self._key, k = jax.random.split(self._key)
         self._state, packed = self._step(k, self._state, jnp.asarray(a, self.core.dtype), self._params)
-        obs, r, term, trunc, info = self.core.unpack(packed)
+        obs, r, term, trunc, info = self._packed.unpack(packed)
         if self.render_mode:
             self._path.append(self._position())
         return obs.astype(np.float32), r, term, trunc, info
@@ -120,8 +185,9 @@ class AsteroidLandingVectorEnv(gymnasium.vector.VectorEnv):
         self.single_action_space = spaces.MultiBinary(self.core.n_thrusters)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
-        self._reset = jax.jit(jax.vmap(self.core.reset_autoreset))
-        self._step = jax.jit(jax.vmap(self.core.step_autoreset))
+        auto = AutoReset(self.core)
+        self._reset = jax.jit(jax.vmap(auto.reset))
+        self._step = jax.jit(jax.vmap(auto.step))
         self._key = None
         self._carry = None
 

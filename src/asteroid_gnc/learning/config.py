@@ -30,7 +30,7 @@ class PPOConfig:
     """Guidance steps per environment per update (episodes continue across updates)."""
     reset_pool: int = 4
     """Fresh episodes drawn at the start of each rollout per running episode, handed to the episodes that
-    end during it (``Env.step_autoreset_pooled``; one vectorised draw instead of one per step); 0: draw
+    end during it (``wrappers.AutoReset.step_pooled``; one vectorised draw instead of one per step); 0: draw
     on every step where one ended, as runs trained before this field existed did (same distribution)."""
     bptt_chunk: int = 60
     """Truncated-BPTT length [steps], from hidden states stored in the rollout (reference code: 60)."""

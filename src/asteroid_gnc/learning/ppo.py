@@ -34,8 +34,10 @@ import jax.numpy as jnp
 import optax
 from jax.flatten_util import ravel_pytree
 
+from .. import rollout
 from ..config import make_config, with_overrides
 from ..env import CAUSES, LANDED, REWARD_TERMS, Env
+from ..wrappers import AutoReset
 from . import normalizer as nz
 from .config import PPOConfig
 from .networks import ActorCritic, action_entropy, action_log_prob, sample_action
@@ -124,6 +126,7 @@ class Learner:
             env_cfg = with_overrides(env_cfg, {"sim.dtype": "float32"})
         self.env_config = env_cfg
         self.env = Env(env_cfg)
+        self.auto = AutoReset(self.env)  # episodes back to back in the rollouts
         n_dev = jax.local_device_count()
         self.n_devices = cfg.devices or n_dev
         if self.n_devices > n_dev:
@@ -165,7 +168,7 @@ class Learner:
     def _init_local(self, key):
         cfg, n = self.cfg, self.n_local
         k_env, k_next = jax.random.split(key)
-        env_carry, obs = jax.vmap(self.env.reset_autoreset)(jax.random.split(k_env, n))
+        env_carry, obs = jax.vmap(self.auto.reset)(jax.random.split(k_env, n))
         pol_part, val_part = _parts(self.params0)
         model = self.model(self.params0)
         return TrainState(
@@ -203,7 +206,7 @@ class Learner:
 
     # ------------------------------------------------------------------ rollout
     def _rollout(self, ts: TrainState, key):
-        cfg, env, n = self.cfg, self.env, self.n_local
+        cfg, auto, n = self.cfg, self.auto, self.n_local
         model = self.model(ts.params)
         step_policy = jax.vmap(model.policy.step)
         step_value = jax.vmap(model.value.step)
@@ -221,14 +224,12 @@ class Learner:
             logp = action_log_prob(cfg.dist, u, mean, model.log_std)
             fire = (u > 0).astype(jnp.float32)
             if pool:
-                env_carry, obs2, _, term, trunc, info, pool0 = env.step_autoreset_pooled(
+                env_carry, obs2, _, term, trunc, info, pool0 = auto.step_pooled(
                     jax.random.split(k_env, n), env_carry, fire, pool[0]
                 )
                 pool = (pool0,)
             else:
-                env_carry, obs2, _, term, trunc, info = env.step_autoreset_batch(
-                    jax.random.split(k_env, n), env_carry, fire
-                )
+                env_carry, obs2, _, term, trunc, info = auto.step_batch(jax.random.split(k_env, n), env_carry, fire)
             done = term | trunc
             # V(final observation) bootstraps time-limit ends only: computed on steps that have one
             v_final = jax.lax.cond(
@@ -271,7 +272,7 @@ class Learner:
         c0 = (ts.env_carry, ts.obs, ts.first, ts.h_policy, ts.h_value, ts.ep_terms, ts.ep_len)
         if cfg.reset_pool:  # the episodes that end during this rollout start from a pool drawn at once
             key, k_pool = jax.random.split(key)
-            c0 = c0 + (env.draw_pool(k_pool, cfg.reset_pool * n),)
+            c0 = c0 + (auto.draw_pool(k_pool, cfg.reset_pool * n),)
         c, traj = jax.lax.scan(body, c0, jax.random.split(key, cfg.rollout_steps))
         env_carry, obs, first, h_p, h_v, ep_terms, ep_len = c[:7]
         _, v_last = step_value(h_v, _scale_obs(cfg, ts.obs_stats, obs), first)
@@ -463,23 +464,18 @@ def greedy_test_fn(env: Env, static, normalize_obs: bool = True):
 
     def run(params, obs_stats, seed, index):
         model = eqx.combine(params, static)
-        ep_keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.PRNGKey(seed), i))(index)
-        kp, kr, _, ks = jax.vmap(lambda k: tuple(jax.random.split(k, 4)))(ep_keys)
-        p = jax.vmap(env.sample_params)(kp)
-        state, obs = jax.vmap(env.reset)(kr, p)
+        kp, kr, _, ks = rollout.episode_keys(seed, index)
+        p, state, obs = rollout.start(env, kp, kr)
         h = jnp.zeros((index.shape[0], model.policy.hidden_size), jnp.float32)
         step_policy = jax.vmap(model.policy.step)
 
-        def body(c, i):
-            state, obs, h = c
+        def act(h, obs, state):
             o = obs.astype(jnp.float32)
             o = nz.normalize(obs_stats, o) if normalize_obs else o
             h, mean = step_policy(h, o, jnp.zeros(o.shape[:1], bool))
-            keys = jax.vmap(lambda k: jax.random.fold_in(k, i))(ks)
-            state, obs, _, _, _, _ = jax.vmap(env.step)(keys, state, (mean > 0).astype(env.dtype), p)
-            return (state, obs, h), None
+            return h, (mean > 0).astype(env.dtype)
 
-        (state, _, _), _ = jax.lax.scan(body, (state, obs, h), jnp.arange(env.max_steps))
+        (state, _, _, _), _ = rollout.run(env, act, h, state, obs, p, ks, 0, env.max_steps)
         m = jax.vmap(env.metrics)(state.phys, p)
         return {
             "good_landing": jax.vmap(env.good_landing)(state, p),
