@@ -52,3 +52,43 @@ from hypothesis import settings  # noqa: E402
 settings.register_profile("default", derandomize=True, database=None)
 settings.register_profile("explore", derandomize=False)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
+
+
+# the longest tests first, so that neither xdist worker is left with one of them at the end
+_LONG_FIRST = (
+    "tests/test_recipe.py::test_recipe_runs",
+    "tests/learning/test_ppo.py",
+    "tests/test_fuzz.py::test_random_action_campaign",
+    "tests/test_fuzz.py::test_valid_numeric",
+    "tests/test_reports.py",
+    "tests/test_evaluation.py",
+    "tests/test_wrappers.py",
+    "tests/test_runtime.py",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    def rank(item):
+        for i, prefix in enumerate(_LONG_FIRST):
+            if item.nodeid.startswith(prefix):
+                return i
+        return len(_LONG_FIRST)
+
+    items.sort(key=rank)  # stable: the order within each group is kept
+
+
+# lines a test records with record_property("summary", text), printed at the end of the run (also from
+# xdist workers, whose own output is not shown)
+_SUMMARY: list[str] = []
+
+
+def pytest_runtest_logreport(report):
+    if report.when == "call":
+        _SUMMARY.extend(v for k, v in report.user_properties if k == "summary")
+
+
+def pytest_terminal_summary(terminalreporter):
+    if _SUMMARY:
+        terminalreporter.section("recorded by the tests")
+        for line in sorted(_SUMMARY):
+            terminalreporter.write_line(line)

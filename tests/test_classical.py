@@ -74,8 +74,8 @@ def test_seeker_navigation_reconstructs_the_relative_position():
     env = Env("paper", **SIMPLE, angle_noise_rad=0.0)
     pol = make_policy("drdv-seeker", env)
     keys = jax.random.split(jax.random.PRNGKey(4), 3)
-    params = env.batch_sample_params(keys)
-    state, obs = env.batch_reset(keys, params)
+    params = jax.vmap(env.sample_params)(keys)
+    state, obs = jax.vmap(env.reset)(keys, params)
     sensed = jax.vmap(env.sensed)(state, params)
     carry, fire = pol.act(pol.init(None, 3), obs, sensed)
     x = state.phys

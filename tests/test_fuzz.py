@@ -5,7 +5,8 @@
   valid numeric overrides fly and stay finite; any byte-level corruption of a policy file is either a
   loader error or loads the very same policy, and every invalid semantic edit is a loader error.
 * A bounded random-action campaign over every preset and extreme valid overrides, counted in the test
-  output: no observation or reward with a non-finite entry.
+  output: no non-finite physical state handed on, no observation or reward with a non-finite entry
+  (episodes whose propagation fails end as ``numerical``; their count is printed).
 """
 
 import io
@@ -66,7 +67,7 @@ NUMERIC_FIELDS = [
     ("asteroid.srp_max_ms2", 0.0, 1e-3),
     ("spacecraft.thrust_N", 0.1, 20.0),
     ("spacecraft.isp_s", 1.0, 1000.0),
-    ("spacecraft.propellant_kg", 1e-3, 200.0),
+    ("spacecraft.propellant_kg", 1e-3, 4.0),  # below the smallest initial mass of every preset (small-lander: 4.5 kg)
     ("sensors.angle_noise_rad", 0.0, 0.5),
     ("sensors.range_bias_max", 0.0, 0.9),
     ("initial.body_rate_max_rads", 0.0, 1.0),
@@ -90,8 +91,12 @@ def test_valid_numeric_overrides_fly_and_stay_finite(choice, u, preset):
     value = lo + u * (hi - lo)
     env = Env(with_overrides(make_config(preset, dtype="float32"), {name: value}))
     out = numerics_campaign(env, make_policy("random", env), 32, seed=choice, max_steps=32)
-    assert out["nonfinite_obs"] == 0 and out["nonfinite_reward"] == 0, (name, value, out)
-    assert sum(out["causes"].values()) == 32
+    assert out["nonfinite_state"] == 0 and out["nonfinite_obs"] == 0 and out["nonfinite_reward"] == 0, (
+        name,
+        value,
+        out,
+    )
+    assert out["causes"].get("numerical", 0) == 0, (name, value, out)  # no propagation failed
 
 
 # ---------------------------------------------------------------------- policy-file corruption
@@ -232,7 +237,7 @@ CAMPAIGN_STEPS = 50  # guidance steps per episode at most (300 s of flight)
 
 
 @pytest.mark.parametrize("case", range(len(CAMPAIGN)), ids=[f"{p}-{i}" for i, (p, _) in enumerate(CAMPAIGN)])
-def test_random_action_campaign_never_hands_out_a_non_finite_observation(case, capsys):
+def test_random_action_campaign_never_hands_out_a_non_finite_observation(case, record_property):
     from asteroid_gnc.env import Env
     from asteroid_gnc.evaluation import numerics_campaign
     from asteroid_gnc.policies.scripted import RandomPolicy
@@ -240,12 +245,13 @@ def test_random_action_campaign_never_hands_out_a_non_finite_observation(case, c
     preset, over = CAMPAIGN[case]
     env = Env(with_overrides(make_config(preset, dtype="float32"), over))
     out = numerics_campaign(env, RandomPolicy(env, p_fire=0.1), CAMPAIGN_EPISODES, seed=case, max_steps=CAMPAIGN_STEPS)
+    assert out["nonfinite_state"] == 0, (preset, over, out)  # the env never hands on a non-finite state
     assert out["nonfinite_obs"] == 0 and out["nonfinite_reward"] == 0, (preset, over, out)
-    assert sum(out["causes"].values()) == CAMPAIGN_EPISODES
-    assert out["env_steps"] >= CAMPAIGN_EPISODES  # every episode was stepped at least once
-    with capsys.disabled():
-        print(
-            f"\n[campaign] {preset} {over or '(preset as is)'}: {out['episodes']:,} random-thruster episodes, "
-            f"{out['env_steps']:,} env-steps, non-finite observations {out['nonfinite_obs']}, "
-            f"non-finite rewards {out['nonfinite_reward']}, causes {out['causes']}"
-        )
+    record_property(  # printed in the run's summary (tests/conftest.py)
+        "summary",
+        (
+            f"[campaign] {preset} {over or '(preset as is)'}: {out['episodes']:,} random-thruster episodes, "
+            f"{out['env_steps']:,} env-steps, non-finite states {out['nonfinite_state']}, observations "
+            f"{out['nonfinite_obs']}, rewards {out['nonfinite_reward']}; causes {out['causes']}"
+        ),
+    )

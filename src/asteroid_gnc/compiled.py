@@ -36,13 +36,20 @@ def region_cap() -> int | None:
         return None
 
 
+_after_last_clear = 0  # regions mapped right after the last clear (what clearing cannot free)
+
+
 def release_if_crowded(fraction: float = 1 / 3) -> bool:
     """Clear JAX's jit caches (``jax.clear_caches``: every compiled program is unmapped, later calls
-    recompile) when this process holds more than ``fraction`` of its region cap. Returns whether it
-    cleared. Does nothing where the cap or the count is unknown."""
+    recompile) when this process holds more than ``fraction`` of its region cap, and at least half
+    that many more than right after the last clear (regions held by live objects are not freed by a
+    clear: without this margin every call would clear again). Returns whether it cleared. Does
+    nothing where the cap or the count is unknown."""
+    global _after_last_clear
     n, cap = mapped_regions(), region_cap()
-    if n is None or cap is None or n <= fraction * cap:
+    if n is None or cap is None or n <= fraction * cap or n - _after_last_clear <= 0.5 * fraction * cap:
         return False
     jax.clear_caches()
     gc.collect()
+    _after_last_clear = mapped_regions() or 0
     return True

@@ -418,5 +418,3 @@ class Env:
         if criterion not in CRITERIA:
             raise ValueError(f"criterion must be one of {CRITERIA}, got {criterion!r}")
         return self._good_landing(state.cause, self.metrics(state.phys, params), criterion=criterion)
-
-    # ------------------------------------------------------------------ auto-reset (training)

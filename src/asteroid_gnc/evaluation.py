@@ -226,13 +226,19 @@ def numerics_campaign(
     env: Env, policy, episodes: int, seed: int = 0, max_steps: int | None = None, chunk: int = 64
 ) -> dict:
     """Fly ``episodes`` episodes (the same episodes as :func:`monte_carlo` for ``seed``) for at most
-    ``max_steps`` guidance steps each and count what must never happen: observations or rewards with
-    a non-finite entry, handed out by ``reset`` or by a ``step`` of a running episode. Returns
-    ``episodes``, ``env_steps`` (steps of running episodes), ``nonfinite_obs``, ``nonfinite_reward``
-    and ``causes`` ({cause: episodes}; ``running`` for those cut at ``max_steps``). A robustness check
-    of the simulator over extreme configurations (random thrusters: ``make_policy("random", env)``)."""
+    ``max_steps`` guidance steps each and count what must never happen, on ``reset`` and on every step
+    of a running episode: a physical state with a non-finite entry handed on (``nonfinite_state``; the
+    environment keeps the last finite state and ends the episode as ``numerical`` instead), and an
+    observation or reward with a non-finite entry (``nonfinite_obs``, ``nonfinite_reward``). Also
+    returns ``episodes``, ``env_steps`` (steps of running episodes) and ``causes`` ({cause: episodes};
+    ``running`` for those cut at ``max_steps``; ``numerical`` counts the episodes whose propagation
+    failed). A robustness check of the simulator over extreme configurations (random thrusters:
+    ``make_policy("random", env)``)."""
     if not (isinstance(episodes, int) and episodes >= 1):
         raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
+    for name, v in (("max_steps", max_steps), ("chunk", chunk)):
+        if v is not None and not (isinstance(v, int) and v >= 1):
+            raise ValueError(f"{name} must be a positive integer, got {v!r}")
     horizon = env.max_steps if max_steps is None else min(int(max_steps), env.max_steps)
     kp, kr, kpol, ks = rollout.episode_keys(seed, jnp.arange(episodes))
     bad_rows = lambda x: ~jnp.all(jnp.isfinite(x.reshape(x.shape[0], -1)), axis=-1)  # noqa: E731
@@ -240,37 +246,46 @@ def numerics_campaign(
     @jax.jit
     def start(kp, kr, kpol):
         params, state, obs = rollout.start(env, kp, kr)
-        return params, state, obs, policy_init(policy, kpol), jnp.sum(bad_rows(obs))
+        return params, state, obs, policy_init(policy, kpol), jnp.sum(bad_rows(obs)), jnp.sum(bad_state(state))
+
+    def bad_state(state):  # per episode: any non-finite entry in the physical state
+        leaves = [bad_rows(v) for v in jax.tree.leaves(state.phys)]
+        return jnp.any(jnp.stack(leaves), axis=0)
 
     def count(state, new, obs, act, r, next_obs, info):  # per step: only episodes running before it
         live = ~state.done
-        return jnp.sum(live & bad_rows(next_obs)), jnp.sum(live & ~jnp.isfinite(r)), jnp.sum(live)
+        return (
+            jnp.sum(live & bad_rows(next_obs)),
+            jnp.sum(live & ~jnp.isfinite(r)),
+            jnp.sum(live & bad_state(new)),
+            jnp.sum(live),
+        )
 
     @partial(jax.jit, static_argnums=5)
     def run_chunk(params, state, obs, pcarry, t_start, length):
         def act(carry, obs, state):
             return policy_act(env, policy, carry, obs, state, params)
 
-        (state, obs, pcarry, _), (n_obs, n_rew, n_steps) = rollout.run(
+        (state, obs, pcarry, _), counts = rollout.run(
             env, act, pcarry, state, obs, params, ks, t_start, length, record=count
         )
-        return state, obs, pcarry, jnp.sum(n_obs), jnp.sum(n_rew), jnp.sum(n_steps), jnp.sum(~state.done)
+        return state, obs, pcarry, [jnp.sum(c) for c in counts], jnp.sum(~state.done)
 
-    params, state, obs, pcarry, bad0 = start(kp, kr, kpol)
-    counts = {"nonfinite_obs": int(bad0), "nonfinite_reward": 0, "env_steps": 0}
+    params, state, obs, pcarry, bad_obs0, bad_state0 = start(kp, kr, kpol)
+    names = ("nonfinite_obs", "nonfinite_reward", "nonfinite_state", "env_steps")
+    counts = dict(zip(names, (int(bad_obs0), 0, int(bad_state0), 0)))
     t = 0
     while t < horizon:
         length = min(chunk, horizon - t)
-        state, obs, pcarry, n_obs, n_rew, n_steps, running = run_chunk(params, state, obs, pcarry, t, length)
-        counts["nonfinite_obs"] += int(n_obs)
-        counts["nonfinite_reward"] += int(n_rew)
-        counts["env_steps"] += int(n_steps)
+        state, obs, pcarry, step_counts, running = run_chunk(params, state, obs, pcarry, t, length)
+        for k, c in zip(names, step_counts):
+            counts[k] += int(c)
         t += length
         if int(running) == 0:
             break
     cause = np.asarray(state.cause)
-    names = [CAUSES[int(c)] for c in cause]
-    return dict(counts, episodes=episodes, causes={c: names.count(c) for c in sorted(set(names))})
+    ended = [CAUSES[int(c)] for c in cause]
+    return dict(counts, episodes=episodes, causes={c: ended.count(c) for c in sorted(set(ended))})
 
 
 def per_episode_columns(results: dict) -> list[str]:

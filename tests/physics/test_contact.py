@@ -2,6 +2,7 @@
 minimiser, and the environment's ``contact`` termination on trajectories built to cross, graze and
 land, each checked against an independent computation (scipy rotations, sampled hull points)."""
 
+import functools
 import itertools
 
 import jax
@@ -14,6 +15,12 @@ from scipy.spatial.transform import Rotation
 from asteroid_gnc import env as E
 from asteroid_gnc.env import Env
 from asteroid_gnc.physics import contact, dynamics
+
+
+@functools.cache
+def _jit_step(env):
+    """jit(env.step), compiled once per environment."""
+    return jax.jit(env.step)
 
 
 def _surface_point(axes, d):
@@ -177,7 +184,7 @@ def _brute_level(env, p, x):
 def _fly(env, k, p, s, max_steps=200):
     """Zero-thrust guidance steps until the episode ends; returns (final state, info, steps)."""
     for i in range(max_steps):
-        s, _, _, term, trunc, info = env.jit_step(jax.random.fold_in(k, i), s, jnp.zeros(12), p)
+        s, _, _, term, trunc, info = _jit_step(env)(jax.random.fold_in(k, i), s, jnp.zeros(12), p)
         if bool(term) or bool(trunc):
             return s, info, i + 1
     raise AssertionError("episode did not end")
@@ -233,7 +240,7 @@ def test_trajectory_into_the_surface_ends_with_contact_on_the_right_step(env64, 
     env_np = Env("paper", surface_contact=False)
     s_np = s2
     for i in range(steps + 2):
-        s_np, _, _, term, trunc, info_np = env_np.jit_step(jax.random.fold_in(k, i), s_np, jnp.zeros(12), p2)
+        s_np, _, _, term, trunc, info_np = _jit_step(env_np)(jax.random.fold_in(k, i), s_np, jnp.zeros(12), p2)
         assert int(info_np["cause"]) != E.CONTACT
     assert _brute_level(env64, p2, s_np.phys) < 1.0  # inside the asteroid, and nobody noticed
 
@@ -260,7 +267,7 @@ def test_pass_at_known_clearance_is_not_contact(env64):
         clear = float(contact.clearance_lower_bound_m(axes, f))
         assert 0.0 < clear < 0.2, (tt, clear)
     for i in range(10):
-        s2, _, _, term, trunc, info = env64.jit_step(jax.random.fold_in(k, i), s2, jnp.zeros(12), p2)
+        s2, _, _, term, trunc, info = _jit_step(env64)(jax.random.fold_in(k, i), s2, jnp.zeros(12), p2)
         assert int(info["cause"]) == E.RUNNING, (i, E.CAUSES[int(info["cause"])])
 
 
