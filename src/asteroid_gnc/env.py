@@ -158,7 +158,7 @@ class Env:
         self._half_for = math.radians(0.5 * config.sensors.field_of_regard_deg)
 
     # ------------------------------------------------------------------ randomization
-    def sample_params(self, key) -> EpisodeParams:
+    def sample_params(self, key: jax.Array) -> EpisodeParams:
         """One episode's randomized parameters (vmap over keys for a batch)."""
         return scenario.sample_params(key, self.config)
 
@@ -295,7 +295,7 @@ class Env:
         }
 
     # ------------------------------------------------------------------ API
-    def reset(self, key, params: EpisodeParams):
+    def reset(self, key: jax.Array, params: EpisodeParams) -> tuple[EnvState, jax.Array]:
         """Start an episode: Table 3 initial state, the open-loop burn, first observation."""
         U = scenario.UniformBlock(key, 16, self.dtype)  # one threefry call: 12 initial-state + 4 noise draws
         x0 = scenario.sample_initial_state(None, self.config, params, U)
@@ -330,7 +330,9 @@ class Env:
         )
         return state, obs
 
-    def step(self, key, state: EnvState, action, params: EpisodeParams):
+    def step(
+        self, key: jax.Array, state: EnvState, action: jax.Array, params: EpisodeParams
+    ) -> tuple[EnvState, jax.Array, jax.Array, jax.Array, jax.Array, dict]:
         """One 6 s guidance step. Returns (state, obs, reward, terminated, truncated, info).
 
         Stepping an episode that is already done is a no-op (state kept, reward 0, flags repeated).
@@ -410,7 +412,7 @@ class Env:
             & (m["max_rate_rads"] < margin * T.good_rate_rads)
         )
 
-    def good_landing(self, state: EnvState, params: EpisodeParams, criterion: str = "paper"):
+    def good_landing(self, state: EnvState, params: EpisodeParams, criterion: str = "paper") -> jax.Array:
         """Good landing of a finished episode by a named criterion (:data:`CRITERIA`): ``"paper"``
         as published, | |r - r_site| - d | < 1 m; ``"aim"``, the paper's stated goal,
         |r - (r_site + d n_site)| < 1 m; both with cause ``landed`` (no contact), speed < 0.1 m/s and

@@ -12,6 +12,7 @@ import math
 import sys
 import time
 from functools import partial
+from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
@@ -19,6 +20,13 @@ import numpy as np
 
 from . import rollout
 from .env import CAUSES, LANDED, METRICS, Env
+
+if TYPE_CHECKING:
+    import os
+    from collections.abc import Iterable
+
+    from .env import EnvState
+    from .scenario import EpisodeParams
 
 
 class Progress:
@@ -28,7 +36,7 @@ class Progress:
         self.total, self.label, self.enabled, self.stream = total, label, enabled, stream
         self.t0 = time.perf_counter()
 
-    def update(self, done: int, extra: str = ""):
+    def update(self, done: int, extra: str = "") -> None:
         if not self.enabled:
             return
         frac = done / max(self.total, 1)
@@ -38,7 +46,7 @@ class Progress:
         self.stream.write(f"\r{self.label} [{bar}] {100 * frac:5.1f}% {extra} {el:5.1f}s eta {eta:5.1f}s ")
         self.stream.flush()
 
-    def close(self):
+    def close(self) -> None:
         if self.enabled:
             self.stream.write("\n")
             self.stream.flush()
@@ -52,7 +60,7 @@ def _merge_devices(tree):
     return jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:]), tree)
 
 
-def policy_act(env: Env, policy, pcarry, obs, state, params):
+def policy_act(env: Env, policy, pcarry, obs: jax.Array, state: EnvState, params: EpisodeParams) -> tuple:
     """One batched policy call; privileged policies also get ground truth or raw sensor readings."""
     if getattr(policy, "uses_truth", False):
         return policy.act(pcarry, obs, jax.vmap(env.truth)(state, params))
@@ -61,7 +69,7 @@ def policy_act(env: Env, policy, pcarry, obs, state, params):
     return policy.act(pcarry, obs)
 
 
-def policy_init(policy, keys):
+def policy_init(policy, keys: jax.Array):
     """Policy carry for a batch from per-episode keys (n, 2): ``init_from_keys(keys)`` where the
     policy has it (its randomness then depends on the episode alone, whatever the batch), else
     ``init(keys[0], n)``."""
@@ -76,7 +84,7 @@ def record_episode(env: Env, policy, seed: int = 0, episode: int = 0) -> dict:
     return record_episodes(env, policy, seed, [episode])[0]
 
 
-def record_episodes(env: Env, policy, seed: int = 0, episodes=(0,)) -> list[dict]:
+def record_episodes(env: Env, policy, seed: int = 0, episodes: Iterable[int] = (0,)) -> list[dict]:
     """:func:`record_episode` for several episodes of ``seed`` at once (one compile, one batch)."""
     from .physics import quaternion as quat
     from .sensors import seeker_truth
@@ -297,7 +305,7 @@ def per_episode_columns(results: dict) -> list[str]:
     )
 
 
-def write_csv(results: dict, path) -> None:
+def write_csv(results: dict, path: str | os.PathLike) -> None:
     """One row per episode: outcome, terminal metrics and the episode's sampled parameters. Written
     atomically (a temporary file in the same folder, then renamed over ``path``)."""
     import csv

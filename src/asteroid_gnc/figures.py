@@ -268,7 +268,9 @@ def plot_asteroid_3d(rec: dict, others: list[dict], path: str, title: str = "") 
     return _save(plt, fig, path, title)
 
 
-def render_scene_rgb(axes_m, site_A, traj_A, size_px: int = 480, title: str = "") -> np.ndarray:
+def render_scene_rgb(
+    axes_m: np.ndarray, site_A: np.ndarray, traj_A: np.ndarray, size_px: int = 480, title: str = ""
+) -> np.ndarray:
     """The 3-D scene of :func:`_draw_scene` as an RGB uint8 array (size_px, size_px, 3)."""
     plt = _plt()
     fig = plt.figure(figsize=(size_px / 100, size_px / 100), dpi=100)

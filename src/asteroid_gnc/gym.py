@@ -13,6 +13,8 @@ asteroid), ``info["final_obs"]`` holds the last one and ``info["final_info"]`` i
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import gymnasium
 import jax
 import jax.numpy as jnp
@@ -24,6 +26,10 @@ from gymnasium.vector.utils import batch_space
 from . import ENV_ID  # noqa: F401 (re-exported; registered by the package on import)
 from .env import CAUSES, METRICS, OBS_CLIP, OBS_DIM, REWARD_TERMS, Env
 from .wrappers import AutoReset
+
+if TYPE_CHECKING:
+    from .env import EnvState
+    from .scenario import EpisodeParams
 
 #: The values after the observation in a packed step output, in order.
 PACKED_FIELDS = (
@@ -58,7 +64,9 @@ class PackedCore:
         self.reset = jax.jit(reset)  # key -> (state_flat, params_flat, obs): a new episode
         self.step = jax.jit(step)  # (key, state_flat, action, params_flat) -> (state_flat, packed)
 
-    def step_packed(self, key, state, action, params):
+    def step_packed(
+        self, key: jax.Array, state: EnvState, action: jax.Array, params: EpisodeParams
+    ) -> tuple[EnvState, jax.Array]:
         """:meth:`.env.Env.step` with obs, reward, flags and info packed into one array
         (13 + ``len(PACKED_FIELDS)`` values)."""
         env = self.env
@@ -68,16 +76,16 @@ class PackedCore:
         vals.append(info["good_landing_aim"])
         return state, jnp.concatenate([obs, jnp.stack([jnp.asarray(v, env.dtype) for v in vals])])
 
-    def unflatten_state(self, state_flat):
+    def unflatten_state(self, state_flat: jax.Array) -> EnvState:
         """EnvState from a flat state vector."""
         return self._unravel_state(state_flat)
 
-    def unflatten_params(self, params_flat):
+    def unflatten_params(self, params_flat: jax.Array) -> EpisodeParams:
         """EpisodeParams from a flat parameter vector."""
         return self._unravel_params(params_flat)
 
     @staticmethod
-    def unpack(packed):
+    def unpack(packed: jax.Array) -> tuple[np.ndarray, float, bool, bool, dict]:
         """(obs, reward, terminated, truncated, info) as NumPy values from a packed step output."""
         packed = np.asarray(packed)
         obs, rest = packed[:OBS_DIM], packed[OBS_DIM:]
@@ -133,7 +141,7 @@ class AsteroidLandingEnv(gymnasium.Env):
         self._key = None
         self._state = None
 
-    def reset(self, *, seed=None, options=None):
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
         self._key = jax.random.PRNGKey(int(self.np_random.integers(0, 2**31 - 1)))
         self._key, k = jax.random.split(self._key)
@@ -144,7 +152,7 @@ class AsteroidLandingEnv(gymnasium.Env):
     def _position(self):
         return np.asarray(self._packed.unflatten_state(self._state).phys.r_A, float)
 
-    def render(self):
+    def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
             return None
         if self._state is None:
@@ -154,7 +162,7 @@ class AsteroidLandingEnv(gymnasium.Env):
         p = self._packed.unflatten_params(self._params)
         return render_scene_rgb(np.asarray(p.phys.axes_m), np.asarray(p.site_A), np.asarray(self._path))
 
-    def step(self, action):
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         if self._state is None:
             raise RuntimeError("call reset() before step()")
         a = np.asarray(action)
@@ -191,7 +199,7 @@ class AsteroidLandingVectorEnv(gymnasium.vector.VectorEnv):
         self._key = None
         self._carry = None
 
-    def reset(self, *, seed=None, options=None):
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
         if seed is not None or self._key is None:
             s = seed if seed is not None else int(np.random.SeedSequence().entropy % (2**31))
@@ -200,7 +208,7 @@ class AsteroidLandingVectorEnv(gymnasium.vector.VectorEnv):
         self._carry, obs = self._reset(jax.random.split(k, self.num_envs))
         return np.asarray(obs, dtype=np.float32), {}
 
-    def step(self, actions):
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         if self._carry is None:
             raise RuntimeError("call reset() before step()")
         a = np.asarray(actions)

@@ -45,8 +45,14 @@ import os
 import subprocess
 import sys
 import tomllib
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+
+    from .learning.config import PPOConfig
 
 HERE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "recipes")
 _TOP = {"name", "description", "arch", "preset", "seed", "ppo", "env", "stage", "validation"}
@@ -90,7 +96,7 @@ class Recipe:
     def sha256(self) -> str:
         return hashlib.sha256(self.source.encode()).hexdigest()[:16]
 
-    def stage_config(self, i: int, seed: int | None = None):
+    def stage_config(self, i: int, seed: int | None = None) -> tuple[PPOConfig, dict]:
         """(PPOConfig, environment overrides) of stage ``i`` (0-based)."""
         from .learning.config import PPOConfig
 
@@ -269,7 +275,7 @@ def run_recipe(
     run_dir: str,
     seed: int | None = None,
     progress: bool = True,
-    log=lambda msg: print(msg, file=sys.stderr),
+    log: Callable[[str], None] = lambda msg: print(msg, file=sys.stderr),
     tensorboard: bool = True,
 ) -> dict:
     """Train every stage of ``recipe`` in ``run_dir`` (resuming where a previous call stopped),

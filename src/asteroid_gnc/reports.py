@@ -115,7 +115,7 @@ class Runner:
         overrides: dict | None = None,
         mode: str = "sample",
         episodes: int | None = None,
-    ):
+    ) -> tuple[dict, dict]:
         from .compiled import release_if_crowded
         from .env import Env
         from .evaluation import monte_carlo, summarize
@@ -328,7 +328,7 @@ EXPERIMENTS = {
 
 
 def reproduce(
-    out_dir: str = "reports", episodes: int = 5000, only=None, seed: int = 0, progress: bool = True
+    out_dir: str = "reports", episodes: int = 5000, only: list[str] | None = None, seed: int = 0, progress: bool = True
 ) -> list[str]:
     """Run the experiments (all, or ``only``) and write their reports; returns the written paths."""
     names = list(only) if only else list(EXPERIMENTS)

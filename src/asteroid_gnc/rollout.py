@@ -12,21 +12,25 @@ device count or the consumer flying it.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
 
 from .env import Env, EnvState
 
+if TYPE_CHECKING:
+    from .scenario import EpisodeParams
 
-def episode_keys(seed, index) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
+
+def episode_keys(seed: int | jax.Array, index: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
     """(params, reset, policy, step) keys, each (n, 2), of the episodes ``index`` (n,) of ``seed``
     (a Python or traced integer)."""
     ep = jax.vmap(lambda i: jax.random.fold_in(jax.random.PRNGKey(seed), i))(jnp.asarray(index))
     return jax.vmap(lambda k: tuple(jax.random.split(k, 4)))(ep)
 
 
-def start(env: Env, k_params, k_reset):
+def start(env: Env, k_params: jax.Array, k_reset: jax.Array) -> tuple[EpisodeParams, EnvState, jax.Array]:
     """(params, state, obs) of a batch of episodes: parameters drawn from ``k_params``, reset with
     ``k_reset`` (both (n, 2))."""
     params = jax.vmap(env.sample_params)(k_params)
@@ -39,14 +43,14 @@ def run(
     act: Callable,
     carry,
     state: EnvState,
-    obs,
-    params,
-    k_step,
-    t_start,
+    obs: jax.Array,
+    params: EpisodeParams,
+    k_step: jax.Array,
+    t_start: int | jax.Array,
     length: int,
-    ret=None,
+    ret: jax.Array | None = None,
     record: Callable | None = None,
-):
+) -> tuple:
     """Fly a batch for ``length`` guidance steps, from step index ``t_start`` (a Python or traced int).
 
     ``act(carry, obs, state) -> (carry, thrusters)`` is the batched policy. Step t of episode j draws

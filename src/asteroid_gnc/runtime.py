@@ -146,7 +146,7 @@ class PolicyRuntime:
         """Start of an episode (or after a restart): zero hidden state."""
         self.hidden = np.zeros(self.hidden_size, np.float32)
 
-    def mean(self, obs) -> np.ndarray:
+    def mean(self, obs: np.ndarray) -> np.ndarray:
         """Advance the hidden state on one observation; return the Gaussian mean (12,)."""
         o = np.asarray(obs, np.float32)
         if o.shape != (13,) or not np.all(np.isfinite(o)):
@@ -168,7 +168,7 @@ class PolicyRuntime:
             y = np.tanh(self.w2 @ x + self.b2)
         return self.wo @ np.tanh(self.w3 @ y + self.b3) + self.bo
 
-    def step(self, obs) -> np.ndarray:
+    def step(self, obs: np.ndarray) -> np.ndarray:
         """One guidance step: obs (13,) -> thruster commands (12,) bool."""
         mu = self.mean(obs)
         if self.mode == "sample" and self.dist == "bernoulli":

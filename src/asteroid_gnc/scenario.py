@@ -44,7 +44,7 @@ class EpisodeParams(NamedTuple):
     w_bias: jax.Array  # (3,) rate measurement bias
 
 
-def box_muller(u_a, u_b):
+def box_muller(u_a: jax.Array, u_b: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Two independent N(0, 1) arrays from two U[0, 1) arrays (Box-Muller):
     sqrt(-2 ln(1 - u_a)) (cos 2 pi u_b, sin 2 pi u_b)."""
     rad = jnp.sqrt(-2.0 * jnp.log(1.0 - u_a))
@@ -67,7 +67,7 @@ class UniformBlock:
         self.i += k
         return lo + (hi - lo) * v
 
-    def normal(self, shape):
+    def normal(self, shape: tuple[int, ...]) -> jax.Array:
         """Standard normal draws by Box-Muller from pairs of the block's uniforms."""
         k = int(np.prod(shape))
         m = (k + 1) // 2
@@ -77,7 +77,7 @@ class UniformBlock:
         return z[:k].reshape(shape)
 
 
-def unit_orthogonal(axis):
+def unit_orthogonal(axis: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Two unit vectors (e1, e2) with (e1, e2, axis) right-handed orthonormal."""
     ex = jnp.asarray([1.0, 0.0, 0.0], dtype=axis.dtype)
     ey = jnp.asarray([0.0, 1.0, 0.0], dtype=axis.dtype)
@@ -87,7 +87,7 @@ def unit_orthogonal(axis):
     return e1, vec.cross(axis, e1)
 
 
-def cone_direction(axis, theta, phi):
+def cone_direction(axis: jax.Array, theta: jax.Array, phi: jax.Array) -> jax.Array:
     """Unit vector at angle ``theta`` [rad] from unit ``axis``, azimuth ``phi`` [rad] about it."""
     e1, e2 = unit_orthogonal(axis)
     return jnp.cos(theta)[..., None] * axis + jnp.sin(theta)[..., None] * (
@@ -95,7 +95,9 @@ def cone_direction(axis, theta, phi):
     )
 
 
-def surface_point_uniform(key, axes, U=None):
+def surface_point_uniform(
+    key: jax.Array | None, axes: jax.Array, U: UniformBlock | None = None
+) -> tuple[jax.Array, jax.Array]:
     """A point uniform over the surface of the ellipsoid with semi-axes ``axes``, and its normal.
 
     ``U`` (optional): a :class:`UniformBlock` block to draw from instead of ``key``.
@@ -115,7 +117,7 @@ def surface_point_uniform(key, axes, U=None):
     return p, n / vec.norm(n)
 
 
-def sample_params(key, cfg: EnvConfig) -> EpisodeParams:
+def sample_params(key: jax.Array, cfg: EnvConfig) -> EpisodeParams:
     """Draw one episode's asteroid, site, spacecraft, failure and sensor biases."""
     dt = jnp.dtype(cfg.sim.dtype)
     A, S, Z = cfg.asteroid, cfg.spacecraft, cfg.sensors
@@ -173,7 +175,9 @@ def sample_params(key, cfg: EnvConfig) -> EpisodeParams:
     )
 
 
-def sample_initial_state(key, cfg: EnvConfig, params: EpisodeParams, U=None) -> PhysState:
+def sample_initial_state(
+    key: jax.Array | None, cfg: EnvConfig, params: EpisodeParams, U: UniformBlock | None = None
+) -> PhysState:
     """Initial state at the start of the manoeuvre (before the open-loop burn), Table 3."""
     I = cfg.initial
     dt = params.site_A.dtype

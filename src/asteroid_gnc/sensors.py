@@ -34,7 +34,7 @@ class SeekerTruth(NamedTuple):
     los_S: jax.Array  # (3,) unit line of sight in S
 
 
-def seeker_truth(r_A, q_AN, site_A, dcm_SN) -> SeekerTruth:
+def seeker_truth(r_A: jax.Array, q_AN: jax.Array, site_A: jax.Array, dcm_SN: jax.Array) -> SeekerTruth:
     """Ground-truth seeker geometry (no distortion)."""
     r_TM_N = vec.matvec(quat.to_dcm(q_AN), site_A - r_A)
     r_TM_S = vec.matvec(dcm_SN, r_TM_N)
@@ -49,13 +49,20 @@ def seeker_truth(r_A, q_AN, site_A, dcm_SN) -> SeekerTruth:
     )
 
 
-def gaussian_pair(key, dtype):
+def gaussian_pair(key: jax.Array, dtype: jnp.dtype) -> tuple[jax.Array, jax.Array]:
     """Two independent N(0, 1) draws by Box-Muller from one uniform draw (one threefry call)."""
     u = jax.random.uniform(key, (2,), dtype=dtype)
     return box_muller(u[0], u[1])
 
 
-def measure_seeker(key, truth: SeekerTruth, a_bias, r_bias, angle_noise_rad, noise=None):
+def measure_seeker(
+    key: jax.Array | None,
+    truth: SeekerTruth,
+    a_bias: jax.Array,
+    r_bias: jax.Array,
+    angle_noise_rad: float,
+    noise: tuple[jax.Array, jax.Array] | None = None,
+) -> tuple[jax.Array, jax.Array, jax.Array]:
     """Measured (theta_u, theta_v, range) with bias and Gaussian angle noise.
 
     ``noise``: optional pair of N(0, 1) draws to use instead of drawing from ``key``.
@@ -69,11 +76,13 @@ def measure_seeker(key, truth: SeekerTruth, a_bias, r_bias, angle_noise_rad, noi
     )
 
 
-def attitude_change(q_BN, q_BN0):
+def attitude_change(q_BN: jax.Array, q_BN0: jax.Array) -> jax.Array:
     """dq = q_BN0^* (x) q_BN: attitude of the body relative to its attitude at the start (= S)."""
     return quat.multiply(quat.conjugate(q_BN0), q_BN)
 
 
-def measure_attitude(q_BN, q_BN0, w_B, q_bias, w_bias):
+def measure_attitude(
+    q_BN: jax.Array, q_BN0: jax.Array, w_B: jax.Array, q_bias: jax.Array, w_bias: jax.Array
+) -> tuple[jax.Array, jax.Array]:
     """Biased attitude change dq (4,) and body rate (3,) [rad/s]."""
     return attitude_change(q_BN, q_BN0) * (1.0 + q_bias), w_B * (1.0 + w_bias)

@@ -16,13 +16,19 @@ episode where they draw the same keys:
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import jax
 import jax.numpy as jnp
 
 from .env import Env
 
+if TYPE_CHECKING:
+    from .env import EnvState
+    from .scenario import EpisodeParams
 
-def pick_rows(mask, new, old):
+
+def pick_rows(mask: jax.Array, new, old):
     """Per batch row (leading axis), ``new`` where ``mask`` else ``old``, for every leaf."""
 
     def one(a, b):
@@ -37,14 +43,16 @@ class AutoReset:
     def __init__(self, env: Env):
         self.env = env
 
-    def reset(self, key):
+    def reset(self, key: jax.Array) -> tuple[tuple[EnvState, EpisodeParams], jax.Array]:
         """Sample parameters and reset one episode: ``((state, params), obs)``."""
         kp, kr = jax.random.split(key)
         params = self.env.sample_params(kp)
         state, obs = self.env.reset(kr, params)
         return (state, params), obs
 
-    def step(self, key, carry, action):
+    def step(
+        self, key: jax.Array, carry: tuple[EnvState, EpisodeParams], action: jax.Array
+    ) -> tuple[tuple[EnvState, EpisodeParams], jax.Array, jax.Array, jax.Array, jax.Array, dict]:
         """Step one episode; where it ended, draw the next one in the same call.
         Returns ``(carry, obs, reward, terminated, truncated, info)``."""
         state, params = carry
@@ -57,7 +65,9 @@ class AutoReset:
         info = dict(info, final_obs=obs)
         return carry, jnp.where(done, obs_new, obs), reward, term, trunc, info
 
-    def step_batch(self, keys, carry, action):
+    def step_batch(
+        self, keys: jax.Array, carry: tuple[EnvState, EpisodeParams], action: jax.Array
+    ) -> tuple[tuple[EnvState, EpisodeParams], jax.Array, jax.Array, jax.Array, jax.Array, dict]:
         """:meth:`step` for a batch (leading axis n; keys (n, 2)), with the same results, but the new
         episodes are drawn only on steps where at least one episode ended (a ``lax.cond`` over the
         batch), instead of for every episode at every step."""
@@ -75,12 +85,28 @@ class AutoReset:
         info = dict(info, final_obs=obs)
         return (state2, params2), obs2, reward, term, trunc, info
 
-    def draw_pool(self, key, size: int):
+    def draw_pool(
+        self, key: jax.Array, size: int
+    ) -> tuple[tuple[tuple[EnvState, EpisodeParams], jax.Array], jax.Array]:
         """``size`` fresh episodes for :meth:`step_pooled`: ``(((state, params), obs), taken = 0)``,
         entry j drawn as ``reset(split(key, size)[j])``."""
         return jax.vmap(self.reset)(jax.random.split(key, size)), jnp.zeros((), jnp.int32)
 
-    def step_pooled(self, keys, carry, action, pool):
+    def step_pooled(
+        self,
+        keys: jax.Array,
+        carry: tuple[EnvState, EpisodeParams],
+        action: jax.Array,
+        pool: tuple[tuple[tuple[EnvState, EpisodeParams], jax.Array], jax.Array],
+    ) -> tuple[
+        tuple[EnvState, EpisodeParams],
+        jax.Array,
+        jax.Array,
+        jax.Array,
+        jax.Array,
+        dict,
+        tuple[tuple[tuple[EnvState, EpisodeParams], jax.Array], jax.Array],
+    ]:
         """:meth:`step_batch`, but an episode that ends takes the next unused entry of a pool of
         pre-drawn episodes (:meth:`draw_pool`), in batch order: drawing a whole pool once per rollout
         is one vectorised call instead of a batch-wide draw on every step where any episode ended

@@ -140,7 +140,7 @@ def load_arrays(path: str, kind: str | None = None) -> tuple[dict, dict]:
     return arrays, meta
 
 
-def check_numeric(path: str, name: str, a) -> None:
+def check_numeric(path: str, name: str, a: np.ndarray) -> None:
     """``a`` is a real (integer or floating) array of finite values."""
     a = np.asarray(a)
     if a.dtype == bool or not (np.issubdtype(a.dtype, np.integer) or np.issubdtype(a.dtype, np.floating)):

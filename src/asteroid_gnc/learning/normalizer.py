@@ -5,9 +5,12 @@ normalize(o) = clip((o - mean) / sqrt(var + eps), -clip, clip).
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import jax.numpy as jnp
+
+if TYPE_CHECKING:
+    import jax
 
 
 class RunningStats(NamedTuple):
@@ -16,11 +19,11 @@ class RunningStats(NamedTuple):
     m2: jnp.ndarray  # (d,) sum of squared deviations
 
 
-def init(dim: int, dtype=jnp.float32) -> RunningStats:
+def init(dim: int, dtype: jax.typing.DTypeLike = jnp.float32) -> RunningStats:
     return RunningStats(jnp.zeros((), dtype), jnp.zeros((dim,), dtype), jnp.zeros((dim,), dtype))
 
 
-def update(stats: RunningStats, batch) -> RunningStats:
+def update(stats: RunningStats, batch: jax.Array) -> RunningStats:
     """Merge a batch (..., d) into the statistics (Chan, Golub & LeVeque's pairwise formula)."""
     x = batch.reshape(-1, batch.shape[-1]).astype(stats.mean.dtype)
     n_b = jnp.asarray(x.shape[0], stats.count.dtype)
@@ -28,7 +31,7 @@ def update(stats: RunningStats, batch) -> RunningStats:
     return merge(stats, n_b, mean_b, jnp.sum((x - mean_b) ** 2, axis=0))
 
 
-def merge(stats: RunningStats, n_b, mean_b, m2_b) -> RunningStats:
+def merge(stats: RunningStats, n_b: jax.Array, mean_b: jax.Array, m2_b: jax.Array) -> RunningStats:
     """Merge the statistics (count n_b, mean mean_b, summed squared deviations m2_b) of a batch:
     mean = mean_a + delta n_b / n, M2 = M2_a + M2_b + delta^2 n_a n_b / n (Chan et al. 1979)."""
     n_b = jnp.asarray(n_b, stats.count.dtype)
@@ -39,10 +42,10 @@ def merge(stats: RunningStats, n_b, mean_b, m2_b) -> RunningStats:
     return RunningStats(n, mean, m2)
 
 
-def variance(stats: RunningStats):
+def variance(stats: RunningStats) -> jax.Array:
     """Population variance (ones before any sample, so normalisation is the identity)."""
     return jnp.where(stats.count > 0, stats.m2 / jnp.maximum(stats.count, 1.0), 1.0)
 
 
-def normalize(stats: RunningStats, obs, eps: float = 1e-8, clip: float = 10.0):
+def normalize(stats: RunningStats, obs: jax.Array, eps: float = 1e-8, clip: float = 10.0) -> jax.Array:
     return jnp.clip((obs - stats.mean) / jnp.sqrt(variance(stats) + eps), -clip, clip)

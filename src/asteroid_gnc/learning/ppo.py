@@ -26,7 +26,7 @@ V = value_scale x network output and the loss taken in units of value_scale; opt
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import equinox as eqx
 import jax
@@ -42,6 +42,9 @@ from . import normalizer as nz
 from .config import PPOConfig
 from .networks import ActorCritic, action_entropy, action_log_prob, sample_action
 from .returns import discounted_returns, gae
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
 
 AXIS = "devices"
 SHAPING_TERMS = ("velocity", "seeker", "effort", "progress")
@@ -82,7 +85,7 @@ def _scale_obs(cfg: PPOConfig, stats, obs):
     return nz.normalize(stats, obs) if cfg.normalize_obs else obs
 
 
-def std_cap(cfg: PPOConfig, env_steps):
+def std_cap(cfg: PPOConfig, env_steps: jax.Array) -> jax.Array:
     """log of the exploration-std cap after ``env_steps`` (+inf when the cap is off)."""
     if cfg.std_cap_final <= 0:
         return jnp.asarray(jnp.inf, jnp.float32)
@@ -103,7 +106,7 @@ def _pmean_flat(tree):
     return unravel(jax.lax.pmean(flat, AXIS))
 
 
-def servo_clip(cfg: PPOConfig, clip, kl):
+def servo_clip(cfg: PPOConfig, clip: jax.Array, kl: jax.Array) -> jax.Array:
     """The reference code's KL servo: eps * f if KL < target/2, eps / f if KL > 2 target, else eps;
     kept in [clip_min, clip_max]."""
     f = cfg.clip_factor
@@ -161,7 +164,7 @@ class Learner:
         self._p_update = jax.pmap(self._update_local, axis_name=AXIS, devices=devices)
         self._p_init = jax.pmap(self._init_local, axis_name=AXIS, devices=devices)
 
-    def model(self, params):
+    def model(self, params) -> ActorCritic:
         return eqx.combine(params, self.static)
 
     # ------------------------------------------------------------------ state
@@ -195,7 +198,7 @@ class Learner:
         keys = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(self.cfg.seed), 1), self.n_devices)
         return self._p_init(keys)
 
-    def update(self, ts: TrainState):
+    def update(self, ts: TrainState) -> tuple[TrainState, dict]:
         """One PPO update (rollout + epochs) on all devices -> (new state, metrics dict of NumPy scalars).
 
         The metrics come to the host in one transfer (``jax.device_get``) and are indexed there:
@@ -282,7 +285,7 @@ class Learner:
         )
         return ts, traj, v_last
 
-    def advantages(self, traj, v_last):
+    def advantages(self, traj: dict, v_last: jax.Array) -> tuple[jax.Array, jax.Array]:
         """(advantages (T, n), returns (T, n, 2)) from a rollout, per the config's estimator."""
         cfg = self.cfg
         advs, rets = [], []
@@ -298,7 +301,7 @@ class Learner:
         return advs[0] + advs[1], jnp.stack(rets, -1)
 
     # ------------------------------------------------------------------ loss
-    def sequences(self, traj, adv, ret):
+    def sequences(self, traj: dict, adv: jax.Array, ret: jax.Array) -> dict:
         """Time-major (T, n, ...) rollout -> (n_seq, C, ...) sequences and their start hidden states."""
         C, T = self.cfg.bptt_chunk, self.cfg.rollout_steps
         K = T // C
@@ -314,14 +317,14 @@ class Learner:
         data["h_v0"] = traj["h_v"][::C].reshape((-1,) + traj["h_v"].shape[2:])
         return data
 
-    def forward_sequences(self, params, data):
+    def forward_sequences(self, params, data: dict) -> tuple[jax.Array, jax.Array]:
         """Re-run both networks over (B, C) sequences from their stored start states -> (mean, value)."""
         model = self.model(params)
         mean = model.policy.sequence(data["h_p0"], data["obs"], data["first"])
         v = model.value.sequence(data["h_v0"], data["obs"], data["first"])
         return mean, v
 
-    def loss(self, params, data, clip):
+    def loss(self, params, data: dict, clip: jax.Array) -> tuple[jax.Array, dict]:
         """Clipped PPO objective + value loss on a minibatch of sequences -> (loss, aux)."""
         mean, v = self.forward_sequences(params, data)
         logp = action_log_prob(self.cfg.dist, data["u"], mean, params.log_std)
@@ -451,13 +454,13 @@ class Learner:
         return m
 
     # ------------------------------------------------------------------ export
-    def host_params(self, ts: TrainState):
+    def host_params(self, ts: TrainState) -> tuple:
         """(params, obs_stats) of device 0, as used by the greedy policy."""
         first = lambda t: jax.tree.map(lambda a: a[0], t)  # noqa: E731
         return first(ts.params), first(ts.obs_stats)
 
 
-def greedy_test_fn(env: Env, static, normalize_obs: bool = True):
+def greedy_test_fn(env: Env, static, normalize_obs: bool = True) -> Callable:
     """jit(f(params, obs_stats, seed, episodes_index)) -> per-episode outcome of the greedy policy
     (fire where the mean > 0) on ``env``; episode i's draws come from fold_in(PRNGKey(seed), i)
     split four ways, exactly as in :func:`asteroid_gnc.evaluation.monte_carlo`."""

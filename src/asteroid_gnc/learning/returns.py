@@ -12,7 +12,14 @@ import jax
 import jax.numpy as jnp
 
 
-def discounted_returns(reward, done, last_value, gamma, truncated=None, final_value=None):
+def discounted_returns(
+    reward: jax.Array,
+    done: jax.Array,
+    last_value: jax.Array,
+    gamma: float,
+    truncated: jax.Array | None = None,
+    final_value: jax.Array | None = None,
+) -> jax.Array:
     """G_t = r_t + gamma (1 - done_t) G_{t+1}, with G_T = last_value (the paper's Monte Carlo return,
     bootstrapped only where the rollout cuts an episode); time-limit ends bootstrap from final_value."""
     trunc = jnp.zeros_like(done) if truncated is None else truncated
@@ -27,7 +34,16 @@ def discounted_returns(reward, done, last_value, gamma, truncated=None, final_va
     return g
 
 
-def gae(reward, value, done, last_value, gamma, lam, truncated=None, final_value=None):
+def gae(
+    reward: jax.Array,
+    value: jax.Array,
+    done: jax.Array,
+    last_value: jax.Array,
+    gamma: float,
+    lam: float,
+    truncated: jax.Array | None = None,
+    final_value: jax.Array | None = None,
+) -> tuple[jax.Array, jax.Array]:
     """Generalized advantage estimation: (advantages, returns = advantages + value).
 
     delta_t = r_t + gamma V_{t+1} (1 - done_t) - V_t (V_{t+1} = final_value_t at a time-limit end),

@@ -25,6 +25,7 @@ import platform
 import signal
 import sys
 import time
+from typing import TYPE_CHECKING
 
 import equinox as eqx
 import jax
@@ -36,6 +37,10 @@ from . import checkpoint as ck
 from .config import PPOConfig, config_hash
 from .networks import count_params, policy_sizes
 from .ppo import Learner, TrainState, greedy_test_fn
+
+if TYPE_CHECKING:
+    from .networks import ActorCritic
+    from .normalizer import RunningStats
 
 RESUME_FREE = ("total_env_steps", "checkpoint_every", "test_every", "test_episodes")  # may change on resume
 RESTORED_SHOWN = RESUME_FREE + ("arch", "preset", "seed")  # settings a resume reports restoring
@@ -88,7 +93,7 @@ class RunLock:
             self.f = None
 
 
-def saved_run_config(run_dir: str):
+def saved_run_config(run_dir: str) -> tuple[dict, str] | None:
     """(run config, source path) of a run folder: its ``config.json`` (kept current on resume), else
     its checkpoint's metadata; None where it has neither."""
     p = os.path.join(run_dir, "config.json")
@@ -110,7 +115,7 @@ def saved_run_config(run_dir: str):
     return None
 
 
-def resume_settings(run_dir: str, explicit: dict):
+def resume_settings(run_dir: str, explicit: dict) -> tuple[PPOConfig, dict, str | None]:
     """(PPOConfig, restored, source) for ``--resume``: the run's saved settings with only those named
     in ``explicit`` (the command line's) replaced; ``restored``: the reported settings taken from the
     run (:data:`RESTORED_SHOWN` not in ``explicit``). A folder with no saved config gives the
@@ -132,7 +137,13 @@ def _machine() -> str:
 
 
 def save_policy(
-    prefix: str, model, obs_stats, arch: str, normalize_obs: bool, info: dict, dist: str = "gaussian"
+    prefix: str,
+    model: ActorCritic,
+    obs_stats: RunningStats,
+    arch: str,
+    normalize_obs: bool,
+    info: dict,
+    dist: str = "gaussian",
 ) -> None:
     """Write ``prefix.npz`` (float32 arrays + embedded metadata) and ``prefix.json`` (the metadata)."""
     net = model.policy
@@ -162,7 +173,7 @@ def run_config(cfg: PPOConfig, env_overrides: dict) -> dict:
     return {"ppo": cfg.to_dict(), "env_overrides": dict(sorted((env_overrides or {}).items()))}
 
 
-def resume_hash(cfg: PPOConfig, env_overrides: dict, keys=None) -> str:
+def resume_hash(cfg: PPOConfig, env_overrides: dict, keys: set[str] | None = None) -> str:
     """Hash of the settings a resume must keep; ``keys``: the PPO fields of the saved run (fields
     added to PPOConfig since then take their defaults, which reproduce the old behaviour)."""
     d = run_config(cfg, env_overrides)
@@ -273,7 +284,7 @@ class Trainer:
         text = ck.dumps_strict(run_config(self.cfg, self.env_overrides), indent=1, sort_keys=True) + "\n"
         ck.atomic_write_bytes(os.path.join(self.run_dir, "config.json"), text.encode())
 
-    def close(self):
+    def close(self) -> None:
         """Give up the run folder (its lock); :meth:`run` does this when it returns."""
         self.lock.release()
 
@@ -329,11 +340,11 @@ class Trainer:
             "parent_init_from": meta.get("init_from"),
         }
 
-    def save_checkpoint(self):
+    def save_checkpoint(self) -> None:
         ck.save_arrays(self.ckpt_path, ck.tree_to_arrays(self.state), self.meta())
         self.export_policy(os.path.join(self.run_dir, "policy"))
 
-    def load_checkpoint(self, path):
+    def load_checkpoint(self, path: str) -> tuple[TrainState, dict]:
         arrays, meta = ck.load_arrays(path, kind="checkpoint")
         if meta.get("n_devices") != self.learner.n_devices:
             raise ck.CheckpointError(
@@ -347,7 +358,7 @@ class Trainer:
         state = ck.arrays_to_tree(arrays, template, path)  # NumPy arrays with the leading device axis
         return TrainState(*state), meta
 
-    def export_policy(self, prefix: str, extra: dict | None = None):
+    def export_policy(self, prefix: str, extra: dict | None = None) -> None:
         """Write ``prefix.npz`` + ``prefix.json``: the greedy policy of the current state."""
         params, stats = self.learner.host_params(self.state)
         m = self.meta()

@@ -9,9 +9,13 @@
 from __future__ import annotations
 
 from functools import partial
+from typing import TYPE_CHECKING
 
 from .classical import ClassicalGuidance
 from .scripted import NullPolicy, RandomPolicy, ScriptedSeekerPolicy
+
+if TYPE_CHECKING:
+    from ..env import Env
 
 REGISTRY = {
     "drdv": partial(ClassicalGuidance, law="drdv", nav="ideal"),
@@ -56,7 +60,7 @@ def observation_overrides(name: str) -> dict:
     return {}
 
 
-def make_policy(name: str, env, mode: str = "sample"):
+def make_policy(name: str, env: Env, mode: str = "sample"):
     """A registered policy by name (see ``REGISTRY``), a shipped trained policy (``paper``, ...),
     a policy file or training checkpoint (``.npz``), or ``file.py[:factory]`` returning one.
     ``mode`` (trained policies): ``sample`` (as trained) or ``greedy`` (fire where the mean > 0)."""

@@ -31,12 +31,17 @@ demands are combined by :func:`.scripted.allocate`.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import jax.numpy as jnp
 import numpy as np
 
 from ..physics import dynamics
 from ..physics import quaternion as quat
 from .scripted import allocate, deadband_sign
+
+if TYPE_CHECKING:
+    import jax
 
 
 def _tgo_quartic(r, v, g, gamma, lo=1.0, hi=2e5, iters=60):
@@ -56,7 +61,7 @@ def _tgo_quartic(r, v, g, gamma, lo=1.0, hi=2e5, iters=60):
     return jnp.exp(0.5 * (a + b))
 
 
-def guidance_accel(law, r, v, g, t_go):
+def guidance_accel(law: str, r: jax.Array, v: jax.Array, g: jax.Array, t_go: jax.Array) -> jax.Array:
     """Commanded acceleration [m/s^2] of DR/DV or ZEM/ZEV for relative state r, v and gravity g."""
     t = t_go[..., None]
     if law == "drdv":
@@ -99,7 +104,7 @@ class ClassicalGuidance:
         self.alpha, self.beta = alpha, beta
         self.dtype = env.dtype
 
-    def init(self, key, n):
+    def init(self, key: jax.Array, n: int) -> dict[str, jax.Array]:
         z3 = jnp.zeros((n, 3), self.dtype)
         z = jnp.zeros((n,), self.dtype)
         # impulse residual [N s], filter position / velocity [m, m/s], filter started, t_f [s], t [s]
@@ -112,7 +117,7 @@ class ClassicalGuidance:
         t_f = jnp.where(carry["started"] > 0, carry["t_f"], tq)  # fixed at the first step
         return jnp.maximum(t_f - carry["t"], self.T_GO_FLOOR_S), t_f
 
-    def act(self, carry, obs, info):
+    def act(self, carry: dict[str, jax.Array], obs: jax.Array, info: dict) -> tuple[dict[str, jax.Array], jax.Array]:
         if self.nav == "ideal":
             aim = info["site_A"] + (self.aim_fraction * self.d) * info["normal_A"]
             r, v = info["r_A"] - aim, info["v_A"]
@@ -159,7 +164,9 @@ class ClassicalGuidance:
         }
         return new, fire
 
-    def modulate(self, residual, F_B, thrust_N, torque_sign):
+    def modulate(
+        self, residual: jax.Array, F_B: jax.Array, thrust_N: jax.Array, torque_sign: jax.Array
+    ) -> tuple[jax.Array, jax.Array]:
         """Sigma-delta on/off mapping of a body force command F_B (n, 3) [N] for one period.
 
         Returns (new residual [N s], thruster commands (n, k)); ``thrust_N`` (n, k) is what the

@@ -22,7 +22,9 @@ import numpy as np
 from ..env import OBS_SCALE
 
 
-def allocate(force_sign, torque_sign, directions, torque_arms):
+def allocate(
+    force_sign: jax.Array, torque_sign: jax.Array, directions: np.ndarray, torque_arms: np.ndarray
+) -> jax.Array:
     """On/off thrusters from per-axis sign demands (-1, 0, +1) on body force and torque.
 
     fire_i = (s_F . d_i >= 0) & (s_T . (p_i x d_i) >= 0) & (s_F . d_i + s_T . (p_i x d_i) > 0).
@@ -33,7 +35,7 @@ def allocate(force_sign, torque_sign, directions, torque_arms):
     return ((a >= 0) & (b >= 0) & (a + b > 0)).astype(force_sign.dtype)
 
 
-def deadband_sign(x, db):
+def deadband_sign(x: jax.Array, db: float) -> jax.Array:
     """sign(x) outside the dead band |x| <= db, 0 inside (in x's dtype)."""
     return jnp.where(x > db, 1.0, jnp.where(x < -db, -1.0, 0.0)).astype(x.dtype)
 
@@ -53,10 +55,10 @@ class ScriptedSeekerPolicy:
             att_db,
         )
 
-    def init(self, key, n):
+    def init(self, key: jax.Array, n: int) -> jax.Array:
         return jnp.zeros((n,), self.dtype)
 
-    def act(self, carry, obs):
+    def act(self, carry: jax.Array, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
         raw = obs * jnp.asarray(OBS_SCALE, obs.dtype)
         th, dth, v_err = raw[:, 0:2], raw[:, 2:4], raw[:, 4]
         dq, w = raw[:, 6:10], raw[:, 10:13]
@@ -79,13 +81,13 @@ class RandomPolicy:
             raise ValueError(f"p_fire must be in [0, 1], got {p_fire!r}")
         self.k, self.p_fire = env.n_thrusters, float(p_fire)
 
-    def init_from_keys(self, keys):
+    def init_from_keys(self, keys: jax.Array) -> jax.Array:
         return keys
 
-    def init(self, key, n):
+    def init(self, key: jax.Array, n: int) -> jax.Array:
         return jax.random.split(key, n)
 
-    def act(self, carry, obs):
+    def act(self, carry: jax.Array, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
         split = jax.vmap(jax.random.split)(carry)  # (n, 2, 2): next key, this step's key
         fire = jax.vmap(lambda k: jax.random.bernoulli(k, self.p_fire, (self.k,)))(split[:, 1])
         return split[:, 0], fire.astype(obs.dtype)
@@ -98,8 +100,8 @@ class NullPolicy:
         self.k = env.n_thrusters
         self.dtype = env.dtype
 
-    def init(self, key, n):
+    def init(self, key: jax.Array, n: int) -> jax.Array:
         return jnp.zeros((n,), self.dtype)
 
-    def act(self, carry, obs):
+    def act(self, carry: jax.Array, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
         return carry, jnp.zeros((obs.shape[0], self.k), obs.dtype)

@@ -57,7 +57,7 @@ def _policy_arrays_of_checkpoint(arrays: dict, meta: dict):
     return out, info
 
 
-def read_policy(path: str):
+def read_policy(path: str) -> tuple[RecurrentMLP, nz.RunningStats, dict]:
     """(network, normaliser RunningStats, metadata) from a policy file or a checkpoint, checked."""
     path = ck.resolve_policy(path)
     if not os.path.isfile(path):
@@ -164,16 +164,16 @@ class TrainedPolicy:
         if env is not None and env.n_thrusters != int(self.meta["act_dim"]):
             raise ValueError(f"{path}: policy has {self.meta['act_dim']} outputs, env has {env.n_thrusters} thrusters")
 
-    def init(self, key, n: int):
+    def init(self, key: jax.Array, n: int) -> tuple[jax.Array, jax.Array]:
         """Zero hidden states (n, H) (every episode starts fresh) and, for sampling, n keys."""
         return jnp.zeros((n, self.net.hidden_size), jnp.float32), jax.random.split(key, n)
 
-    def init_from_keys(self, keys):
+    def init_from_keys(self, keys: jax.Array) -> tuple[jax.Array, jax.Array]:
         """Zero hidden states and each episode's own key (n, 2): sampled episodes then do not depend
         on how the Monte Carlo is batched."""
         return jnp.zeros((keys.shape[0], self.net.hidden_size), jnp.float32), keys
 
-    def act(self, carry, obs):
+    def act(self, carry: tuple[jax.Array, jax.Array], obs: jax.Array) -> tuple[tuple[jax.Array, jax.Array], jax.Array]:
         """obs (n, 13) -> (carry, thrusters (n, 12) in {0, 1})."""
         h, keys = carry
         o = obs.astype(jnp.float32)
