@@ -112,35 +112,32 @@ def test_output_destinations_are_checked_before_any_work(tmp_path, capsys, monke
     assert a_file.read_text() == "x" and not missing.parent.parent.exists()
 
 
-def test_evaluate_json_is_strict_when_nothing_landed(tmp_path, capsys, monkeypatch):
-    """With no landed episode the statistics are NaN; the JSON file holds null there (strict JSON,
-    readable by any parser), written atomically (nothing else left in the folder)."""
+def _stub_monte_carlo(monkeypatch, n=4, landed=True):
+    """evaluate without a simulator: Env, make_policy and monte_carlo replaced by stubs; ``n`` episodes,
+    all landed (cause 1) or none (cause 3)."""
     import asteroid_gnc.env
     import asteroid_gnc.evaluation
     import asteroid_gnc.policies
 
-    n = 4
+    metrics = ("position_error_m", "speed_ms", "worst_rate_rads", "fuel_kg", "miss_aim_point_m", "arrival_angle_rad")
     res = {
-        "cause": np.full(n, 3),  # none landed
-        "good_landing": np.zeros(n, bool),
+        "cause": np.full(n, 1 if landed else 3),
+        "good_landing": np.full(n, landed),
         "good_landing_aim": np.zeros(n, bool),
-        **{
-            k: np.ones(n)
-            for k in (
-                "position_error_m",
-                "speed_ms",
-                "worst_rate_rads",
-                "fuel_kg",
-                "miss_aim_point_m",
-                "arrival_angle_rad",
-            )
-        },
+        **{k: np.ones(n) for k in metrics},
         "wall_s": 0.1,
         "env_steps": 40,
     }
     monkeypatch.setattr(asteroid_gnc.env.Env, "__init__", lambda self, cfg: None)  # the class (see above)
     monkeypatch.setattr(asteroid_gnc.policies, "make_policy", lambda *a, **k: object())
     monkeypatch.setattr(asteroid_gnc.evaluation, "monte_carlo", lambda *a, **k: res)
+
+
+def test_evaluate_json_is_strict_when_nothing_landed(tmp_path, capsys, monkeypatch):
+    """With no landed episode the statistics are NaN; the JSON file holds null there (strict JSON,
+    readable by any parser), written atomically (nothing else left in the folder)."""
+    n = 4
+    _stub_monte_carlo(monkeypatch, n, landed=False)
     out = tmp_path / "s.json"
     out.write_text("old")
     assert cli.main(["evaluate", "--policy", "null", "--episodes", str(n), "--quiet", "--json", str(out)]) == 0
@@ -152,34 +149,6 @@ def test_evaluate_json_is_strict_when_nothing_landed(tmp_path, capsys, monkeypat
     assert doc["terminal_position_cm"]["mean"] is None and doc["fuel_kg"]["n"] == 0
     assert doc["good_landing_pct"] == 0.0 and sum(doc["causes"].values()) == n
     assert [p.name for p in tmp_path.iterdir()] == ["s.json"]
-
-
-def _stub_monte_carlo(monkeypatch, n=4):
-    import asteroid_gnc.env
-    import asteroid_gnc.evaluation
-    import asteroid_gnc.policies
-
-    res = {
-        "cause": np.full(n, 1),
-        "good_landing": np.ones(n, bool),
-        "good_landing_aim": np.zeros(n, bool),
-        **{
-            k: np.ones(n)
-            for k in (
-                "position_error_m",
-                "speed_ms",
-                "worst_rate_rads",
-                "fuel_kg",
-                "miss_aim_point_m",
-                "arrival_angle_rad",
-            )
-        },
-        "wall_s": 0.1,
-        "env_steps": 40,
-    }
-    monkeypatch.setattr(asteroid_gnc.env.Env, "__init__", lambda self, cfg: None)  # the class (see above)
-    monkeypatch.setattr(asteroid_gnc.policies, "make_policy", lambda *a, **k: object())
-    monkeypatch.setattr(asteroid_gnc.evaluation, "monte_carlo", lambda *a, **k: res)
 
 
 def test_the_printed_preset_says_when_it_was_overridden(tmp_path, capsys, monkeypatch):
