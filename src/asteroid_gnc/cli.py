@@ -110,7 +110,14 @@ def cmd_evaluate(args) -> int:
             sets["sim.dtype"] = args.dtype
         from .policies import observation_overrides
 
-        for k, v in observation_overrides(args.policy).items():  # fly a policy with what it observed in training
+        trained = observation_overrides(args.policy)
+        if "task.target" in trained and sets.get("task.target", trained["task.target"]) != trained["task.target"]:
+            raise ValueError(
+                f"policy {args.policy!r} was trained in task mode task.target={trained['task.target']}; "
+                f"--set task.target={sets['task.target']} would fly it in another (it flies in its own mode "
+                "whatever the preset)"
+            )
+        for k, v in trained.items():  # fly a policy with what it observed in training, in its task mode
             sets.setdefault(k, v)
         cfg = with_overrides(cfg, sets)
         for opt, path in (("--json", args.json), ("--csv", args.csv)):

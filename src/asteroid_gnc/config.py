@@ -25,6 +25,10 @@ from dataclasses import dataclass, field
 from .physics.spacecraft import PAPER_THRUSTER_POSITIONS_M
 
 
+#: task modes (``task.target``)
+TARGETS = ("site", "aim_point")
+
+
 def _err(section: str, name: str, value, allowed: str) -> ValueError:
     return ValueError(f"{section}.{name} = {value!r} is invalid: {allowed}")
 
@@ -192,9 +196,13 @@ class SensorConfig:
     attitude_bias_max: float = 0.05  # each element of q_bias ~ U(+-max): dq x (1 + q_bias)
     rate_bias_max: float = 0.05  # each element of w_bias ~ U(+-max): w x (1 + w_bias)
     field_of_regard_deg: float = 90.0  # full field of regard; |theta_u|, |theta_v| <= half [deg]
+    asteroid_attitude_error_deg: float = 2.0  # uploaded asteroid attitude error: U(0, max) about a uniform axis [deg]
+    asteroid_spin_error_max: float = 0.02  # uploaded spin-rate error: relative, U(+-max)
 
     def __post_init__(self):
         s = "sensors"
+        _check_num(s, "asteroid_attitude_error_deg", self.asteroid_attitude_error_deg, lo=0.0, hi=45.0)
+        _check_num(s, "asteroid_spin_error_max", self.asteroid_spin_error_max, lo=0.0, hi=0.5)
         for n in ("range_bias_max", "angle_bias_max", "attitude_bias_max", "rate_bias_max"):
             _check_num(s, n, getattr(self, n), lo=0.0, hi=0.9)
         _check_num(s, "angle_noise_rad", self.angle_noise_rad, lo=0.0, hi=0.5)
@@ -263,10 +271,16 @@ class TaskConfig:
     good_rate_rads: float = 0.025  # ... every |w_i| below [rad/s]
     surface_contact: bool = True  # hull (cube) against the ellipsoid ends the episode (False: the paper's
     #                               simulator, which has no surface)
+    target: str = "site"  # "site": home on the beacon to distance d (paper); "aim_point": virtual seeker on the point d above the site
+    capture_radius_m: float = 0.3  # aim_point: arrival when the on-board distance to the target is below [m]
+    realign_deg: float = 0.0  # re-align the seeker platform when the beacon is this far off boresight [deg] (0: never, paper)
 
     def __post_init__(self):
         s = "task"
         _check_bool(s, "surface_contact", self.surface_contact)
+        _check_choice(s, "target", self.target, TARGETS)
+        _check_num(s, "capture_radius_m", self.capture_radius_m, lo=0.0, hi=100.0, strict_lo=True)
+        _check_num(s, "realign_deg", self.realign_deg, lo=0.0, hi=90.0)
         _check_num(s, "target_offset_m", self.target_offset_m, lo=0.0)
         _check_choice(s, "landing_mode", self.landing_mode, ("sphere", "plane"))
         for n in (
@@ -580,6 +594,17 @@ def _small_lander() -> EnvConfig:
     )
 
 
+def _aim_point() -> EnvConfig:
+    # The paper's concept of operations: the policy sees a virtual seeker locked on the point d above
+    # the site (computed on board from the real seeker, the platform attitude and the uploaded asteroid
+    # attitude and spin); the real seeker's platform is re-aligned on the beacon when it is 30 deg off
+    # boresight, so that the beacon stays in the 45 deg half field of regard (docs/conops.md).
+    c = _paper()
+    return dataclasses.replace(
+        c, preset="aim-point", task=dataclasses.replace(c.task, target="aim_point", realign_deg=30.0)
+    )
+
+
 def _reference_code() -> EnvConfig:
     c = _paper()
     return dataclasses.replace(
@@ -596,6 +621,7 @@ PRESETS = {
     "increased-variation": _increased_variation,
     "small-lander": _small_lander,
     "reference-code": _reference_code,
+    "aim-point": _aim_point,
 }
 
 

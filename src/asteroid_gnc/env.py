@@ -12,7 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import scenario, sensors
+from . import navigation, scenario, sensors
 from .config import EnvConfig, make_config
 from .physics import dynamics, vec
 from .physics import quaternion as quat
@@ -53,7 +53,9 @@ RUNNING, LANDED, RATE, FOR, DIVERGE, NUMERICAL, TIME, CONTACT = range(8)
 # Config fields the observation depends on besides the sensors: v_ref = v0 (1 - exp(-t_go/tau)) enters
 # v_error (Eq. obs). A policy sees a different observation when flown with other values, so it is flown
 # with the values it was trained with (``policies.observation_overrides``).
-OBSERVATION_FIELDS = ("reward.v0_ms", "reward.tau_s")
+# The task mode and its on-board parameters change what the seeker channels mean (a virtual seeker on
+# the aim point), so they too are taken from the policy's training.
+OBSERVATION_FIELDS = ("reward.v0_ms", "reward.tau_s", "task.target", "task.capture_radius_m", "task.realign_deg")
 # the terminal metrics of :meth:`Env.metrics`, in the order the packed transport and the CSV use
 METRICS = (
     "position_error_m",
@@ -82,7 +84,8 @@ class EnvState(NamedTuple):
     phys: PhysState
     t: jax.Array  # time since the start of the manoeuvre [s]
     steps: jax.Array  # guidance steps taken (int32)
-    q_BN0: jax.Array  # (4,) attitude at the start = seeker platform
+    q_BN0: jax.Array  # (4,) attitude at the start = frame S of the policy's seeker angles
+    q_PN: jax.Array  # (4,) the real seeker's platform attitude (q_BN0 until a re-alignment)
     prev_meas: jax.Array  # (3,) previous measured (theta_u, theta_v, adjusted range)
     min_range: jax.Array  # running minimum of the true range [m]
     done: jax.Array  # bool, episode over (terminated or truncated)
@@ -118,6 +121,15 @@ class Env:
     default), violation = kappa on a constraint violation.
     Shaping terms use the ground-truth geometry (the critic may see truth; the policy does not).
 
+    **Task modes** (``task.target``). ``site`` (the paper): the seeker channels are the real seeker's,
+    locked on the beacon at the site. ``aim_point`` (the paper's concept of operations): they are a
+    virtual seeker's locked on the point d above the site along its outward normal, computed on board
+    (:mod:`.navigation`) from the real seeker's biased, noisy angles and range, the platform attitude and
+    the asteroid attitude and spin uploaded by the mothership (per-episode errors
+    ``sensors.asteroid_attitude_error_deg``, ``sensors.asteroid_spin_error_max``); r is the virtual range
+    less ``task.capture_radius_m``. The real seeker's platform is re-aligned on the measured line of
+    sight whenever the beacon is ``task.realign_deg`` off boresight (0: never, as in the paper).
+
     **Starting state.** Table 3 initial conditions, then a 10 s open-loop burn of thrusters 11 and 12
     (push along -Z toward the target) before the first observation.
 
@@ -129,11 +141,14 @@ class Env:
     |w_i| > 0.1 rad/s; ``field_of_regard``: |theta_u| or |theta_v| > 45 deg or target behind the
     platform; ``range_divergence``: range 150 m above its running minimum; ``numerical``: the state went
     non-finite (the last finite state is kept). Truncation: ``time_limit`` at 5000 s. Contact takes
-    precedence over landing on the same step.
+    precedence over landing on the same step. In mode ``aim_point``: ``landed`` when the on-board
+    (virtual) range to the aim point is below ``task.capture_radius_m`` at a guidance step; the field of
+    regard is the real seeker's, in its (re-aligned) platform; ranges are to the aim point.
 
     **Good landing**, two named criteria (:meth:`good_landing`), both needing cause ``landed`` (so no
     contact), speed < 0.1 m/s and every |w_i| < 0.025 rad/s: ``paper`` (as published, Table 8):
     | |r - r_site| - d | < 1 m; ``aim`` (the paper's stated goal): |r - (r_site + d n_site)| < 1 m.
+    The landing bonus uses ``aim`` in mode ``aim_point``, ``paper`` otherwise.
     """
 
     def __init__(self, config: EnvConfig | str | None = None, **overrides):
@@ -156,6 +171,11 @@ class Env:
             math.ceil((t.time_limit_s - config.initial.open_loop_burn_s) / config.sim.guidance_period_s)
         )
         self._half_for = math.radians(0.5 * config.sensors.field_of_regard_deg)
+        self._realign = math.radians(t.realign_deg)
+        self.aim_mode = t.target == "aim_point"
+        #: r of the observation is the range less this [m]: d (site) or the capture radius (aim point)
+        self.range_offset_m = t.capture_radius_m if self.aim_mode else t.target_offset_m
+        self.criterion = "aim" if self.aim_mode else "paper"
 
     # ------------------------------------------------------------------ randomization
     def sample_params(self, key: jax.Array) -> EpisodeParams:
@@ -186,8 +206,12 @@ class Env:
 
     def _stop_c(self, xc, params):
         """Why the RK4 propagation freezes on this component-form state: 0 go on, 1 landed (the
-        landing condition), 2 contact (the hull touches the surface; it wins over 1)."""
-        landed = self._landed_c(xc[0], params).astype(jnp.int32)
+        landing condition; never in mode aim_point, where arrival is decided on board each guidance
+        step), 2 contact (the hull touches the surface; it wins over 1)."""
+        if self.aim_mode:
+            landed = jnp.zeros(jnp.shape(xc[0][0]), jnp.int32)
+        else:
+            landed = self._landed_c(xc[0], params).astype(jnp.int32)
         if not self.config.task.surface_contact:
             return landed
         touch = dynamics.hull_level_c(self.model, params.phys, xc[0], xc[2], xc[5], xc[4]) <= 1.0
@@ -200,14 +224,27 @@ class Env:
             self.model, params.phys, t, x, thrust, self.config.sim.dt_s, n, stop=lambda xc: self._stop_c(xc, params)
         )
 
-    def _measure(self, key, x, q_BN0, params, noise=None):
+    def _measure(self, key, x, q_BN0, q_PN, params, t, noise=None):
+        """(real seeker truth in P, measured (tu, tv) in P, the policy's seeker (theta_u, theta_v in
+        S, r = range - :attr:`range_offset_m`), the true geometry of the policy's seeker).
+        Mode site: the policy's seeker is the real one (P = S unless re-aligned); mode aim_point: the
+        virtual seeker on the aim point (:func:`.navigation.virtual_seeker`)."""
         dcm_SN = quat.to_dcm(q_BN0).T
-        truth = sensors.seeker_truth(x.r_A, x.q_AN, params.site_A, dcm_SN)
+        dcm_NP = quat.to_dcm(q_PN)
+        truth = sensors.seeker_truth(x.r_A, x.q_AN, params.site_A, dcm_NP.T)
         tu, tv, rng = sensors.measure_seeker(
             key, truth, params.a_bias, params.r_bias, self.config.sensors.angle_noise_rad, noise
         )
-        meas = jnp.stack([tu, tv, rng - self.config.task.target_offset_m])
-        return truth, meas
+        if not self.aim_mode:
+            meas = jnp.stack([tu, tv, rng - self.range_offset_m])
+            return truth, jnp.stack([tu, tv]), meas, truth
+        dcm_NA = quat.to_dcm(x.q_AN)
+        phi = navigation.knowledge_error_A(params.att_err_A, params.spin_err, t, x.w_A)
+        offset_N = navigation.believed_offset_N(dcm_NA, phi, params.target_rel_A)
+        vs = navigation.virtual_seeker(tu, tv, rng, dcm_NP, offset_N, dcm_SN)
+        meas = jnp.stack([vs.theta_u, vs.theta_v, vs.range_m - self.range_offset_m])
+        true_v = navigation.angles_of(vec.matvec(dcm_NA, params.site_A + params.target_rel_A - x.r_A), dcm_SN)
+        return truth, jnp.stack([tu, tv]), meas, true_v
 
     def _t_go_v_ref(self, r_adj, v_c):
         """t_go = r/v_c (Eq. tgo), capped at the time limit and for v_c <= 1 mm/s, and
@@ -228,11 +265,12 @@ class Env:
         return obs.astype(self.dtype)
 
     def _truth_shaping(self, x, truth, params):
-        """Ground-truth v_error and s_error for the shaping rewards."""
-        r_TM = params.site_A - x.r_A
+        """Ground-truth v_error and s_error for the shaping rewards (toward the target of the mode;
+        ``truth``: the true geometry of the policy's seeker)."""
+        r_TM = params.site_A + params.target_rel_A - x.r_A
         rng = vec.norm(r_TM)
         v_c = vec.dot(r_TM, x.v_A) / jnp.maximum(rng, 1e-9)
-        _, v_ref = self._t_go_v_ref(rng - self.config.task.target_offset_m, v_c)
+        _, v_ref = self._t_go_v_ref(rng - self.range_offset_m, v_c)
         v_err = v_ref - v_c
         s_err = jnp.sqrt(truth.theta_u**2 + truth.theta_v**2)
         return v_err, s_err
@@ -289,7 +327,7 @@ class Env:
         return {
             "theta_u": state.prev_meas[0],
             "theta_v": state.prev_meas[1],
-            "range_m": state.prev_meas[2] + self.config.task.target_offset_m,
+            "range_m": state.prev_meas[2] + self.range_offset_m,
             "dq": dq,
             "w_B": w,
         }
@@ -301,30 +339,32 @@ class Env:
         x0 = scenario.sample_initial_state(None, self.config, params, U)
         z = U.normal((4,))
         q_BN0 = x0.q_BN
-        _, meas0 = self._measure(None, x0, q_BN0, params, (z[0], z[1]))
+        t0 = jnp.zeros((), self.dtype)
+        _, _, meas0, _ = self._measure(None, x0, q_BN0, q_BN0, params, t0, (z[0], z[1]))
         I = self.config.initial
         cmd = np.zeros(self.n_thrusters)
         cmd[[i - 1 for i in I.open_loop_thrusters]] = 1.0
         n_burn = int(round(I.open_loop_burn_s / self.config.sim.dt_s))
         _, thrust = self._thrust(jnp.asarray(cmd, self.dtype), params, x0.m, n_burn * self.config.sim.dt_s)
-        t0 = jnp.zeros((), self.dtype)
         t, x, _ = self._propagate(t0, x0, thrust, params, n_burn)
         # a burn that leaves a non-finite state (only extreme configs) ends the episode as numerical at once,
         # from the last finite state (the drawn one): no observation is built from a non-finite state
         finite = _all_finite(x) & _all_finite(x0)
         x = jax.tree.map(lambda new, old: jnp.where(finite, new, old), x, x0)
         t = jnp.where(finite, t, t0)
-        _, meas = self._measure(None, x, q_BN0, params, (z[2], z[3]))
+        _, _, meas, _ = self._measure(None, x, q_BN0, q_BN0, params, t, (z[2], z[3]))
         period0 = I.open_loop_burn_s if I.open_loop_burn_s > 0 else self.config.sim.guidance_period_s
         obs = self._obs(meas, meas0, period0, x, q_BN0, params)
-        rng = vec.norm(params.site_A - x.r_A)
+        tgt = params.site_A + params.target_rel_A
+        rng = vec.norm(tgt - x.r_A)
         state = EnvState(
             phys=x,
             t=t,
             steps=jnp.zeros((), jnp.int32),
             q_BN0=q_BN0,
+            q_PN=q_BN0,
             prev_meas=meas,
-            min_range=jnp.minimum(rng, vec.norm(params.site_A - x0.r_A)),
+            min_range=jnp.minimum(rng, vec.norm(tgt - x0.r_A)),
             done=~finite,
             cause=jnp.where(finite, RUNNING, NUMERICAL).astype(jnp.int32),
         )
@@ -345,20 +385,29 @@ class Env:
         x = jax.tree.map(lambda new, old: jnp.where(finite, new, old), x, state.phys)
         t = jnp.where(finite, t, state.t)
         touch, landed = why == 2, why == 1  # the reason the propagation froze (no recomputation)
-        truth, meas = self._measure(key, x, state.q_BN0, params)
+        truth, angles_P, meas, seen = self._measure(key, x, state.q_BN0, state.q_PN, params, t)
+        if self.aim_mode:  # arrival is decided on board: the virtual range is within the capture radius
+            landed = meas[2] <= 0.0
         obs = self._obs(meas, state.prev_meas, period, x, state.q_BN0, params)
         m = self.metrics(x, params)
         rate_bad = m["max_rate_rads"] > T.max_rate_rads
         for_bad = (jnp.maximum(jnp.abs(truth.theta_u), jnp.abs(truth.theta_v)) > self._half_for) | ~truth.in_front
-        div_bad = truth.range_m > state.min_range + T.range_divergence_m
+        target_range = vec.norm(params.site_A + params.target_rel_A - x.r_A) if self.aim_mode else truth.range_m
+        div_bad = target_range > state.min_range + T.range_divergence_m
+        q_PN = state.q_PN
+        if self._realign > 0:  # the beacon near the edge of the field of regard: re-align on the measured LOS
+            los_P = navigation.los_from_angles(angles_P[0], angles_P[1])
+            off = -los_P[2] < math.cos(self._realign)  # measured angle off boresight > realign_deg
+            los_N = vec.matvec(quat.to_dcm(q_PN), los_P)
+            q_PN = jnp.where(off, navigation.realigned_platform(q_PN, los_N), q_PN)
         cause = jnp.select(
             [~finite, touch, landed, rate_bad, for_bad, div_bad, t >= T.time_limit_s - 1e-9],
             [NUMERICAL, CONTACT, LANDED, RATE, FOR, DIVERGE, TIME],
             RUNNING,
         ).astype(jnp.int32)
-        bonus = self._good_landing(cause, m, R.bonus_margin)  # the landing bonus may ask for a margin
+        bonus = self._good_landing(cause, m, R.bonus_margin, self.criterion)  # the bonus may ask for a margin
         violation = jnp.isin(cause, jnp.asarray(VIOLATIONS, jnp.int32))
-        v_err, s_err = self._truth_shaping(x, truth, params)
+        v_err, s_err = self._truth_shaping(x, seen, params)
         terms = {
             "velocity": R.alpha * jnp.abs(v_err),
             "seeker": R.beta * s_err,
@@ -377,8 +426,9 @@ class Env:
             t=t,
             steps=state.steps + 1,
             q_BN0=state.q_BN0,
+            q_PN=q_PN,
             prev_meas=meas,
-            min_range=jnp.minimum(state.min_range, truth.range_m),
+            min_range=jnp.minimum(state.min_range, target_range),
             done=terminated | truncated,
             cause=cause,
         )

@@ -29,8 +29,8 @@ picks the policy to ship::
 ``run_recipe`` trains the stages in order in ``RUN/<i>-<name>/`` (each a :class:`.train.Trainer` run,
 each stage after the first starting from the previous stage's final checkpoint), flies every
 candidate (each stage's best periodic-test policy and the last stage's final one) greedily on the
-validation episodes, and writes the winner (best good landing by criterion ``paper``, then lower
-mean fuel) to ``RUN/policy.npz`` + ``.json`` with its provenance: the recipe and its hash, the
+validation episodes, and writes the winner (best good landing by the validation preset's
+criterion, ``aim`` in task mode ``aim_point`` and ``paper`` otherwise, then lower mean fuel) to ``RUN/policy.npz`` + ``.json`` with its provenance: the recipe and its hash, the
 commit, the seed, every candidate's validation figures. Killed at any moment, the same command
 continues where it stopped: a stage with a checkpoint resumes from it bit-exactly, a finished stage
 is skipped, the validation is recomputed (it is deterministic).
@@ -358,8 +358,12 @@ def _run_recipe(recipe, run_dir, seed, progress, log, tensorboard) -> dict:
             f"[{recipe.name}] validation {os.path.relpath(c, run_dir)}: good landing {r['good_landing_pct']:.2f} % "
             f"(aim {r['good_landing_aim_pct']:.2f} %), fuel {r['fuel_kg_mean'] or float('nan'):.3f} kg"
         )
+    from .config import make_config
+
+    aim = make_config(v["preset"]).task.target == "aim_point"
+    crit = "good_landing_aim_pct" if aim else "good_landing_pct"
     score = lambda k: (
-        results[k]["good_landing_pct"],  # noqa: E731
+        results[k][crit],  # noqa: E731
         -(results[k]["fuel_kg_mean"] if results[k]["fuel_kg_mean"] is not None else 1e9),
     )
     chosen = max(results, key=score)
@@ -377,7 +381,7 @@ def _run_recipe(recipe, run_dir, seed, progress, log, tensorboard) -> dict:
             "seed": seed,
             "chosen": chosen,
             "selected_by": f"greedy validation, preset {v['preset']}, seed {v['seed']}, {v['episodes']} episodes "
-            "(criterion paper, then lower mean fuel)",
+            f"(criterion {'aim' if aim else 'paper'}, then lower mean fuel)",
             "validation": results,
         },
     )

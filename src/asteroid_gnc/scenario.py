@@ -42,6 +42,9 @@ class EpisodeParams(NamedTuple):
     a_bias: jax.Array  # () angle bias
     q_bias: jax.Array  # (4,) attitude measurement bias
     w_bias: jax.Array  # (3,) rate measurement bias
+    target_rel_A: jax.Array  # (3,) target relative to the beacon (site) in A [m]: 0 (site), d n_A (aim point)
+    att_err_A: jax.Array  # (3,) uploaded asteroid attitude error, rotation vector in A [rad]
+    spin_err: jax.Array  # () uploaded spin-rate error, relative
 
 
 def box_muller(u_a: jax.Array, u_b: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -148,6 +151,15 @@ def sample_params(key: jax.Array, cfg: EnvConfig) -> EpisodeParams:
     fail_scale = jnp.where(failed, scale, 1.0).astype(dt)
     thrust = jnp.full((k,), S.thrust_N, dtype=dt)
     thrust = jnp.where(jnp.arange(k) == fail_index, thrust * fail_scale, thrust)
+    # the mothership's knowledge errors, from their own key: the draws above (and so every site-mode
+    # episode) do not depend on them
+    K = UniformBlock(jax.random.fold_in(key, 1), 6, dt)
+    axis = K.normal((3,))
+    axis = axis / jnp.maximum(vec.norm(axis), 1e-12)
+    att_err = jnp.deg2rad(K(0.0, Z.asteroid_attitude_error_deg)) * axis
+    spin_err = K(-Z.asteroid_spin_error_max, Z.asteroid_spin_error_max)
+    d = cfg.task.target_offset_m
+    target_rel = d * normal if cfg.task.target == "aim_point" else jnp.zeros(3, dt)
     phys = PhysParams(
         axes_m=axes,
         mu=mu,
@@ -172,6 +184,9 @@ def sample_params(key: jax.Array, cfg: EnvConfig) -> EpisodeParams:
         a_bias=U(-Z.angle_bias_max, Z.angle_bias_max),
         q_bias=U(-Z.attitude_bias_max, Z.attitude_bias_max, (4,)),
         w_bias=U(-Z.rate_bias_max, Z.rate_bias_max, (3,)),
+        target_rel_A=target_rel,
+        att_err_A=att_err,
+        spin_err=spin_err,
     )
 
 

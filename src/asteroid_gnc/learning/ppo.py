@@ -260,7 +260,7 @@ class Learner:
                 "h_v": h_v,
                 "ep_terms": ep_terms2,
                 "ep_len": ep_len2,
-                "good": info["good_landing"],
+                "good": info["good_landing_aim" if self.env.criterion == "aim" else "good_landing"],
                 "cause": info["cause"],
                 "miss": info["position_error_m"],
                 "speed": info["speed_ms"],

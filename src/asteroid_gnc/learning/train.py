@@ -447,7 +447,9 @@ class Trainer:
                 if cfg.test_every and u % cfg.test_every == 0:
                     m.update(self.greedy_test())
                     fuel = m["test/fuel_kg_mean"]
-                    score = (m["test/good_landing"], -fuel if np.isfinite(fuel) else -1e9)
+                    # selected by the task mode's criterion: "aim" in mode aim_point, "paper" otherwise
+                    good = m["test/good_landing_aim" if self.test_env.criterion == "aim" else "test/good_landing"]
+                    score = (good, -fuel if np.isfinite(fuel) else -1e9)
                     if self.best is None or score > self.best:
                         self.best = score
                         self.export_policy(

@@ -125,11 +125,14 @@ def training_observation(path: str, meta: dict | None = None) -> dict:
     if not isinstance(over, dict):
         raise ck.CheckpointError(f"{path}: metadata env_overrides is not a table")
     cfg = make_config(meta.get("env_preset") or "paper")
-    out = {}
-    for f in OBSERVATION_FIELDS:
-        sec, name = f.split(".")
-        out[f] = float(over.get(f, getattr(getattr(cfg, sec), name)))
-    return out
+    return {f: _field(cfg, f, over.get(f)) for f in OBSERVATION_FIELDS}
+
+
+def _field(cfg, name: str, value=None):
+    """``cfg``'s value of ``section.field`` (or ``value`` when given), text kept, numbers as float."""
+    sec, f = name.split(".")
+    v = getattr(getattr(cfg, sec), f) if value is None else value
+    return v if isinstance(v, str) else float(v)
 
 
 MODES = ("greedy", "sample")
@@ -154,12 +157,12 @@ class TrainedPolicy:
         self.dist = self.meta.get("dist", "gaussian")
         if env is not None:
             want = training_observation(path, self.meta)
-            have = {f: float(getattr(getattr(env.config, f.split(".")[0]), f.split(".")[1])) for f in want}
+            have = {f: _field(env.config, f) for f in want}
             if want != have:
-                sets = " ".join(f"--set {k}={v:g}" for k, v in want.items())
+                sets = " ".join(f"--set {k}={v}" for k, v in want.items() if have[k] != v)
                 raise ValueError(
                     f"{path}: trained with observation fields {want}, this environment has {have}: the "
-                    f"policy would see another v_error (fly it with {sets})"
+                    f"policy would see other observations (fly it with {sets})"
                 )
         if env is not None and env.n_thrusters != int(self.meta["act_dim"]):
             raise ValueError(f"{path}: policy has {self.meta['act_dim']} outputs, env has {env.n_thrusters} thrusters")
