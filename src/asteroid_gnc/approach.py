@@ -122,4 +122,3 @@ def parallel_approach(env: Env, episodes: int, seed: int, realign_deg: float = 3
         max_turn_deg=deg(c_turn),
         min_clearance_m=np.asarray(clr, np.float64),
     )
-

@@ -24,7 +24,6 @@ from dataclasses import dataclass, field
 
 from .physics.spacecraft import PAPER_THRUSTER_POSITIONS_M
 
-
 #: task modes (``task.target``)
 TARGETS = ("site", "aim_point")
 
@@ -273,7 +272,9 @@ class TaskConfig:
     #                               simulator, which has no surface)
     target: str = "site"  # "site": home on the beacon to distance d (paper); "aim_point": virtual seeker on the point d above the site
     capture_radius_m: float = 0.3  # aim_point: arrival when the on-board distance to the target is below [m]
-    realign_deg: float = 0.0  # re-align the seeker platform when the beacon is this far off boresight [deg] (0: never, paper)
+    realign_deg: float = (
+        0.0  # re-align the seeker platform when the beacon is this far off boresight [deg] (0: never, paper)
+    )
 
     def __post_init__(self):
         s = "task"
