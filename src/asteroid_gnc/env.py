@@ -55,7 +55,7 @@ RUNNING, LANDED, RATE, FOR, DIVERGE, NUMERICAL, TIME, CONTACT = range(8)
 # with the values it was trained with (``policies.observation_overrides``).
 # The task mode and its on-board parameters change what the seeker channels mean (a virtual seeker on
 # the aim point), so they too are taken from the policy's training.
-OBSERVATION_FIELDS = ("reward.v0_ms", "reward.tau_s", "task.target", "task.capture_radius_m", "task.realign_deg")
+OBSERVATION_FIELDS = ("reward.v0_ms", "reward.tau_s", "task.target")
 # the terminal metrics of :meth:`Env.metrics`, in the order the packed transport and the CSV use
 METRICS = (
     "position_error_m",
@@ -126,8 +126,7 @@ class Env:
     virtual seeker's locked on the point d above the site along its outward normal, computed on board
     (:mod:`.navigation`) from the real seeker's biased, noisy angles and range, the platform attitude and
     the asteroid attitude and spin uploaded by the mothership (per-episode errors
-    ``sensors.asteroid_attitude_error_deg``, ``sensors.asteroid_spin_error_max``); r is the virtual range
-    less ``task.capture_radius_m``. The real seeker's platform is re-aligned on the measured line of
+    ``sensors.asteroid_attitude_error_deg``, ``sensors.asteroid_spin_error_max``); r is the virtual range. The real seeker's platform is re-aligned on the measured line of
     sight whenever the beacon is ``task.realign_deg`` off boresight (0: never, as in the paper).
 
     **Starting state.** Table 3 initial conditions, then a 10 s open-loop burn of thrusters 11 and 12
@@ -141,9 +140,12 @@ class Env:
     |w_i| > 0.1 rad/s; ``field_of_regard``: |theta_u| or |theta_v| > 45 deg or target behind the
     platform; ``range_divergence``: range 150 m above its running minimum; ``numerical``: the state went
     non-finite (the last finite state is kept). Truncation: ``time_limit`` at 5000 s. Contact takes
-    precedence over landing on the same step. In mode ``aim_point``: ``landed`` when the on-board
-    (virtual) range to the aim point is below ``task.capture_radius_m`` at a guidance step; the field of
-    regard is the real seeker's, in its (re-aligned) platform; ranges are to the aim point.
+    precedence over landing on the same step. In mode ``aim_point``: ``landed`` at the first guidance step
+    where the on-board estimate puts the spacecraft on or below the aim point's horizontal plane (its
+    height along the believed site normal <= 0) within ``task.capture_radius_m`` of the aim point (the
+    aim-point analogue of the paper's 10 m sphere: every approach from above meets it, and where it
+    meets it is the miss); the field of regard is the real seeker's, in its (re-aligned) platform;
+    ranges are to the aim point.
 
     **Good landing**, two named criteria (:meth:`good_landing`), both needing cause ``landed`` (so no
     contact), speed < 0.1 m/s and every |w_i| < 0.025 rad/s: ``paper`` (as published, Table 8):
@@ -174,7 +176,7 @@ class Env:
         self._realign = math.radians(t.realign_deg)
         self.aim_mode = t.target == "aim_point"
         #: r of the observation is the range less this [m]: d (site) or the capture radius (aim point)
-        self.range_offset_m = t.capture_radius_m if self.aim_mode else t.target_offset_m
+        self.range_offset_m = 0.0 if self.aim_mode else t.target_offset_m
         self.criterion = "aim" if self.aim_mode else "paper"
 
     # ------------------------------------------------------------------ randomization
@@ -226,7 +228,8 @@ class Env:
 
     def _measure(self, key, x, q_BN0, q_PN, params, t, noise=None):
         """(real seeker truth in P, measured (tu, tv) in P, the policy's seeker (theta_u, theta_v in
-        S, r = range - :attr:`range_offset_m`), the true geometry of the policy's seeker).
+        S, r = range - :attr:`range_offset_m`), the true geometry of the policy's seeker, the on-board
+        height [m] above the target's horizontal plane (aim_point; None in site mode)).
         Mode site: the policy's seeker is the real one (P = S unless re-aligned); mode aim_point: the
         virtual seeker on the aim point (:func:`.navigation.virtual_seeker`)."""
         dcm_SN = quat.to_dcm(q_BN0).T
@@ -237,14 +240,15 @@ class Env:
         )
         if not self.aim_mode:
             meas = jnp.stack([tu, tv, rng - self.range_offset_m])
-            return truth, jnp.stack([tu, tv]), meas, truth
+            return truth, jnp.stack([tu, tv]), meas, truth, None
         dcm_NA = quat.to_dcm(x.q_AN)
         phi = navigation.knowledge_error_A(params.att_err_A, params.spin_err, t, x.w_A)
         offset_N = navigation.believed_offset_N(dcm_NA, phi, params.target_rel_A)
         vs = navigation.virtual_seeker(tu, tv, rng, dcm_NP, offset_N, dcm_SN)
         meas = jnp.stack([vs.theta_u, vs.theta_v, vs.range_m - self.range_offset_m])
         true_v = navigation.angles_of(vec.matvec(dcm_NA, params.site_A + params.target_rel_A - x.r_A), dcm_SN)
-        return truth, jnp.stack([tu, tv]), meas, true_v
+        height = -vec.dot(vs.los_N, navigation.believed_offset_N(dcm_NA, phi, params.normal_A))
+        return truth, jnp.stack([tu, tv]), meas, true_v, height
 
     def _t_go_v_ref(self, r_adj, v_c):
         """t_go = r/v_c (Eq. tgo), capped at the time limit and for v_c <= 1 mm/s, and
@@ -340,7 +344,7 @@ class Env:
         z = U.normal((4,))
         q_BN0 = x0.q_BN
         t0 = jnp.zeros((), self.dtype)
-        _, _, meas0, _ = self._measure(None, x0, q_BN0, q_BN0, params, t0, (z[0], z[1]))
+        _, _, meas0, _, _ = self._measure(None, x0, q_BN0, q_BN0, params, t0, (z[0], z[1]))
         I = self.config.initial
         cmd = np.zeros(self.n_thrusters)
         cmd[[i - 1 for i in I.open_loop_thrusters]] = 1.0
@@ -352,7 +356,7 @@ class Env:
         finite = _all_finite(x) & _all_finite(x0)
         x = jax.tree.map(lambda new, old: jnp.where(finite, new, old), x, x0)
         t = jnp.where(finite, t, t0)
-        _, _, meas, _ = self._measure(None, x, q_BN0, q_BN0, params, t, (z[2], z[3]))
+        _, _, meas, _, _ = self._measure(None, x, q_BN0, q_BN0, params, t, (z[2], z[3]))
         period0 = I.open_loop_burn_s if I.open_loop_burn_s > 0 else self.config.sim.guidance_period_s
         obs = self._obs(meas, meas0, period0, x, q_BN0, params)
         tgt = params.site_A + params.target_rel_A
@@ -385,9 +389,9 @@ class Env:
         x = jax.tree.map(lambda new, old: jnp.where(finite, new, old), x, state.phys)
         t = jnp.where(finite, t, state.t)
         touch, landed = why == 2, why == 1  # the reason the propagation froze (no recomputation)
-        truth, angles_P, meas, seen = self._measure(key, x, state.q_BN0, state.q_PN, params, t)
-        if self.aim_mode:  # arrival is decided on board: the virtual range is within the capture radius
-            landed = meas[2] <= 0.0
+        truth, angles_P, meas, seen, height = self._measure(key, x, state.q_BN0, state.q_PN, params, t)
+        if self.aim_mode:  # arrival decided on board: on or below the aim point's plane, near the aim point
+            landed = (height <= 0.0) & (meas[2] <= T.capture_radius_m)
         obs = self._obs(meas, state.prev_meas, period, x, state.q_BN0, params)
         m = self.metrics(x, params)
         rate_bad = m["max_rate_rads"] > T.max_rate_rads

@@ -1,0 +1,185 @@
+"""Virtual seeker and platform re-alignment (navigation.py), and task mode aim_point in the env,
+checked against independent NumPy geometry."""
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from asteroid_gnc import env as E
+from asteroid_gnc import navigation as nav
+from asteroid_gnc.env import Env
+from asteroid_gnc.physics import quaternion as quat
+
+NO_ERRORS = {
+    "sensors.range_bias_max": 0.0,
+    "sensors.angle_bias_max": 0.0,
+    "sensors.angle_noise_rad": 0.0,
+    "sensors.asteroid_attitude_error_deg": 0.0,
+    "sensors.asteroid_spin_error_max": 0.0,
+}
+
+
+def _axis_angle_matrix(phi):
+    """Rotation matrix of the rotation vector phi (NumPy, the textbook form)."""
+    th = np.linalg.norm(phi)
+    if th == 0:
+        return np.eye(3)
+    k = phi / th
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.cos(th) * np.eye(3) + np.sin(th) * K + (1 - np.cos(th)) * np.outer(k, k)
+
+
+@functools.cache
+def _env(**over):
+    return Env("aim-point", **{"sim.dtype": "float64", **over})
+
+
+@functools.cache
+def _jits(env):
+    return jax.jit(env.sample_params), jax.jit(env.reset), jax.jit(env.step)
+
+
+def _episode(env, seed, steps=0, act=None):
+    """Params and the state after ``steps`` guidance steps with a fixed command (default none)."""
+    sample, reset, step = _jits(env)
+    p = sample(jax.random.PRNGKey(seed))
+    s, _ = reset(jax.random.PRNGKey(seed + 1000), p)
+    a = jnp.zeros(12) if act is None else jnp.asarray(act, jnp.float64)
+    for i in range(steps):
+        s, *_ = step(jax.random.PRNGKey(i), s, a, p)
+    return p, s
+
+
+def _true_virtual(p, s, capture):
+    """Independent geometry: angles [rad] in S of the line of sight to the aim point, and its range
+    less the capture radius [m]."""
+    aim = np.asarray(p.site_A) + 10.0 * np.asarray(p.normal_A)
+    L_N = np.asarray(quat.to_dcm(s.phys.q_AN)) @ (aim - np.asarray(s.phys.r_A))
+    L_S = np.asarray(quat.to_dcm(s.q_BN0)).T @ L_N
+    rng = np.linalg.norm(L_N)
+    return np.arcsin(L_S[0] / rng), np.arcsin(L_S[1] / rng), rng - capture
+
+
+def test_rotate_is_the_axis_angle_rotation():
+    rng = np.random.default_rng(0)
+    for scale in (0.0, 1e-9, 0.03, 1.0, 3.0):
+        phi = rng.normal(size=3) * scale
+        v = rng.normal(size=3)
+        np.testing.assert_allclose(
+            np.asarray(nav.rotate(jnp.asarray(phi), jnp.asarray(v))), _axis_angle_matrix(phi) @ v, atol=1e-14
+        )
+
+
+def test_realigned_platform_puts_the_boresight_on_the_line_of_sight_by_the_smallest_turn():
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        q = rng.normal(size=4)
+        q_PN = jnp.asarray(q / np.linalg.norm(q))
+        dcm = np.asarray(quat.to_dcm(q_PN))
+        b = -dcm[:, 2]
+        u = b + rng.uniform(0.05, 1.0) * rng.normal(size=3)  # somewhere within ~60 deg of the boresight
+        u /= np.linalg.norm(u)
+        new = np.asarray(quat.to_dcm(nav.realigned_platform(q_PN, jnp.asarray(u))))
+        np.testing.assert_allclose(-new[:, 2], u, atol=1e-12)
+        turn = np.degrees(np.arccos(np.clip((np.trace(new @ dcm.T) - 1) / 2, -1, 1)))
+        assert abs(turn - np.degrees(np.arccos(b @ u))) < 1e-6  # the platform turned by the angle b -> u only
+
+
+@pytest.mark.parametrize("seed", [3, 4, 5])
+def test_virtual_seeker_is_the_true_geometry_without_errors(seed):
+    env = _env(**NO_ERRORS)
+    rng = np.random.default_rng(seed)
+    act = (rng.uniform(size=12) < 0.2).astype(float)  # some thrust: lateral motion and attitude change
+    for steps in (0, 5, 40):
+        p, s = _episode(env, seed, steps, act)
+        tu, tv, r = _true_virtual(p, s, env.config.task.capture_radius_m)
+        meas = np.asarray(s.prev_meas)
+        assert abs(meas[0] - tu) < 1e-12 and abs(meas[1] - tv) < 1e-12 and abs(meas[2] - r) < 1e-9
+
+
+def _estimate_error(env_err, seed, steps=30):
+    """|L_est - L_true| [m] at one state of an episode flown without thrust, for a configuration of
+    errors (angle noise and seeker biases off), and the params and state."""
+    p, s = _episode(env_err, seed, steps)
+    _, _, meas, _, _ = env_err._measure(None, s.phys, s.q_BN0, s.q_PN, p, s.t, (0.0, 0.0))
+    vs_true = _true_virtual(p, s, env_err.config.task.capture_radius_m)
+
+    def L_S(tu, tv, r):  # the vector in S from its two angles (the x, y components are their sines) and range
+        rng = r + env_err.config.task.capture_radius_m
+        x, y = np.sin(tu), np.sin(tv)
+        return rng * np.array([x, y, -np.sqrt(max(1 - x * x - y * y, 0.0))])
+
+    return np.linalg.norm(L_S(*np.asarray(meas)) - L_S(*vs_true)), p, s
+
+
+def test_virtual_seeker_errors_follow_the_configured_errors_to_first_order():
+    d = 10.0
+    quiet = dict(NO_ERRORS)
+    # uploaded attitude error phi_0: |dL| = |R(phi) d n - d n| = |phi x d n| to first order
+    for deg in (0.5, 2.0):
+        err, p, s = _estimate_error(_env(**{**quiet, "sensors.asteroid_attitude_error_deg": deg}), 11)
+        phi = np.asarray(p.att_err_A)
+        assert 0 < np.linalg.norm(phi) <= np.radians(deg)
+        first = np.linalg.norm(np.cross(phi, d * np.asarray(p.normal_A)))
+        assert abs(err / first - 1) < 1e-3
+    # spin-rate error epsilon: phi = epsilon t w_A
+    err, p, s = _estimate_error(_env(**{**quiet, "sensors.asteroid_spin_error_max": 0.05}), 12, steps=100)
+    phi = float(p.spin_err) * float(s.t) * np.asarray(s.phys.w_A)
+    first = np.linalg.norm(np.cross(phi, d * np.asarray(p.normal_A)))
+    assert first > 0 and abs(err / first - 1) < 1e-3
+    # range bias b: the beacon offset is rho (1 + b) lambda, |dL| = |b| rho exactly
+    err, p, s = _estimate_error(_env(**{**quiet, "sensors.range_bias_max": 0.05}), 13)
+    rho = np.linalg.norm(np.asarray(p.site_A) - np.asarray(s.phys.r_A))
+    assert abs(err - abs(float(p.r_bias)) * rho) < 1e-9 * rho
+
+
+def test_aim_point_arrival_is_decided_on_board_and_lands_on_the_aim_point():
+    """A slow descent along the site's normal toward the aim point, no thrust: the episode ends
+    'landed' at the first guidance step where the spacecraft is on or below the aim point's
+    horizontal plane (no errors: the on-board height is the true one), with a good landing by
+    criterion aim and the landing bonus."""
+    env = _env(**NO_ERRORS)
+    p, s = _episode(env, 21)
+    n, site = p.normal_A, p.site_A
+    s = s._replace(phys=s.phys._replace(r_A=site + 12.0 * n, v_A=-0.05 * n, w_B=jnp.zeros(3)))
+    step = _jits(env)[2]
+    prev = None
+    for i in range(30):
+        s, obs, r, term, trunc, info = step(jax.random.PRNGKey(i), s, jnp.zeros(12), p)
+        height = float(np.dot(np.asarray(s.phys.r_A) - np.asarray(site + 10.0 * n), np.asarray(n)))
+        if bool(term):
+            break
+        prev = height
+    assert int(info["cause"]) == E.LANDED and bool(info["good_landing_aim"])
+    assert height <= 0.0 < prev and height > -0.4  # crossed the plane in this step (< 6 s x 6 cm/s)
+    assert float(info["reward_terms"]["landing"]) == env.config.reward.zeta
+
+
+def test_platform_is_realigned_on_the_beacon_near_the_edge_of_the_field_of_regard():
+    env = _env(**NO_ERRORS)
+    fixed = _env(**{**NO_ERRORS, "task.realign_deg": 0.0})
+    p, s = _episode(env, 31)
+    dcm_NP = np.asarray(quat.to_dcm(s.q_PN))
+    dcm_NA = np.asarray(quat.to_dcm(s.phys.q_AN))
+    # put the craft where the beacon is 38 deg off the platform's boresight (inside the 45 deg half field)
+    b = -dcm_NP[:, 2]
+    side = dcm_NP[:, 0]
+    los = np.cos(np.radians(38)) * b + np.sin(np.radians(38)) * side
+    r_A = np.asarray(p.site_A) - 200.0 * (dcm_NA.T @ los)
+    s = s._replace(phys=s.phys._replace(r_A=jnp.asarray(r_A), v_A=jnp.zeros(3), w_B=jnp.zeros(3)))
+
+    def beacon_off_deg(st):
+        L = np.asarray(quat.to_dcm(st.q_PN)).T @ (
+            np.asarray(quat.to_dcm(st.phys.q_AN)) @ (np.asarray(p.site_A) - np.asarray(st.phys.r_A))
+        )
+        return np.degrees(np.arccos(-L[2] / np.linalg.norm(L)))
+
+    s1, *_, info = _jits(env)[2](jax.random.PRNGKey(0), s, jnp.zeros(12), p)
+    assert int(info["cause"]) == E.RUNNING and beacon_off_deg(s1) < 0.5  # re-aligned on the beacon
+    assert np.allclose(np.asarray(s1.q_BN0), np.asarray(s.q_BN0))  # the policy's frame S does not move
+    s2, *_, info2 = _jits(fixed)[2](jax.random.PRNGKey(0), s, jnp.zeros(12), p)
+    assert int(info2["cause"]) == E.RUNNING and np.array_equal(np.asarray(s2.q_PN), np.asarray(s.q_PN))
+    assert beacon_off_deg(s2) > 37.0
