@@ -95,7 +95,7 @@ def test_virtual_seeker_is_the_true_geometry_without_errors(seed):
     act = (rng.uniform(size=12) < 0.2).astype(float)  # some thrust: lateral motion and attitude change
     for steps in (0, 5, 40):
         p, s = _episode(env, seed, steps, act)
-        tu, tv, r = _true_virtual(p, s, env.config.task.capture_radius_m)
+        tu, tv, r = _true_virtual(p, s, env.range_offset_m)
         meas = np.asarray(s.prev_meas)
         assert abs(meas[0] - tu) < 1e-12 and abs(meas[1] - tv) < 1e-12 and abs(meas[2] - r) < 1e-9
 
@@ -105,10 +105,10 @@ def _estimate_error(env_err, seed, steps=30):
     errors (angle noise and seeker biases off), and the params and state."""
     p, s = _episode(env_err, seed, steps)
     _, _, meas, _, _ = env_err._measure(None, s.phys, s.q_BN0, s.q_PN, p, s.t, (0.0, 0.0))
-    vs_true = _true_virtual(p, s, env_err.config.task.capture_radius_m)
+    vs_true = _true_virtual(p, s, env_err.range_offset_m)
 
     def L_S(tu, tv, r):  # the vector in S from its two angles (the x, y components are their sines) and range
-        rng = r + env_err.config.task.capture_radius_m
+        rng = r + env_err.range_offset_m
         x, y = np.sin(tu), np.sin(tv)
         return rng * np.array([x, y, -np.sqrt(max(1 - x * x - y * y, 0.0))])
 
