@@ -271,7 +271,7 @@ class TaskConfig:
     surface_contact: bool = True  # hull (cube) against the ellipsoid ends the episode (False: the paper's
     #                               simulator, which has no surface)
     target: str = "site"  # "site": home on the beacon to distance d (paper); "aim_point": virtual seeker on the point d above the site
-    capture_radius_m: float = 3.0  # aim_point: arrival on the target's horizontal plane within this of the target [m]
+    capture_radius_m: float = 10.0  # aim_point: arrival on the target's horizontal plane within this of the target [m]
     realign_deg: float = (
         0.0  # re-align the seeker platform when the beacon is this far off boresight [deg] (0: never, paper)
     )

@@ -175,7 +175,7 @@ class Env:
         self._half_for = math.radians(0.5 * config.sensors.field_of_regard_deg)
         self._realign = math.radians(t.realign_deg)
         self.aim_mode = t.target == "aim_point"
-        #: r of the observation is the range less this [m]: d (site) or the capture radius (aim point)
+        #: r of the observation is the range less this [m]: d (site) or 0 (the virtual range to the target)
         self.range_offset_m = 0.0 if self.aim_mode else t.target_offset_m
         self.criterion = "aim" if self.aim_mode else "paper"
 
