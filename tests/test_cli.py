@@ -202,3 +202,12 @@ def test_set_routing_never_sends_a_name_to_the_wrong_config(monkeypatch):
     with pytest.raises(ValueError, match="both a PPO and an environment field"):
         cli._split_sets(["epochs=3"])
     assert cli._split_sets(["ppo.epochs=3"])[0] == {"epochs": 3}
+
+
+@pytest.mark.parametrize("item", ["task.target=aim_point", "target=aim_point"])
+def test_a_policy_flown_in_another_task_mode_by_hand_is_refused(item, capsys):
+    """The shipped site-mode policy with task.target set by hand to another mode: a clear error before
+    any work (a policy flies in the task mode of its training, whatever the preset)."""
+    assert cli.main(["evaluate", "--policy", "compact", "--episodes", "4", "--set", item]) == 2
+    err = _one_error_line(capsys)
+    assert "task mode" in err and "task.target=site" in err

@@ -183,3 +183,48 @@ def test_platform_is_realigned_on_the_beacon_near_the_edge_of_the_field_of_regar
     s2, *_, info2 = _jits(fixed)[2](jax.random.PRNGKey(0), s, jnp.zeros(12), p)
     assert int(info2["cause"]) == E.RUNNING and np.array_equal(np.asarray(s2.q_PN), np.asarray(s.q_PN))
     assert beacon_off_deg(s2) > 37.0
+
+
+def test_hover_points_clear_the_surface_see_the_beacon_and_the_start_is_at_rest_there():
+    env = Env("hover", **{"sim.dtype": "float64"})
+    T = env.config.task
+    lo, hi = T.hover_height_range_m
+    for seed in range(6):
+        p, s = _episode(env, seed)
+        n = np.asarray(p.normal_A)
+        site = np.asarray(p.site_A)
+        axes = np.asarray(p.phys.axes_m)
+        for rel in (np.asarray(p.start_rel_A), np.asarray(p.target_rel_A)):
+            h = np.linalg.norm(rel)
+            assert lo - 1e-9 <= h <= hi + 1e-9
+            assert np.degrees(np.arccos(rel @ n / h)) <= T.hover_cone_deg + 1e-9
+            # in the site's outward half-space of a convex body: outside it, and the segment to the
+            # beacon too (sampled: every point of it outside the ellipsoid but the site)
+            for f in np.linspace(0.05, 1.0, 20):
+                assert np.sum(((site + f * rel) / axes) ** 2) > 1.0
+        gap = np.asarray(p.start_rel_A) - np.asarray(p.target_rel_A)
+        np.testing.assert_allclose(np.asarray(p.arrive_axis_A), gap / np.linalg.norm(gap), atol=1e-12)
+        # the start (before the 10 s open-loop burn): at rest at the first point, the platform on the beacon
+        x0 = scenario_initial(env, p, seed)
+        np.testing.assert_allclose(np.asarray(x0.r_A), site + np.asarray(p.start_rel_A), atol=1e-9)
+        assert np.all(np.asarray(x0.v_A) == 0.0)
+        L = np.asarray(quat.to_dcm(s.q_PN)).T @ (np.asarray(quat.to_dcm(s.phys.q_AN)) @ (site - np.asarray(s.phys.r_A)))
+        assert np.degrees(np.arccos(-L[2] / np.linalg.norm(L))) < 1.0  # beacon on the boresight (10 s burn later)
+
+
+def scenario_initial(env, p, seed):
+    from asteroid_gnc import scenario
+
+    return scenario.sample_initial_state(jax.random.PRNGKey(seed), env.config, p)
+
+
+def test_hover_arrival_at_the_target_is_a_good_hover_by_both_criteria():
+    env = Env("hover", **{"sim.dtype": "float64", **NO_ERRORS})
+    p, s = _episode(env, 41)
+    tgt = np.asarray(p.site_A) + np.asarray(p.target_rel_A)
+    ax = np.asarray(p.arrive_axis_A)
+    s = s._replace(phys=s.phys._replace(r_A=jnp.asarray(tgt + 0.1 * ax), v_A=jnp.asarray(-0.04 * ax), w_B=jnp.zeros(3)))
+    s, obs, r, term, trunc, info = _jits(env)[2](jax.random.PRNGKey(0), s, jnp.zeros(12), p)
+    assert bool(term) and int(info["cause"]) == E.LANDED
+    assert bool(info["good_landing"]) and bool(info["good_landing_aim"])  # both criteria: the hover criterion
+    assert float(info["miss_aim_point_m"]) < 0.3 and float(info["position_error_m"]) == float(info["miss_aim_point_m"])

@@ -9,7 +9,8 @@ fixed in the inertial frame N. A kinematic model of that approach, for the Monte
 with T the target (the site plus ``params.target_rel_A``: the aim point in mode aim_point) and the
 range following the reference-speed law's braking, rho_{k+1} = rho_k - v(rho_k) P with
 v(rho) = min(v0, sqrt(v0 rho / tau)) (the large-t_go limit of v_ref = v0 (1 - exp(-t_go/tau)) at
-constant deceleration) over guidance periods P until rho reaches the capture radius. Along it:
+constant deceleration) over guidance periods P until rho reaches d (mode site) or 0.5 m (modes
+aim_point and hover, whose target is the point itself). Along it:
 
 * the beacon's angle off the real seeker's boresight, with the platform fixed at the start (the
   paper) or re-aligned on the line of sight whenever the beacon is ``realign_deg`` off (the concept
@@ -50,7 +51,7 @@ def parallel_approach(env: Env, episodes: int, seed: int, realign_deg: float = 3
     cfg = env.config
     period, dt = cfg.sim.guidance_period_s, cfg.sim.dt_s
     v0, tau = cfg.reward.v0_ms, cfg.reward.tau_s
-    stop = env.range_offset_m if env.aim_mode else cfg.task.target_offset_m
+    stop = 0.5 if env.virtual else cfg.task.target_offset_m
     n_max = env.max_steps
     cos_realign = np.cos(np.radians(realign_deg))
     zero = jnp.zeros(env.n_thrusters, env.dtype)
@@ -64,7 +65,7 @@ def parallel_approach(env: Env, episodes: int, seed: int, realign_deg: float = 3
         rel0 = st.phys.r_A - target_A
         rho0 = vec.norm(rel0)
         u_N = quat.to_dcm(st.phys.q_AN) @ (rel0 / rho0)
-        b_fixed = -quat.to_dcm(st.q_BN0)[:, 2]  # start platform boresight in N
+        b_fixed = -quat.to_dcm(st.q_PN)[:, 2]  # start platform boresight in N
 
         def body(c, _):
             t, x, rho, b, prev_los, n_re, going = c

@@ -101,11 +101,11 @@ def _parse_sets(items):
 
 
 def cmd_evaluate(args) -> int:
-    from .config import changed_fields, make_config, preset_label, with_overrides
+    from .config import changed_fields, make_config, preset_label, qualified_name, with_overrides
 
     try:
         cfg = make_config(args.preset)
-        sets = _parse_sets(args.set)
+        sets = {qualified_name(k): v for k, v in _parse_sets(args.set).items()}
         if "dtype" not in sets and "sim.dtype" not in sets:
             sets["sim.dtype"] = args.dtype
         from .policies import observation_overrides

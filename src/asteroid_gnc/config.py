@@ -7,6 +7,8 @@ Every number carries its unit in its name and its source in its comment. Presets
 * ``increased-variation``: the paper's section of that name (biases 0.1, f_min 0.40, spin up to
   6e-4 rad/s, centre-of-mass variation 0.2 m).
 * ``small-lander``: 20 cm cube, 5 kg, 10 mN thrusters; geometry and adaptation ranges scaled.
+* ``aim-point``, ``hover``: the paper's concept of operations (task modes ``aim_point``, ``hover``):
+  a virtual seeker on the point d above the site, or on a hovering point (docs/conops.md).
 * ``reference-code``: the authors' reference code where it differs (SRP 1e-6, Isp 210 s, triaxial
   asteroids up to 400 m).
 
@@ -25,7 +27,7 @@ from dataclasses import dataclass, field
 from .physics.spacecraft import PAPER_THRUSTER_POSITIONS_M
 
 #: task modes (``task.target``)
-TARGETS = ("site", "aim_point")
+TARGETS = ("site", "aim_point", "hover")
 
 
 def _err(section: str, name: str, value, allowed: str) -> ValueError:
@@ -270,11 +272,11 @@ class TaskConfig:
     good_rate_rads: float = 0.025  # ... every |w_i| below [rad/s]
     surface_contact: bool = True  # hull (cube) against the ellipsoid ends the episode (False: the paper's
     #                               simulator, which has no surface)
-    target: str = "site"  # "site": home on the beacon to distance d (paper); "aim_point": virtual seeker on the point d above the site
-    capture_radius_m: float = 10.0  # aim_point: arrival on the target's horizontal plane within this of the target [m]
-    realign_deg: float = (
-        0.0  # re-align the seeker platform when the beacon is this far off boresight [deg] (0: never, paper)
-    )
+    target: str = "site"  # task mode, one of TARGETS (see the env card and docs/conops.md)
+    capture_radius_m: float = 10.0  # aim_point, hover: arrival on the target's plane within this of it [m]
+    realign_deg: float = 0.0  # re-align the seeker platform at this beacon angle off boresight [deg] (0: never)
+    hover_height_range_m: tuple = (10.0, 300.0)  # hover: each hovering point this far from the site [m]
+    hover_cone_deg: float = 45.0  # hover: each hovering point within this angle of the site's normal [deg]
 
     def __post_init__(self):
         s = "task"
@@ -282,6 +284,8 @@ class TaskConfig:
         _check_choice(s, "target", self.target, TARGETS)
         _check_num(s, "capture_radius_m", self.capture_radius_m, lo=0.0, hi=100.0, strict_lo=True)
         _check_num(s, "realign_deg", self.realign_deg, lo=0.0, hi=90.0)
+        _check_range(s, "hover_height_range_m", self.hover_height_range_m, lo=1.0, hi=5000.0)
+        _check_num(s, "hover_cone_deg", self.hover_cone_deg, lo=0.0, hi=80.0)
         _check_num(s, "target_offset_m", self.target_offset_m, lo=0.0)
         _check_choice(s, "landing_mode", self.landing_mode, ("sphere", "plane"))
         for n in (
@@ -510,26 +514,29 @@ def _unknown(key: str) -> ValueError:
     return ValueError(f"unknown config field {key!r}{hint} ('asteroid-gnc fields' lists them)")
 
 
+def qualified_name(key: str) -> str:
+    """``section.field`` of an override key ``field`` (if unique) or ``section.field``; ValueError
+    for an unknown or ambiguous name."""
+    if not isinstance(key, str):
+        raise _unknown(repr(key))
+    if "." in key:
+        sec, name = key.split(".", 1)
+        if sec not in _SECTIONS or name not in {f.name for f in dataclasses.fields(_SECTIONS[sec])}:
+            raise _unknown(key)
+        return key
+    secs = _field_index().get(key)
+    if not secs:
+        raise _unknown(key)
+    if len(secs) > 1:
+        raise ValueError(f"config field {key!r} is ambiguous; use one of {', '.join(s + '.' + key for s in secs)}")
+    return f"{secs[0]}.{key}"
+
+
 def with_overrides(cfg: EnvConfig, overrides: dict) -> EnvConfig:
     """Return ``cfg`` with fields replaced; keys ``field`` (if unique) or ``section.field``."""
-    idx = _field_index()
     per_sec: dict[str, dict] = {}
     for key, value in overrides.items():
-        if not isinstance(key, str):
-            raise _unknown(repr(key))
-        if "." in key:
-            sec, name = key.split(".", 1)
-            if sec not in _SECTIONS or name not in {f.name for f in dataclasses.fields(_SECTIONS[sec])}:
-                raise _unknown(key)
-        else:
-            secs = idx.get(key)
-            if not secs:
-                raise _unknown(key)
-            if len(secs) > 1:
-                raise ValueError(
-                    f"config field {key!r} is ambiguous; use one of {', '.join(s + '.' + key for s in secs)}"
-                )
-            sec, name = secs[0], key
+        sec, name = qualified_name(key).split(".", 1)
         ftype = next(f.type for f in dataclasses.fields(_SECTIONS[sec]) if f.name == name)
         per_sec.setdefault(sec, {})[name] = coerce_field(sec, name, str(ftype), value)
     changes = {sec: dataclasses.replace(getattr(cfg, sec), **kv) for sec, kv in per_sec.items()}
@@ -606,6 +613,16 @@ def _aim_point() -> EnvConfig:
     )
 
 
+def _hover() -> EnvConfig:
+    # The concept of operations' hover-to-hover transfer: the spacecraft starts at rest (in the
+    # asteroid frame) at one hovering point and flies a virtual seeker locked on another, each 10-300 m
+    # from the site within 45 deg of its normal (both in the site's outward half-space, so both see the
+    # beacon); the real seeker's platform starts on the beacon and is re-aligned at 20 deg (the line of
+    # sight to the beacon turns up to ~13 deg in 6 s when a transfer passes near it: 25 deg of margin).
+    c = _paper()
+    return dataclasses.replace(c, preset="hover", task=dataclasses.replace(c.task, target="hover", realign_deg=20.0))
+
+
 def _reference_code() -> EnvConfig:
     c = _paper()
     return dataclasses.replace(
@@ -623,6 +640,7 @@ PRESETS = {
     "small-lander": _small_lander,
     "reference-code": _reference_code,
     "aim-point": _aim_point,
+    "hover": _hover,
 }
 
 

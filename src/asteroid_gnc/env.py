@@ -126,11 +126,18 @@ class Env:
     virtual seeker's locked on the point d above the site along its outward normal, computed on board
     (:mod:`.navigation`) from the real seeker's biased, noisy angles and range, the platform attitude and
     the asteroid attitude and spin uploaded by the mothership (per-episode errors
-    ``sensors.asteroid_attitude_error_deg``, ``sensors.asteroid_spin_error_max``); r is the virtual range. The real seeker's platform is re-aligned on the measured line of
-    sight whenever the beacon is ``task.realign_deg`` off boresight (0: never, as in the paper).
+    ``sensors.asteroid_attitude_error_deg``, ``sensors.asteroid_spin_error_max``); r is the virtual
+    range. ``hover`` (the concept of operations' hover-to-hover transfer): the same virtual seeker,
+    locked on a hovering point; the spacecraft starts at rest (asteroid frame) at another. Both points
+    are drawn ``task.hover_height_range_m`` from the site within ``task.hover_cone_deg`` of its
+    normal, so both see the beacon and clear the surface. The real seeker's platform is re-aligned on
+    the measured line of sight whenever the beacon is ``task.realign_deg`` off boresight (0: never, as
+    in the paper; preset ``aim-point`` uses 30 deg, ``hover`` 20 deg).
 
-    **Starting state.** Table 3 initial conditions, then a 10 s open-loop burn of thrusters 11 and 12
-    (push along -Z toward the target) before the first observation.
+    **Starting state.** Table 3 initial conditions (mode hover: at rest at the first hovering point,
+    body -Z toward the second within the attitude error, the seeker platform on the beacon), then a
+    10 s open-loop burn of thrusters 11 and 12 (push along -Z toward the target) before the first
+    observation.
 
     **Episode termination.** ``contact``: the hull (the 2 m cube at its attitude and centre-of-mass
     offset) touches the ellipsoid, checked exactly at every 2 s RK4 step (:mod:`.physics.contact`; a
@@ -140,17 +147,19 @@ class Env:
     |w_i| > 0.1 rad/s; ``field_of_regard``: |theta_u| or |theta_v| > 45 deg or target behind the
     platform; ``range_divergence``: range 150 m above its running minimum; ``numerical``: the state went
     non-finite (the last finite state is kept). Truncation: ``time_limit`` at 5000 s. Contact takes
-    precedence over landing on the same step. In mode ``aim_point``: ``landed`` at the first guidance step
-    where the on-board estimate puts the spacecraft on or below the aim point's horizontal plane (its
-    height along the believed site normal <= 0) within ``task.capture_radius_m`` of the aim point (the
-    aim-point analogue of the paper's 10 m sphere: every approach from above meets it, and where it
-    meets it is the miss); the field of regard is the real seeker's, in its (re-aligned) platform;
-    ranges are to the aim point.
+    precedence over landing on the same step. In modes ``aim_point`` and ``hover``: ``landed`` at the
+    first guidance step where the on-board estimate puts the spacecraft on or past the target's arrival
+    plane (the aim point's horizontal plane; for hover, the plane through the target normal to the line
+    from it to the start) within ``task.capture_radius_m`` of the target (the analogue of the paper's
+    10 m sphere: every approach meets it, and where it meets it is the miss); the field of regard is
+    the real seeker's, in its (re-aligned) platform; ranges are to the target.
 
     **Good landing**, two named criteria (:meth:`good_landing`), both needing cause ``landed`` (so no
     contact), speed < 0.1 m/s and every |w_i| < 0.025 rad/s: ``paper`` (as published, Table 8):
     | |r - r_site| - d | < 1 m; ``aim`` (the paper's stated goal): |r - (r_site + d n_site)| < 1 m.
-    The landing bonus uses ``aim`` in mode ``aim_point``, ``paper`` otherwise.
+    The landing bonus uses ``aim`` in modes ``aim_point`` and ``hover``, ``paper`` in mode ``site``.
+    In mode ``hover`` both position metrics are the miss from the target hovering point, so both
+    criteria are the hover criterion (within 1 m of it, speed < 0.1 m/s, rates < 0.025 rad/s).
     """
 
     def __init__(self, config: EnvConfig | str | None = None, **overrides):
@@ -174,10 +183,13 @@ class Env:
         )
         self._half_for = math.radians(0.5 * config.sensors.field_of_regard_deg)
         self._realign = math.radians(t.realign_deg)
-        self.aim_mode = t.target == "aim_point"
+        #: the policy flies a virtual seeker (modes aim_point and hover)
+        self.virtual = t.target in ("aim_point", "hover")
+        self.hover = t.target == "hover"
         #: r of the observation is the range less this [m]: d (site) or 0 (the virtual range to the target)
-        self.range_offset_m = 0.0 if self.aim_mode else t.target_offset_m
-        self.criterion = "aim" if self.aim_mode else "paper"
+        self.range_offset_m = 0.0 if self.virtual else t.target_offset_m
+        # the landing bonus's criterion (in mode hover both criteria measure the miss from the target)
+        self.criterion = "aim" if self.virtual else "paper"
 
     # ------------------------------------------------------------------ randomization
     def sample_params(self, key: jax.Array) -> EpisodeParams:
@@ -210,7 +222,7 @@ class Env:
         """Why the RK4 propagation freezes on this component-form state: 0 go on, 1 landed (the
         landing condition; never in mode aim_point, where arrival is decided on board each guidance
         step), 2 contact (the hull touches the surface; it wins over 1)."""
-        if self.aim_mode:
+        if self.virtual:
             landed = jnp.zeros(jnp.shape(xc[0][0]), jnp.int32)
         else:
             landed = self._landed_c(xc[0], params).astype(jnp.int32)
@@ -238,7 +250,7 @@ class Env:
         tu, tv, rng = sensors.measure_seeker(
             key, truth, params.a_bias, params.r_bias, self.config.sensors.angle_noise_rad, noise
         )
-        if not self.aim_mode:
+        if not self.virtual:
             meas = jnp.stack([tu, tv, rng - self.range_offset_m])
             return truth, jnp.stack([tu, tv]), meas, truth, None
         dcm_NA = quat.to_dcm(x.q_AN)
@@ -247,7 +259,7 @@ class Env:
         vs = navigation.virtual_seeker(tu, tv, rng, dcm_NP, offset_N, dcm_SN)
         meas = jnp.stack([vs.theta_u, vs.theta_v, vs.range_m - self.range_offset_m])
         true_v = navigation.angles_of(vec.matvec(dcm_NA, params.site_A + params.target_rel_A - x.r_A), dcm_SN)
-        height = -vec.dot(vs.los_N, navigation.believed_offset_N(dcm_NA, phi, params.normal_A))
+        height = -vec.dot(vs.los_N, navigation.believed_offset_N(dcm_NA, phi, params.arrive_axis_A))
         return truth, jnp.stack([tu, tv]), meas, true_v, height
 
     def _t_go_v_ref(self, r_adj, v_c):
@@ -284,11 +296,13 @@ class Env:
         d = self.config.task.target_offset_m
         rel = x.r_A - params.site_A
         dist = vec.norm(rel)
-        aim = params.site_A + d * params.normal_A
+        # the aim point (mode hover: the target hovering point; both position metrics are its miss)
+        aim = params.site_A + (params.target_rel_A if self.hover else d * params.normal_A)
+        miss = vec.norm(x.r_A - aim)
         cosang = vec.dot(rel, params.normal_A) / jnp.maximum(dist, 1e-9)
         return {
-            "position_error_m": jnp.abs(dist - d),  # the paper's "terminal position"
-            "miss_aim_point_m": vec.norm(x.r_A - aim),  # distance from the point d above the site
+            "position_error_m": miss if self.hover else jnp.abs(dist - d),  # the paper's "terminal position"
+            "miss_aim_point_m": miss,  # distance from the point d above the site
             "arrival_angle_rad": jnp.arccos(jnp.clip(cosang, -1.0, 1.0)),  # from the local vertical
             "speed_ms": vec.norm(x.v_A),
             "max_rate_rads": jnp.max(jnp.abs(x.w_B)),
@@ -344,7 +358,10 @@ class Env:
         z = U.normal((4,))
         q_BN0 = x0.q_BN
         t0 = jnp.zeros((), self.dtype)
-        _, _, meas0, _, _ = self._measure(None, x0, q_BN0, q_BN0, params, t0, (z[0], z[1]))
+        q_PN = q_BN0
+        if self.hover:  # the platform starts on the beacon, which need not be near the target's direction
+            q_PN = navigation.realigned_platform(q_BN0, vec.matvec(quat.to_dcm(x0.q_AN), params.site_A - x0.r_A))
+        _, _, meas0, _, _ = self._measure(None, x0, q_BN0, q_PN, params, t0, (z[0], z[1]))
         I = self.config.initial
         cmd = np.zeros(self.n_thrusters)
         cmd[[i - 1 for i in I.open_loop_thrusters]] = 1.0
@@ -356,7 +373,7 @@ class Env:
         finite = _all_finite(x) & _all_finite(x0)
         x = jax.tree.map(lambda new, old: jnp.where(finite, new, old), x, x0)
         t = jnp.where(finite, t, t0)
-        _, _, meas, _, _ = self._measure(None, x, q_BN0, q_BN0, params, t, (z[2], z[3]))
+        _, _, meas, _, _ = self._measure(None, x, q_BN0, q_PN, params, t, (z[2], z[3]))
         period0 = I.open_loop_burn_s if I.open_loop_burn_s > 0 else self.config.sim.guidance_period_s
         obs = self._obs(meas, meas0, period0, x, q_BN0, params)
         tgt = params.site_A + params.target_rel_A
@@ -366,7 +383,7 @@ class Env:
             t=t,
             steps=jnp.zeros((), jnp.int32),
             q_BN0=q_BN0,
-            q_PN=q_BN0,
+            q_PN=q_PN,
             prev_meas=meas,
             min_range=jnp.minimum(rng, vec.norm(tgt - x0.r_A)),
             done=~finite,
@@ -390,13 +407,13 @@ class Env:
         t = jnp.where(finite, t, state.t)
         touch, landed = why == 2, why == 1  # the reason the propagation froze (no recomputation)
         truth, angles_P, meas, seen, height = self._measure(key, x, state.q_BN0, state.q_PN, params, t)
-        if self.aim_mode:  # arrival decided on board: on or below the aim point's plane, near the aim point
+        if self.virtual:  # arrival decided on board: on or below the aim point's plane, near the aim point
             landed = (height <= 0.0) & (meas[2] <= T.capture_radius_m)
         obs = self._obs(meas, state.prev_meas, period, x, state.q_BN0, params)
         m = self.metrics(x, params)
         rate_bad = m["max_rate_rads"] > T.max_rate_rads
         for_bad = (jnp.maximum(jnp.abs(truth.theta_u), jnp.abs(truth.theta_v)) > self._half_for) | ~truth.in_front
-        target_range = vec.norm(params.site_A + params.target_rel_A - x.r_A) if self.aim_mode else truth.range_m
+        target_range = vec.norm(params.site_A + params.target_rel_A - x.r_A) if self.virtual else truth.range_m
         div_bad = target_range > state.min_range + T.range_divergence_m
         q_PN = state.q_PN
         if self._realign > 0:  # the beacon near the edge of the field of regard: re-align on the measured LOS

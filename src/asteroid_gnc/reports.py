@@ -314,6 +314,118 @@ def exp_baselines(r: Runner) -> str:
     )
 
 
+def exp_conops(r: Runner, out_dir: str | None = None) -> str:
+    """The concept of operations: each task mode with its policy, the knowledge errors swept (0, 1x,
+    2x, 5x the defaults), the aim point's offset d swept, and approach paths in the site's frame."""
+    from .config import make_config as _mc
+
+    S = _mc("aim-point").sensors
+    att, spin = S.asteroid_attitude_error_deg, S.asteroid_spin_error_max
+    lines = [HEADER]
+    lines.append(_row("mode site: `compact`, preset `paper`", r.summary("compact", "paper", mode="greedy")[0]))
+    lines.append(_row("mode aim_point: `aim`, preset `aim-point`", r.summary("aim", "aim-point", mode="greedy")[0]))
+    lines.append(_row("mode hover: `hover`, preset `hover`", r.summary("hover", "hover", mode="greedy")[0]))
+    sweep = [HEADER]
+    for k in (0.0, 1.0, 2.0, 5.0):
+        over = {"sensors.asteroid_attitude_error_deg": k * att, "sensors.asteroid_spin_error_max": k * spin}
+        s = r.summary("aim", "aim-point", over, mode="greedy")[0]
+        sweep.append(_row(f"{k:g}x: attitude <= {k * att:g} deg, spin rate +-{100 * k * spin:g} %", s))
+    offs = [HEADER]
+    for d in (5.0, 10.0, 20.0, 50.0):
+        s = r.summary("aim", "aim-point", {"task.target_offset_m": d}, mode="greedy")[0]
+        offs.append(_row(f"d = {d:g} m", s))
+    geo = [
+        "| mode (preset) | approach s median | beacon out of view, platform aligned once % | beacon out of view, "
+        "re-aligned at 30 deg % | largest beacon angle, re-aligned deg | largest turn in 6 s deg | "
+        "centre within the hull's half-diagonal of the surface % |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for preset in ("paper", "aim-point", "hover"):
+        g = _geometry(preset, r.episodes, r.seed)
+        geo.append(g)
+    fig = ""
+    if out_dir:
+        fig = "\n\n![Approach paths, site mode vs aim-point mode](conops-paths.png)\n\n" + _conops_paths(
+            os.path.join(out_dir, "conops-paths.png"), r.seed
+        )
+    return (
+        "The paper's concept of operations (docs/conops.md): task modes site (the paper: home on the beacon, "
+        "stop 10 m from it), aim_point (a virtual seeker on the point d above the site: the paper's stated "
+        "goal) and hover (hover-to-hover transfers), each flown greedily by its policy on held-out "
+        "episodes. Criterion aim is the target of mode aim_point; in mode hover both criteria are the "
+        f"hover criterion (within 1 m of the target point).\n\n{CRITERIA_NOTE}\n\n"
+        + "\n".join(lines)
+        + "\n\nGeometric feasibility, before any training (``asteroid_gnc.approach.parallel_approach``: "
+        "the kinematic parallel-navigation approach of the same episodes with the reference-speed law's "
+        "braking, no policy flown; field of regard +-45 deg):\n\n"
+        + "\n".join(geo)
+        + "\n\nKnowledge errors of the uploaded asteroid attitude and spin rate (policy `aim`, trained with "
+        f"the defaults: attitude error <= {att:g} deg, spin-rate error +-{100 * spin:g} %):\n\n"
+        + "\n".join(sweep)
+        + "\n\nOffset d of the aim point above the site (policy `aim`, trained with d = 10 m):\n\n"
+        + "\n".join(offs)
+        + fig
+    )
+
+
+def _geometry(preset: str, episodes: int, seed: int) -> str:
+    """One row of the geometric-feasibility table (:func:`.approach.parallel_approach`)."""
+    import numpy as np
+
+    from .approach import parallel_approach
+    from .env import Env
+
+    env = Env(preset, **{"sim.dtype": "float64"})
+    g = parallel_approach(env, episodes, seed, realign_deg=30.0)
+    half = 0.5 * env.config.sensors.field_of_regard_deg
+    hull = 0.5 * np.sqrt(3.0) * env.config.spacecraft.side_m
+    return (
+        f"| {env.config.task.target} (`{preset}`) | {np.median(g.duration_s):.0f} | "
+        f"{100 * np.mean(g.beacon_off_fixed_deg > half):.2f} | {100 * np.mean(g.beacon_off_realigned_deg > half):.2f} | "
+        f"{g.beacon_off_realigned_deg.max():.1f} | {g.max_turn_deg.max():.2f} | {100 * np.mean(g.min_clearance_m < hull):.2f} |"
+    )
+
+
+def _conops_paths(path: str, seed: int, episodes: int = 12) -> str:
+    """Figure: approach paths in the site's local frame (horizontal distance vs height above the
+    site), mode site (`compact`) beside mode aim_point (`aim`); returns a caption."""
+    import numpy as np
+
+    from .env import Env
+    from .evaluation import record_episodes
+    from .figures import _plt, _save
+    from .policies import make_policy, observation_overrides
+
+    plt = _plt()
+    fig, axs = plt.subplots(1, 2, figsize=(11, 4.5), sharey=True)
+    for ax, (pol, preset, title) in zip(
+        axs, (("compact", "paper", "mode site (`compact`)"), ("aim", "aim-point", "mode aim_point (`aim`)"))
+    ):
+        env = Env(with_overrides(make_config(preset), {**observation_overrides(pol), "sim.dtype": "float64"}))
+        recs = record_episodes(env, make_policy(pol, env, mode="greedy"), seed=seed, episodes=range(episodes))
+        for rec in recs:
+            rel = rec["r_A"] - rec["site_A"]
+            h = rel @ rec["normal_A"]
+            lat = np.linalg.norm(rel - h[:, None] * rec["normal_A"], axis=1)
+            keep = np.linalg.norm(rel, axis=1) < 60.0
+            ax.plot(lat[keep], h[keep], lw=1)
+            ax.plot(lat[keep][-1:], h[keep][-1:], "k.", ms=5)
+        ax.axhline(0.0, color="0.4", lw=2)
+        ax.plot([0], [env.config.task.target_offset_m], "r+", ms=14, mew=2)
+        ax.set_title(title)
+        ax.set_xlabel("horizontal distance from the site m")
+        ax.set_xlim(0, 45)
+        ax.set_ylim(-2, 45)
+        ax.set_aspect("equal")
+    axs[0].set_ylabel("height above the site's tangent plane m")
+    _save(plt, fig, path, f"Last 60 m of {episodes} approaches (seed {seed}); + = aim point, dots = arrival")
+    return (
+        f"Last 60 m of the first {episodes} episodes of seed {seed} in the site's local frame: homing on the "
+        "beacon, the spacecraft reaches the 10 m sphere wherever the pursuit brings it; with the virtual "
+        "seeker it comes down onto the aim point (red cross)."
+    )
+
+
 EXPERIMENTS = {
     "table8": exp_table8,
     "increased-variation": exp_increased_variation,
@@ -324,6 +436,7 @@ EXPERIMENTS = {
     "com": exp_com,
     "recurrent-vs-mlp": exp_recurrent_vs_mlp,
     "baselines": exp_baselines,
+    "conops": exp_conops,
 }
 
 
@@ -340,7 +453,7 @@ def reproduce(
     paths, summary = [], []
     for n in names:
         t0 = time.perf_counter()
-        body = EXPERIMENTS[n](r)
+        body = EXPERIMENTS[n](r, out_dir) if n == "conops" else EXPERIMENTS[n](r)
         wall = time.perf_counter() - t0
         cmd = f"asteroid-gnc reproduce --only {n} --episodes {episodes} --seed {seed}"
         text = (

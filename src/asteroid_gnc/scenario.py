@@ -43,6 +43,8 @@ class EpisodeParams(NamedTuple):
     q_bias: jax.Array  # (4,) attitude measurement bias
     w_bias: jax.Array  # (3,) rate measurement bias
     target_rel_A: jax.Array  # (3,) target relative to the beacon (site) in A [m]: 0 (site), d n_A (aim point)
+    start_rel_A: jax.Array  # (3,) hover: the starting hovering point relative to the beacon in A [m] (else 0)
+    arrive_axis_A: jax.Array  # (3,) unit normal of the arrival plane through the target, in A (aim point: n_A)
     att_err_A: jax.Array  # (3,) uploaded asteroid attitude error, rotation vector in A [rad]
     spin_err: jax.Array  # () uploaded spin-rate error, relative
 
@@ -158,8 +160,19 @@ def sample_params(key: jax.Array, cfg: EnvConfig) -> EpisodeParams:
     axis = axis / jnp.maximum(vec.norm(axis), 1e-12)
     att_err = jnp.deg2rad(K(0.0, Z.asteroid_attitude_error_deg)) * axis
     spin_err = K(-Z.asteroid_spin_error_max, Z.asteroid_spin_error_max)
-    d = cfg.task.target_offset_m
-    target_rel = d * normal if cfg.task.target == "aim_point" else jnp.zeros(3, dt)
+    d, mode = cfg.task.target_offset_m, cfg.task.target
+    target_rel = d * normal if mode == "aim_point" else jnp.zeros(3, dt)
+    start_rel, axis_arrive = jnp.zeros(3, dt), normal
+    if mode == "hover":  # two hovering points, each within the cone about the site's normal
+        H = UniformBlock(jax.random.fold_in(key, 2), 6, dt)
+        cone = jnp.deg2rad(cfg.task.hover_cone_deg)
+        pts = [
+            H(*cfg.task.hover_height_range_m) * cone_direction(normal, H(0.0, 1.0) * cone, H(-np.pi, np.pi))
+            for _ in range(2)
+        ]
+        start_rel, target_rel = pts
+        gap = start_rel - target_rel
+        axis_arrive = gap / jnp.maximum(vec.norm(gap), 1e-9)
     phys = PhysParams(
         axes_m=axes,
         mu=mu,
@@ -185,6 +198,8 @@ def sample_params(key: jax.Array, cfg: EnvConfig) -> EpisodeParams:
         q_bias=U(-Z.attitude_bias_max, Z.attitude_bias_max, (4,)),
         w_bias=U(-Z.rate_bias_max, Z.rate_bias_max, (3,)),
         target_rel_A=target_rel,
+        start_rel_A=start_rel,
+        arrive_axis_A=axis_arrive,
         att_err_A=att_err,
         spin_err=spin_err,
     )
@@ -205,6 +220,10 @@ def sample_initial_state(
     r_A = params.site_A + rng * r_ts
     v_dir = cone_direction(-r_ts, deg(I.heading_error_deg), azi())
     v_A = U(*I.speed_ms) * v_dir
+    if cfg.task.target == "hover":  # at rest at the first hovering point, facing the second
+        r_A = params.site_A + params.start_rel_A
+        v_A = jnp.zeros(3, dt)
+        r_ts = params.arrive_axis_A  # from the target toward the start
     # attitude: body -Z within the attitude error of the line of sight (N = A at t = 0)
     boresight_N = cone_direction(-r_ts, deg(I.attitude_error_deg), azi())
     z_B = -boresight_N

@@ -51,12 +51,16 @@ def _from_file(spec: str, env):
 
 def observation_overrides(name: str) -> dict:
     """The observation-model fields (``env.OBSERVATION_FIELDS``) a trained policy was trained with,
-    as ``{"reward.v0_ms": ..., ...}`` overrides (the defaults where its training changed none); ``{}``
-    for a policy that is not a trained policy file."""
-    from .trained import shipped_names, training_observation
+    as ``{"reward.v0_ms": ..., ...}`` overrides (the defaults where its training changed none), and for
+    a policy of another task mode than ``site`` its training's ``task.realign_deg`` too (the platform
+    rule of its mode); ``{}`` for a policy that is not a trained policy file."""
+    from .trained import shipped_names, training_observation, training_value
 
     if name.endswith(".npz") or name in shipped_names():
-        return training_observation(name)
+        out = training_observation(name)
+        if out.get("task.target", "site") != "site":
+            out["task.realign_deg"] = training_value(name, "task.realign_deg")
+        return out
     return {}
 
 

@@ -128,6 +128,20 @@ def training_observation(path: str, meta: dict | None = None) -> dict:
     return {f: _field(cfg, f, over.get(f)) for f in OBSERVATION_FIELDS}
 
 
+def training_value(path: str, name: str):
+    """The value of config field ``section.field`` in the policy's training environment."""
+    from ..config import make_config
+
+    _, meta = ck.load_arrays(ck.resolve_policy(path))
+    if meta.get("kind") == "checkpoint":
+        meta = {
+            "env_overrides": (meta.get("run_config") or {}).get("env_overrides"),
+            "env_preset": meta.get("env_preset"),
+        }
+    over = meta.get("env_overrides") or {}
+    return _field(make_config(meta.get("env_preset") or "paper"), name, over.get(name))
+
+
 def _field(cfg, name: str, value=None):
     """``cfg``'s value of ``section.field`` (or ``value`` when given), text kept, numbers as float."""
     sec, f = name.split(".")

@@ -1,0 +1,56 @@
+"""Geometric feasibility of the concept of operations (approach.py), before any training: the
+kinematic parallel-navigation approach flown over the Monte Carlo's own episodes."""
+
+import numpy as np
+import pytest
+
+from asteroid_gnc.approach import parallel_approach
+from asteroid_gnc.env import Env
+
+EPISODES = 300
+
+
+@pytest.fixture(scope="module")
+def aim():
+    env = Env("aim-point", **{"sim.dtype": "float64"})
+    return env, parallel_approach(env, EPISODES, seed=0, realign_deg=env.config.task.realign_deg)
+
+
+def test_one_platform_alignment_loses_the_beacon_and_realignment_keeps_it(aim):
+    env, g = aim
+    half = 0.5 * env.config.sensors.field_of_regard_deg
+    # the paper's platform, aligned once at the start: the beacon leaves the field of regard in a
+    # large fraction of approaches to the aim point (the asteroid turns under the line of sight)
+    assert np.mean(g.beacon_off_fixed_deg > half) > 0.10
+    # re-aligned on the line of sight at realign_deg: in view in every episode, with the margin a
+    # guidance period needs (the largest one-period turn of the line of sight < half - realign_deg)
+    margin = half - env.config.task.realign_deg
+    assert np.all(g.beacon_off_realigned_deg < half)
+    assert np.all(g.max_turn_deg < margin)
+    assert np.all(g.beacon_off_realigned_deg <= env.config.task.realign_deg + g.max_turn_deg + 1e-9)
+    assert np.any(g.realignments > 0) and np.all(g.realignments <= 10)
+
+
+def test_approach_to_the_aim_point_clears_the_surface_where_the_site_approach_does_not(aim):
+    env, g = aim
+    half_diagonal = np.sqrt(3) * 0.5 * env.config.spacecraft.side_m
+    site = parallel_approach(Env("paper", **{"sim.dtype": "float64"}), EPISODES, seed=0)
+    aim_close = np.mean(g.min_clearance_m < half_diagonal)
+    site_close = np.mean(site.min_clearance_m < half_diagonal)
+    assert aim_close <= 0.005  # at most 1 of 300 comes within the hull's half-diagonal of the surface
+    assert site_close > aim_close  # homing on the site itself brushes the surface more often
+    # the same episodes and approach law: similar durations, the aim point 10 m further from the rock
+    assert abs(np.median(g.duration_s) - np.median(site.duration_s)) < 300
+    assert np.all(g.duration_s > 0)
+
+
+def test_hover_transfer_is_geometrically_feasible():
+    """Hover-to-hover: both points see the beacon and clear the surface, and with re-alignment the
+    beacon stays in the field of regard along the transfer."""
+    env = Env("hover", **{"sim.dtype": "float64"})
+    g = parallel_approach(env, EPISODES, seed=0, realign_deg=env.config.task.realign_deg)
+    half = 0.5 * env.config.sensors.field_of_regard_deg
+    assert np.all(g.beacon_off_realigned_deg < half)
+    assert np.all(g.max_turn_deg < half - env.config.task.realign_deg)
+    assert np.all(g.min_clearance_m > np.sqrt(3) * 0.5 * env.config.spacecraft.side_m)
+    assert np.mean(g.beacon_off_fixed_deg > half) > 0.05  # one alignment would not do
