@@ -109,13 +109,15 @@ def cmd_evaluate(args) -> int:
         if "dtype" not in sets and "sim.dtype" not in sets:
             sets["sim.dtype"] = args.dtype
         from .policies import observation_overrides
+        from .policies.trained import seeker_kind
 
         trained = observation_overrides(args.policy)
-        if "task.target" in trained and sets.get("task.target", trained["task.target"]) != trained["task.target"]:
+        mode = trained.get("task.target")
+        if mode and seeker_kind(sets.get("task.target", mode)) != seeker_kind(mode):
             raise ValueError(
-                f"policy {args.policy!r} was trained in task mode task.target={trained['task.target']}; "
-                f"--set task.target={sets['task.target']} would fly it in another (it flies in its own mode "
-                "whatever the preset)"
+                f"policy {args.policy!r} was trained in task mode task.target={mode}; --set "
+                f"task.target={sets['task.target']} would give it another seeker (it flies in its own mode "
+                "whatever the preset; aim_point and hover share the virtual seeker)"
             )
         for k, v in trained.items():  # fly a policy with what it observed in training, in its task mode
             sets.setdefault(k, v)

@@ -324,7 +324,16 @@ def exp_conops(r: Runner, out_dir: str | None = None) -> str:
     lines = [HEADER]
     lines.append(_row("mode site: `compact`, preset `paper`", r.summary("compact", "paper", mode="greedy")[0]))
     lines.append(_row("mode aim_point: `aim`, preset `aim-point`", r.summary("aim", "aim-point", mode="greedy")[0]))
-    lines.append(_row("mode hover: `hover`, preset `hover`", r.summary("hover", "hover", mode="greedy")[0]))
+    hov = {"task.target": "hover", "task.realign_deg": 20.0}
+    exact = {"sensors.asteroid_attitude_error_deg": 0.0, "sensors.asteroid_spin_error_max": 0.0}
+    unbiased = {**exact, "sensors.range_bias_max": 0.0, "sensors.angle_bias_max": 0.0}
+    for label, extra in (
+        ("", {}),
+        (", no knowledge errors", exact),
+        (", no knowledge errors, no seeker biases", unbiased),
+    ):
+        s = r.summary("aim", "hover", {**hov, **extra}, mode="greedy")[0]
+        lines.append(_row(f"mode hover: `aim` (not trained for it), preset `hover`{label}", s))
     sweep = [HEADER]
     for k in (0.0, 1.0, 2.0, 5.0):
         over = {"sensors.asteroid_attitude_error_deg": k * att, "sensors.asteroid_spin_error_max": k * spin}
@@ -353,7 +362,11 @@ def exp_conops(r: Runner, out_dir: str | None = None) -> str:
         "stop 10 m from it), aim_point (a virtual seeker on the point d above the site: the paper's stated "
         "goal) and hover (hover-to-hover transfers), each flown greedily by its policy on held-out "
         "episodes. Criterion aim is the target of mode aim_point; in mode hover both criteria are the "
-        f"hover criterion (within 1 m of the target point).\n\n{CRITERIA_NOTE}\n\n"
+        "hover criterion (within 1 m of the target point). No hover policy ships: the on-board estimate "
+        "of where the spacecraft is relative to the beacon carries the LIDAR's range bias (U(+-5 %) in "
+        "Table 5), so a target |o| from the beacon is missed by about |b| |o| (5 m at 100 m) whatever the "
+        "policy; the hover rows fly the aim-point policy, which shares the virtual seeker, with the "
+        f"errors removed one group at a time.\n\n{CRITERIA_NOTE}\n\n"
         + "\n".join(lines)
         + "\n\nGeometric feasibility, before any training (``asteroid_gnc.approach.parallel_approach``: "
         "the kinematic parallel-navigation approach of the same episodes with the reference-speed law's "

@@ -128,6 +128,12 @@ def training_observation(path: str, meta: dict | None = None) -> dict:
     return {f: _field(cfg, f, over.get(f)) for f in OBSERVATION_FIELDS}
 
 
+def seeker_kind(target: str) -> str:
+    """What the policy's seeker channels observe in a task mode: ``"beacon"`` (mode site, the real
+    seeker) or ``"virtual"`` (modes aim_point and hover: the same virtual seeker, on another target)."""
+    return "beacon" if target == "site" else "virtual"
+
+
 def training_value(path: str, name: str):
     """The value of config field ``section.field`` in the policy's training environment."""
     from ..config import make_config
@@ -172,6 +178,8 @@ class TrainedPolicy:
         if env is not None:
             want = training_observation(path, self.meta)
             have = {f: _field(env.config, f) for f in want}
+            if seeker_kind(want.get("task.target", "site")) == seeker_kind(have.get("task.target", "site")):
+                have["task.target"] = want.get("task.target", "site")  # aim_point and hover: the same virtual seeker
             if want != have:
                 sets = " ".join(f"--set {k}={v}" for k, v in want.items() if have[k] != v)
                 raise ValueError(
