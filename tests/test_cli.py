@@ -211,3 +211,21 @@ def test_a_policy_flown_in_another_task_mode_by_hand_is_refused(item, capsys):
     assert cli.main(["evaluate", "--policy", "compact", "--episodes", "4", "--set", item]) == 2
     err = _one_error_line(capsys)
     assert "task mode" in err and "task.target=site" in err
+
+
+def test_the_aim_policy_flies_in_its_own_task_mode_whatever_the_preset(tmp_path, capsys, monkeypatch):
+    """``evaluate --policy aim`` on the default preset flies mode aim_point with its platform rule (from
+    the policy file's metadata); a hover transfer by hand is allowed (the same virtual seeker)."""
+    import asteroid_gnc.env
+
+    seen = []
+    _stub_monte_carlo(monkeypatch)
+    monkeypatch.setattr(asteroid_gnc.env.Env, "__init__", lambda self, cfg: seen.append(cfg))
+    out = tmp_path / "a.json"
+    assert cli.main(["evaluate", "--policy", "aim", "--episodes", "4", "--quiet", "--json", str(out)]) == 0
+    assert seen[-1].task.target == "aim_point" and seen[-1].task.realign_deg == 30.0
+    assert "good_landing_aim_pct" in json.loads(out.read_text())
+    assert cli.main(["evaluate", "--policy", "aim", "--episodes", "4", "--quiet", "--set", "task.target=hover"]) == 0
+    assert seen[-1].task.target == "hover"
+    assert cli.main(["evaluate", "--policy", "aim", "--episodes", "4", "--set", "task.target=site"]) == 2
+    assert "task mode" in _one_error_line(capsys)

@@ -56,7 +56,7 @@ def tiny(tmp_path):
 
 def test_shipped_recipes_load_and_stay_within_their_budgets():
     names = R.recipe_names()
-    assert {"compact", "paper", "small-lander"} <= set(names)
+    assert {"compact", "paper", "small-lander", "aim"} <= set(names)
     for n in names:
         rec = R.load_recipe(n)
         total = sum(s.total_env_steps for s in rec.stages)

@@ -275,6 +275,7 @@ class TaskConfig:
     target: str = "site"  # task mode, one of TARGETS (see the env card and docs/conops.md)
     capture_radius_m: float = 10.0  # aim_point, hover: arrival on the target's plane within this of it [m]
     realign_deg: float = 0.0  # re-align the seeker platform at this beacon angle off boresight [deg] (0: never)
+    waypoint_height_m: float = 0.0  # aim_point: first to the point this high above the site, then down (0: none) [m]
     hover_height_range_m: tuple = (10.0, 300.0)  # hover: each hovering point this far from the site [m]
     hover_cone_deg: float = 45.0  # hover: each hovering point within this angle of the site's normal [deg]
 
@@ -285,6 +286,14 @@ class TaskConfig:
         _check_num(s, "capture_radius_m", self.capture_radius_m, lo=0.0, hi=100.0, strict_lo=True)
         _check_num(s, "realign_deg", self.realign_deg, lo=0.0, hi=90.0)
         _check_range(s, "hover_height_range_m", self.hover_height_range_m, lo=1.0, hi=5000.0)
+        _check_num(s, "waypoint_height_m", self.waypoint_height_m, lo=0.0, hi=1000.0)
+        if 0.0 < self.waypoint_height_m <= self.target_offset_m:
+            raise _err(
+                s,
+                "waypoint_height_m",
+                self.waypoint_height_m,
+                f"must be 0 or > target_offset_m ({self.target_offset_m})",
+            )
         _check_num(s, "hover_cone_deg", self.hover_cone_deg, lo=0.0, hi=80.0)
         _check_num(s, "target_offset_m", self.target_offset_m, lo=0.0)
         _check_choice(s, "landing_mode", self.landing_mode, ("sphere", "plane"))

@@ -86,6 +86,7 @@ class EnvState(NamedTuple):
     steps: jax.Array  # guidance steps taken (int32)
     q_BN0: jax.Array  # (4,) attitude at the start = frame S of the policy's seeker angles
     q_PN: jax.Array  # (4,) the real seeker's platform attitude (q_BN0 until a re-alignment)
+    leg: jax.Array  # int32: 0 on the way to the waypoint (aim_point with task.waypoint_height_m > 0), else 1
     prev_meas: jax.Array  # (3,) previous measured (theta_u, theta_v, adjusted range)
     min_range: jax.Array  # running minimum of the true range [m]
     done: jax.Array  # bool, episode over (terminated or truncated)
@@ -238,7 +239,15 @@ class Env:
             self.model, params.phys, t, x, thrust, self.config.sim.dt_s, n, stop=lambda xc: self._stop_c(xc, params)
         )
 
-    def _measure(self, key, x, q_BN0, q_PN, params, t, noise=None):
+    def _target_rel(self, leg, params):
+        """The current target relative to the beacon in A [m]: the waypoint (h n_A) on leg 0, else the
+        mode's target."""
+        h = self.config.task.waypoint_height_m
+        if not (self.virtual and h > 0):
+            return params.target_rel_A
+        return jnp.where(leg == 0, h * params.normal_A, params.target_rel_A)
+
+    def _measure(self, key, x, q_BN0, q_PN, params, t, noise=None, target_rel=None):
         """(real seeker truth in P, measured (tu, tv) in P, the policy's seeker (theta_u, theta_v in
         S, r = range - :attr:`range_offset_m`), the true geometry of the policy's seeker, the on-board
         height [m] above the target's horizontal plane (aim_point; None in site mode)).
@@ -253,12 +262,13 @@ class Env:
         if not self.virtual:
             meas = jnp.stack([tu, tv, rng - self.range_offset_m])
             return truth, jnp.stack([tu, tv]), meas, truth, None
+        rel = params.target_rel_A if target_rel is None else target_rel
         dcm_NA = quat.to_dcm(x.q_AN)
         phi = navigation.knowledge_error_A(params.att_err_A, params.spin_err, t, x.w_A)
-        offset_N = navigation.believed_offset_N(dcm_NA, phi, params.target_rel_A)
+        offset_N = navigation.believed_offset_N(dcm_NA, phi, rel)
         vs = navigation.virtual_seeker(tu, tv, rng, dcm_NP, offset_N, dcm_SN)
         meas = jnp.stack([vs.theta_u, vs.theta_v, vs.range_m - self.range_offset_m])
-        true_v = navigation.angles_of(vec.matvec(dcm_NA, params.site_A + params.target_rel_A - x.r_A), dcm_SN)
+        true_v = navigation.angles_of(vec.matvec(dcm_NA, params.site_A + rel - x.r_A), dcm_SN)
         height = -vec.dot(vs.los_N, navigation.believed_offset_N(dcm_NA, phi, params.arrive_axis_A))
         return truth, jnp.stack([tu, tv]), meas, true_v, height
 
@@ -280,10 +290,10 @@ class Env:
         obs = jnp.clip(jnp.nan_to_num(obs, nan=0.0, posinf=OBS_CLIP, neginf=-OBS_CLIP), -OBS_CLIP, OBS_CLIP)
         return obs.astype(self.dtype)
 
-    def _truth_shaping(self, x, truth, params):
-        """Ground-truth v_error and s_error for the shaping rewards (toward the target of the mode;
+    def _truth_shaping(self, x, truth, params, target_rel=None):
+        """Ground-truth v_error and s_error for the shaping rewards (toward the current target;
         ``truth``: the true geometry of the policy's seeker)."""
-        r_TM = params.site_A + params.target_rel_A - x.r_A
+        r_TM = params.site_A + (params.target_rel_A if target_rel is None else target_rel) - x.r_A
         rng = vec.norm(r_TM)
         v_c = vec.dot(r_TM, x.v_A) / jnp.maximum(rng, 1e-9)
         _, v_ref = self._t_go_v_ref(rng - self.range_offset_m, v_c)
@@ -361,7 +371,9 @@ class Env:
         q_PN = q_BN0
         if self.hover:  # the platform starts on the beacon, which need not be near the target's direction
             q_PN = navigation.realigned_platform(q_BN0, vec.matvec(quat.to_dcm(x0.q_AN), params.site_A - x0.r_A))
-        _, _, meas0, _, _ = self._measure(None, x0, q_BN0, q_PN, params, t0, (z[0], z[1]))
+        leg0 = jnp.asarray(0 if (self.virtual and self.config.task.waypoint_height_m > 0) else 1, jnp.int32)
+        rel0 = self._target_rel(leg0, params)
+        _, _, meas0, _, _ = self._measure(None, x0, q_BN0, q_PN, params, t0, (z[0], z[1]), rel0)
         I = self.config.initial
         cmd = np.zeros(self.n_thrusters)
         cmd[[i - 1 for i in I.open_loop_thrusters]] = 1.0
@@ -373,10 +385,10 @@ class Env:
         finite = _all_finite(x) & _all_finite(x0)
         x = jax.tree.map(lambda new, old: jnp.where(finite, new, old), x, x0)
         t = jnp.where(finite, t, t0)
-        _, _, meas, _, _ = self._measure(None, x, q_BN0, q_PN, params, t, (z[2], z[3]))
+        _, _, meas, _, _ = self._measure(None, x, q_BN0, q_PN, params, t, (z[2], z[3]), rel0)
         period0 = I.open_loop_burn_s if I.open_loop_burn_s > 0 else self.config.sim.guidance_period_s
         obs = self._obs(meas, meas0, period0, x, q_BN0, params)
-        tgt = params.site_A + params.target_rel_A
+        tgt = params.site_A + rel0
         rng = vec.norm(tgt - x.r_A)
         state = EnvState(
             phys=x,
@@ -384,6 +396,7 @@ class Env:
             steps=jnp.zeros((), jnp.int32),
             q_BN0=q_BN0,
             q_PN=q_PN,
+            leg=leg0,
             prev_meas=meas,
             min_range=jnp.minimum(rng, vec.norm(tgt - x0.r_A)),
             done=~finite,
@@ -406,14 +419,25 @@ class Env:
         x = jax.tree.map(lambda new, old: jnp.where(finite, new, old), x, state.phys)
         t = jnp.where(finite, t, state.t)
         touch, landed = why == 2, why == 1  # the reason the propagation froze (no recomputation)
-        truth, angles_P, meas, seen, height = self._measure(key, x, state.q_BN0, state.q_PN, params, t)
-        if self.virtual:  # arrival decided on board: on or below the aim point's plane, near the aim point
-            landed = (height <= 0.0) & (meas[2] <= T.capture_radius_m)
+        rel = self._target_rel(state.leg, params)
+        truth, angles_P, meas, seen, height = self._measure(key, x, state.q_BN0, state.q_PN, params, t, None, rel)
+        leg = state.leg
+        if self.virtual:  # arrival decided on board: on or past the target's plane, near the target
+            arrived = (height <= 0.0) & (meas[2] <= T.capture_radius_m)
+            landed = arrived & (state.leg == 1)
         obs = self._obs(meas, state.prev_meas, period, x, state.q_BN0, params)
+        if self.virtual and T.waypoint_height_m > 0:
+            # at the waypoint the virtual seeker is locked on the aim point: observed afresh (rates and
+            # closing speed 0, as at the start of a manoeuvre), the running minimum range restarts
+            switch = arrived & (state.leg == 0)
+            _, _, meas_aim, _, _ = self._measure(key, x, state.q_BN0, state.q_PN, params, t, None, params.target_rel_A)
+            obs = jnp.where(switch, self._obs(meas_aim, meas_aim, period, x, state.q_BN0, params), obs)
+            meas = jnp.where(switch, meas_aim, meas)
+            leg = jnp.where(switch, 1, state.leg).astype(jnp.int32)
         m = self.metrics(x, params)
         rate_bad = m["max_rate_rads"] > T.max_rate_rads
         for_bad = (jnp.maximum(jnp.abs(truth.theta_u), jnp.abs(truth.theta_v)) > self._half_for) | ~truth.in_front
-        target_range = vec.norm(params.site_A + params.target_rel_A - x.r_A) if self.virtual else truth.range_m
+        target_range = vec.norm(params.site_A + rel - x.r_A) if self.virtual else truth.range_m
         div_bad = target_range > state.min_range + T.range_divergence_m
         q_PN = state.q_PN
         if self._realign > 0:  # the beacon near the edge of the field of regard: re-align on the measured LOS
@@ -428,7 +452,7 @@ class Env:
         ).astype(jnp.int32)
         bonus = self._good_landing(cause, m, R.bonus_margin, self.criterion)  # the bonus may ask for a margin
         violation = jnp.isin(cause, jnp.asarray(VIOLATIONS, jnp.int32))
-        v_err, s_err = self._truth_shaping(x, seen, params)
+        v_err, s_err = self._truth_shaping(x, seen, params, rel)
         terms = {
             "velocity": R.alpha * jnp.abs(v_err),
             "seeker": R.beta * s_err,
@@ -448,8 +472,13 @@ class Env:
             steps=state.steps + 1,
             q_BN0=state.q_BN0,
             q_PN=q_PN,
+            leg=leg,
             prev_meas=meas,
-            min_range=jnp.minimum(state.min_range, target_range),
+            min_range=jnp.where(
+                leg != state.leg,
+                vec.norm(params.site_A + params.target_rel_A - x.r_A),
+                jnp.minimum(state.min_range, target_range),
+            ),
             done=terminated | truncated,
             cause=cause,
         )
