@@ -514,10 +514,16 @@ def demo(
     pol = make_policy(policy, env)
     res = monte_carlo(env, pol, episodes, seed=seed, progress=progress, label="demo")
     s = summarize(res)
+    T = env.config.task
+    mode = (
+        ""
+        if T.target == "site"
+        else f" task mode {T.target} (the policy's; platform re-aligned at {T.realign_deg:g} deg)"
+    )
     print(
         format_table(
             s,
-            f"policy={policy} (sampled, as trained) preset=paper episodes={episodes} seed={seed} "
+            f"policy={policy} (sampled, as trained) preset=paper{mode} episodes={episodes} seed={seed} "
             f"float64, {res['wall_s']:.1f} s (compile included)",
         )
     )
