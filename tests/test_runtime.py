@@ -20,10 +20,10 @@ def test_importing_the_runtime_imports_no_jax():
     assert out.stdout.strip() == "False"
 
 
-@pytest.mark.parametrize("name", ["paper", "compact"])
-def test_runtime_matches_the_jax_policy_on_a_logged_episode(name):
+@pytest.mark.parametrize("name, preset", [("paper", "paper"), ("compact", "paper"), ("aim", "aim-point")])
+def test_runtime_matches_the_jax_policy_on_a_logged_episode(name, preset):
     assert name in shipped_names()
-    env = Env("paper", dtype="float32")
+    env = Env(preset, dtype="float32")
     pol = TrainedPolicy(name, env)
     rec = record_episode(env, pol, seed=3, episode=0)
     rt = PolicyRuntime.load(name)

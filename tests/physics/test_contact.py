@@ -165,7 +165,7 @@ def _place(env, p, s, r_A, v_A, w_B=(0.0, 0.0, 0.0), still_asteroid=False):
         phys = phys._replace(w_A=jnp.zeros(3))
         p = p._replace(phys=p.phys._replace(mu=jnp.asarray(1e-9)))
     rng = float(np.linalg.norm(np.asarray(p.site_A) - np.asarray(r_A)))
-    return p, s._replace(phys=phys, q_BN0=q, min_range=jnp.asarray(rng))
+    return p, s._replace(phys=phys, q_BN0=q, q_PN=q, min_range=jnp.asarray(rng))
 
 
 def _brute_level(env, p, x):
