@@ -249,6 +249,7 @@ class RewardConfig:
     zeta: float = 10.0  # terminal bonus for a good landing
     kappa: float = -50.0  # terminal penalty for a constraint violation
     bonus_margin: float = 1.0  # zeta is paid when every landing metric < bonus_margin x its limit (1: the paper)
+    precision_bonus: float = 0.0  # on landing, + this x max(0, 1 - position error / its limit) (0: the paper)
 
     def __post_init__(self):
         _check_num("reward", "v0_ms", self.v0_ms, lo=0.0, strict_lo=True)
@@ -256,6 +257,7 @@ class RewardConfig:
         for n in ("alpha", "beta", "gamma", "eta", "zeta", "kappa"):
             _check_num("reward", n, getattr(self, n))
         _check_num("reward", "bonus_margin", self.bonus_margin, lo=0.0, hi=1.0, strict_lo=True)
+        _check_num("reward", "precision_bonus", self.precision_bonus, lo=0.0, hi=1e4)
 
 
 @dataclass(frozen=True)

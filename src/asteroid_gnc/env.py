@@ -458,7 +458,7 @@ class Env:
             "seeker": R.beta * s_err,
             "effort": R.gamma * jnp.sqrt(jnp.sum(cmd * cmd)),
             "progress": jnp.asarray(R.eta, self.dtype),
-            "landing": jnp.where(bonus, R.zeta, 0.0).astype(self.dtype),
+            "landing": self._landing_term(bonus, cause, m),
             "violation": jnp.where(violation, R.kappa, 0.0).astype(self.dtype),
         }
         # a non-finite state (only possible from a non-finite input state) must not leak into rewards
@@ -497,6 +497,17 @@ class Env:
             **m_new,
         }
         return new, obs, reward, new.done & (new.cause != TIME), new.done & (new.cause == TIME), info
+
+    def _landing_term(self, bonus, cause, m):
+        """zeta on a good landing (with the bonus margin), plus, with ``reward.precision_bonus`` > 0,
+        that x max(0, 1 - position error / its limit) on any landing (the mode's position metric)."""
+        R, T = self.config.reward, self.config.task
+        out = jnp.where(bonus, R.zeta, 0.0)
+        if R.precision_bonus > 0:
+            pos = m["miss_aim_point_m" if self.criterion == "aim" else "position_error_m"]
+            grade = jnp.maximum(0.0, 1.0 - pos / T.good_position_m)
+            out = out + jnp.where(cause == LANDED, R.precision_bonus * grade, 0.0)
+        return out.astype(self.dtype)
 
     def _good_landing(self, cause, m, margin=1.0, criterion="paper"):
         """Landed (hence no contact) with position, speed and every body rate inside the landing limits
