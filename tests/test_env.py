@@ -314,3 +314,20 @@ def test_landing_bonus_margin_pays_only_inside_the_tighter_limits():
         assert float(info["reward_terms"]["landing"]) == (env.config.reward.zeta if bonus else 0.0)
     with pytest.raises(ValueError, match="bonus_margin"):
         Env("paper", reward__bonus_margin=1.5)
+
+
+def test_precision_bonus_grades_the_landing_by_its_position_error(env64):
+    """reward.precision_bonus adds bonus x max(0, 1 - error / limit) to the landing term on any
+    landing: a landing at 10.05 m from the site (error ~0.0 m after the 2 s step) earns nearly all of
+    it, and 0 by default (the paper's reward)."""
+    keys, params, state, obs = _batch(env64, 1, 7)
+    p = jax.tree.map(lambda a: a[0], params)
+    s = _near_landing_state(env64, p, jax.tree.map(lambda a: a[0], state), 10.05, 0.04)
+    graded = Env("paper", **{"reward.precision_bonus": 20.0})
+    *_, info0 = jit_step(env64)(keys[0], s, jnp.zeros(12), p)
+    *_, info1 = jit_step(graded)(keys[0], s, jnp.zeros(12), p)
+    assert int(info1["cause"]) == E.LANDED
+    err = float(info1["position_error_m"])
+    extra = float(info1["reward_terms"]["landing"]) - float(info0["reward_terms"]["landing"])
+    assert abs(extra - 20.0 * max(0.0, 1.0 - err / graded.config.task.good_position_m)) < 1e-9
+    assert extra > 19.0
