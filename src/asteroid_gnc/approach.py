@@ -84,7 +84,7 @@ def parallel_approach(env: Env, episodes: int, seed: int, realign_deg: float = 3
             b2 = jnp.where(re, los, b)
             lev = jnp.sum((pos_A / p.phys.axes_m) ** 2)
             clr = vec.norm(pos_A) * (1.0 - 1.0 / jnp.sqrt(lev))
-            g = going.astype(jnp.float64 if env.dtype == jnp.float64 else jnp.float32)
+            g = going.astype(env.dtype)
             out = (
                 jnp.where(going, off_fixed, 1.0),
                 jnp.where(going, off_re, 1.0),

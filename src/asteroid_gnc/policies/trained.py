@@ -107,14 +107,13 @@ def read_policy(path: str) -> tuple[RecurrentMLP, nz.RunningStats, dict]:
     return eqx.combine(params, static), stats, meta
 
 
-def training_observation(path: str, meta: dict | None = None) -> dict:
-    """``{field: value}`` of ``env.OBSERVATION_FIELDS`` in the policy's training environment (its
-    metadata's ``env_overrides``, else the defaults). ``meta``: the metadata :func:`read_policy`
-    returned, if already read."""
+def _training_env(path: str, meta: dict | None = None):
+    """(preset config, env_overrides) of the policy's training environment, from its metadata
+    (``meta``: the metadata :func:`read_policy` returned, if already read; else read here, NumPy only:
+    no JAX array is made before the CLI sets JAX up)."""
     from ..config import make_config
-    from ..env import OBSERVATION_FIELDS
 
-    if meta is None:  # the metadata only (NumPy; no JAX array is made before the CLI sets JAX up)
+    if meta is None:
         _, meta = ck.load_arrays(ck.resolve_policy(path))
         if meta.get("kind") == "checkpoint":
             meta = {
@@ -124,7 +123,16 @@ def training_observation(path: str, meta: dict | None = None) -> dict:
     over = meta.get("env_overrides") or {}
     if not isinstance(over, dict):
         raise ck.CheckpointError(f"{path}: metadata env_overrides is not a table")
-    cfg = make_config(meta.get("env_preset") or "paper")
+    return make_config(meta.get("env_preset") or "paper"), over
+
+
+def training_observation(path: str, meta: dict | None = None) -> dict:
+    """``{field: value}`` of ``env.OBSERVATION_FIELDS`` in the policy's training environment (its
+    metadata's ``env_overrides``, else the defaults). ``meta``: the metadata :func:`read_policy`
+    returned, if already read."""
+    from ..env import OBSERVATION_FIELDS
+
+    cfg, over = _training_env(path, meta)
     return {f: _field(cfg, f, over.get(f)) for f in OBSERVATION_FIELDS}
 
 
@@ -136,16 +144,8 @@ def seeker_kind(target: str) -> str:
 
 def training_value(path: str, name: str):
     """The value of config field ``section.field`` in the policy's training environment."""
-    from ..config import make_config
-
-    _, meta = ck.load_arrays(ck.resolve_policy(path))
-    if meta.get("kind") == "checkpoint":
-        meta = {
-            "env_overrides": (meta.get("run_config") or {}).get("env_overrides"),
-            "env_preset": meta.get("env_preset"),
-        }
-    over = meta.get("env_overrides") or {}
-    return _field(make_config(meta.get("env_preset") or "paper"), name, over.get(name))
+    cfg, over = _training_env(path)
+    return _field(cfg, name, over.get(name))
 
 
 def _field(cfg, name: str, value=None):
