@@ -250,9 +250,10 @@ class Env:
     def _measure(self, key, x, q_BN0, q_PN, params, t, noise=None, target_rel=None):
         """(real seeker truth in P, measured (tu, tv) in P, the policy's seeker (theta_u, theta_v in
         S, r = range - :attr:`range_offset_m`), the true geometry of the policy's seeker, the on-board
-        height [m] above the target's horizontal plane (aim_point; None in site mode)).
-        Mode site: the policy's seeker is the real one (P = S unless re-aligned); mode aim_point: the
-        virtual seeker on the aim point (:func:`.navigation.virtual_seeker`)."""
+        height [m] past the target's arrival plane (None in mode site)).
+        Mode site: the policy's seeker is the real one (P = S unless re-aligned); modes aim_point and
+        hover: the virtual seeker (:func:`.navigation.virtual_seeker`) on ``target_rel`` (the target
+        relative to the beacon in A; default the mode's target)."""
         dcm_SN = quat.to_dcm(q_BN0).T
         dcm_NP = quat.to_dcm(q_PN)
         truth = sensors.seeker_truth(x.r_A, x.q_AN, params.site_A, dcm_NP.T)
