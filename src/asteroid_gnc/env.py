@@ -71,6 +71,7 @@ VIOLATIONS = (RATE, FOR, DIVERGE, NUMERICAL, CONTACT)
 #: landing criteria (:meth:`Env.good_landing`): "paper" as published (Table 8's | |r - r_site| - d | < 1 m),
 #: "aim" the paper's stated goal (within 1 m of the point d above the site along its outward normal)
 CRITERIA = ("paper", "aim")
+_POSITION_METRIC = {"paper": "position_error_m", "aim": "miss_aim_point_m"}  # each criterion's position test
 REWARD_TERMS = ("velocity", "seeker", "effort", "progress", "landing", "violation")
 _VC_MIN = 1e-3  # closing velocity floor for t_go [m/s]
 
@@ -505,7 +506,7 @@ class Env:
         R, T = self.config.reward, self.config.task
         out = jnp.where(bonus, R.zeta, 0.0)
         if R.precision_bonus > 0:
-            pos = m["miss_aim_point_m" if self.criterion == "aim" else "position_error_m"]
+            pos = m[_POSITION_METRIC[self.criterion]]
             grade = jnp.maximum(0.0, 1.0 - pos / T.good_position_m)
             out = out + jnp.where(cause == LANDED, R.precision_bonus * grade, 0.0)
         return out.astype(self.dtype)
@@ -516,7 +517,7 @@ class Env:
         Position: the paper's | |r - r_site| - d | (criterion "paper") or the miss from the aim point
         (criterion "aim")."""
         T = self.config.task
-        pos = {"paper": "position_error_m", "aim": "miss_aim_point_m"}[criterion]
+        pos = _POSITION_METRIC[criterion]
         return (
             (cause == LANDED)
             & (m[pos] < margin * T.good_position_m)

@@ -16,6 +16,8 @@ import shlex
 import sys
 import time
 
+import numpy as np
+
 from .config import make_config, with_overrides
 from .learning.checkpoint import atomic_write_bytes
 
@@ -317,9 +319,7 @@ def exp_baselines(r: Runner) -> str:
 def exp_conops(r: Runner, out_dir: str | None = None) -> str:
     """The concept of operations: each task mode with its policy, the knowledge errors swept (0, 1x,
     2x, 5x the defaults), the aim point's offset d swept, and approach paths in the site's frame."""
-    from .config import make_config as _mc
-
-    S = _mc("aim-point").sensors
+    S = make_config("aim-point").sensors
     att, spin = S.asteroid_attitude_error_deg, S.asteroid_spin_error_max
     lines = [HEADER]
     lines.append(_row("mode site: `compact`, preset `paper`", r.summary("compact", "paper", mode="greedy")[0]))
@@ -383,8 +383,6 @@ def exp_conops(r: Runner, out_dir: str | None = None) -> str:
 
 def _geometry(preset: str, episodes: int, seed: int) -> str:
     """One row of the geometric-feasibility table (:func:`.approach.parallel_approach`)."""
-    import numpy as np
-
     from .approach import parallel_approach
     from .env import Env
 
@@ -402,8 +400,6 @@ def _geometry(preset: str, episodes: int, seed: int) -> str:
 def _conops_paths(path: str, seed: int, episodes: int = 12) -> str:
     """Figure: approach paths in the site's local frame (horizontal distance vs height above the
     site), mode site (`compact`) beside mode aim_point (`aim`); returns a caption."""
-    import numpy as np
-
     from .env import Env
     from .evaluation import record_episodes
     from .figures import _plt, _save
