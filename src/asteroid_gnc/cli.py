@@ -1,4 +1,4 @@
-"""Command line: ``asteroid-gnc [demo|evaluate|train|plot-training|reproduce|presets|fields] ...``.
+"""Command line: ``asteroid-gnc [demo|evaluate|campaign|train|plot-training|reproduce|presets|fields] ...``.
 
 With no sub-command it runs the built-in default job, ``demo``: the shipped ``compact`` policy (the
 best one) flying a 500-episode Monte Carlo of preset ``paper``, its results table beside the
@@ -101,27 +101,20 @@ def _parse_sets(items):
 
 
 def cmd_evaluate(args) -> int:
-    from .config import changed_fields, make_config, preset_label, qualified_name, with_overrides
+    from .config import changed_fields, make_config, preset_label, qualified_name
 
     try:
-        cfg = make_config(args.preset)
+        make_config(args.preset)
         sets = {qualified_name(k): v for k, v in _parse_sets(args.set).items()}
         if "dtype" not in sets and "sim.dtype" not in sets:
             sets["sim.dtype"] = args.dtype
-        from .policies import observation_overrides
-        from .policies.trained import seeker_kind
+        from .policies import flight_config
 
-        trained = observation_overrides(args.policy)
-        mode = trained.get("task.target")
-        if mode and seeker_kind(sets.get("task.target", mode)) != seeker_kind(mode):
-            raise ValueError(
-                f"policy {args.policy!r} was trained in task mode task.target={mode}; --set "
-                f"task.target={sets['task.target']} would give it another seeker (it flies in its own mode "
-                "whatever the preset; aim_point and hover share the virtual seeker)"
-            )
-        for k, v in trained.items():  # fly a policy with what it observed in training, in its task mode
-            sets.setdefault(k, v)
-        cfg = with_overrides(cfg, sets)
+        cfg = flight_config(args.policy, args.preset, sets)
+        if args.address and args.backend != "ray":
+            raise ValueError("--address needs --backend ray")
+        if args.workers and args.backend != "ray":
+            raise ValueError("--workers needs --backend ray")
         for opt, path in (("--json", args.json), ("--csv", args.csv)):
             if path:
                 check_output_file(path, opt)
@@ -141,7 +134,26 @@ def cmd_evaluate(args) -> int:
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    res = monte_carlo(env, policy, args.episodes, seed=args.seed, progress=not args.quiet)
+    if args.backend == "ray":
+        from .distributed import monte_carlo_ray
+
+        try:
+            res = monte_carlo_ray(
+                cfg,
+                args.policy,
+                args.episodes,
+                seed=args.seed,
+                act=args.act,
+                block=args.block,
+                address=args.address,
+                progress=not args.quiet,
+                num_cpus=args.workers,
+            )
+        except (RuntimeError, ValueError) as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 1
+    else:
+        res = monte_carlo(env, policy, args.episodes, seed=args.seed, progress=not args.quiet, block=args.block)
     s = summarize(res)
     from .policies.trained import TrainedPolicy
 
@@ -150,6 +162,8 @@ def cmd_evaluate(args) -> int:
         f"policy={args.policy}{mode} preset={preset_label(cfg)} episodes={args.episodes} seed={args.seed} "
         f"dtype={cfg.sim.dtype}  wall {res['wall_s']:.1f} s (compile included), {res['env_steps']} env-steps"
     )
+    if args.backend == "ray":
+        title += f"\nbackend ray: {res['shards']} shards on {res['workers']} workers"
     print(format_table(s, title))
     if args.figures:
         from .evaluation import record_episode
@@ -195,6 +209,7 @@ def cmd_evaluate(args) -> int:
                     "causes",
                 )
             },
+            "backend": args.backend,
             "wall_s": res["wall_s"],
             "env_steps": res["env_steps"],
         }
@@ -415,6 +430,57 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
+def cmd_campaign(args) -> int:
+    from .campaign import CampaignError, load_campaign, plot_heatmap, run_campaign, write_tables
+
+    try:
+        c = load_campaign(args.file, episodes=args.episodes)
+        if args.address and args.backend != "ray":
+            raise ValueError("--address needs --backend ray")
+        if args.workers and args.backend != "ray":
+            raise ValueError("--workers needs --backend ray")
+        out = args.out or os.path.join("campaigns", os.path.basename(c.path)[: -len(".toml")])
+        check_output_dir(out, "--out")
+    except (CampaignError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    _setup_jax(c.dtype)
+    print(f"campaign {c.title!r}: {len(c.cells)} cells of {c.episodes} episodes, backend {args.backend}, out {out}")
+    try:
+        records = run_campaign(c, out, args.backend, args.address, args.block, args.workers, progress=not args.quiet)
+    except (RuntimeError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    csv_path, md_path = write_tables(c, records, out)
+    fig = plot_heatmap(c, records, os.path.join(out, "heatmap.png"))
+    with open(md_path) as f:
+        print(f.read())
+    print(f"wrote {md_path}, {csv_path}, {fig}")
+    return 0
+
+
+def _backend_args(e) -> None:
+    e.add_argument(
+        "--backend",
+        default="inprocess",
+        choices=["inprocess", "ray"],
+        help="fly the episodes in this process (default) or as shards on Ray workers (pip install "
+        "'asteroid_gnc[ray]'); both give the same per-episode results bit for bit",
+    )
+    e.add_argument("--address", default=None, metavar="HOST:PORT", help="Ray cluster to join (default: a local Ray)")
+    e.add_argument(
+        "--workers", type=_int_arg(1, 4096), default=None, help="local Ray: worker processes (default: every core)"
+    )
+    e.add_argument(
+        "--block",
+        type=_int_arg(1, EPISODES_MAX),
+        default=None,
+        metavar="N",
+        help="episodes per block (per-device batch and Ray shard; default: at most 250, an even number of "
+        "blocks). Results are bit-identical for the same seed, episodes and block",
+    )
+
+
 def main(argv=None) -> int:
     p = _Parser(prog="asteroid-gnc", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="cmd")
@@ -440,6 +506,7 @@ def main(argv=None) -> int:
     e.add_argument("--csv", metavar="PATH", help="write one row per episode (outcome and sampled parameters)")
     e.add_argument("--figures", metavar="DIR", help="write trajectory.png and histograms.png")
     e.add_argument("--quiet", action="store_true", help="no progress bar")
+    _backend_args(e)
     t = sub.add_parser("train", help="train a recurrent PPO policy (checkpoints, logs, resume)")
     t.add_argument("--preset", default=None, help="training preset (default paper-train)")
     t.add_argument("--arch", default=None, choices=["paper", "compact", "mlp"], help="default paper")
@@ -498,6 +565,12 @@ def main(argv=None) -> int:
     rp.add_argument("--out", default="reports")
     rp.add_argument("--list", action="store_true", help="list the experiments")
     rp.add_argument("--quiet", action="store_true")
+    cp = sub.add_parser("campaign", help="a grid of Monte Carlos (overrides x policies): table and heat map")
+    cp.add_argument("file", metavar="NAME|FILE.toml", help="shipped campaign name or campaign file")
+    cp.add_argument("--out", default=None, metavar="DIR", help="output folder (default campaigns/<name>)")
+    cp.add_argument("--episodes", type=_int_arg(1, EPISODES_MAX), default=None, help="replace the file's count")
+    _backend_args(cp)
+    cp.add_argument("--quiet", action="store_true")
     sub.add_parser("presets", help="list presets")
     fl = sub.add_parser("fields", help="list the config fields --set accepts, with their defaults and units")
     fl.add_argument("--preset", default="paper", help="show this preset's values (default: paper)")
@@ -518,6 +591,8 @@ def main(argv=None) -> int:
             print("error: --episodes must be >= 1", file=sys.stderr)
             return 2
         return cmd_demo(args) if args.cmd == "demo" else cmd_reproduce(args)
+    if args.cmd == "campaign":
+        return cmd_campaign(args)
     if args.cmd == "plot-training":
         return cmd_plot_training(args)
     if args.episodes < 1:

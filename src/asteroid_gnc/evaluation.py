@@ -52,14 +52,6 @@ class Progress:
             self.stream.flush()
 
 
-def _split_devices(tree, d):
-    return jax.tree.map(lambda a: a.reshape((d, a.shape[0] // d) + a.shape[1:]), tree)
-
-
-def _merge_devices(tree):
-    return jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:]), tree)
-
-
 def policy_act(env: Env, policy, pcarry, obs: jax.Array, state: EnvState, params: EpisodeParams) -> tuple:
     """One batched policy call; privileged policies also get ground truth or raw sensor readings."""
     if getattr(policy, "uses_truth", False):
@@ -146,88 +138,147 @@ def record_episodes(env: Env, policy, seed: int = 0, episodes: Iterable[int] = (
     return out
 
 
+BLOCK_EPISODES = 250  # most episodes in one block of the default plan (a per-device batch)
+
+
+def block_plan(episodes: int, block: int | None = None) -> tuple[int, int]:
+    """(episodes per block, number of blocks) of a Monte Carlo of ``episodes`` episodes.
+
+    A Monte Carlo is flown in fixed-size blocks: block b holds episodes b*B .. b*B+B-1 (the last one
+    padded with episodes past the end, flown and dropped), and every block is one batch of the same
+    compiled program. So episode i's results are bit-identical whatever runs the blocks: one process
+    with any number of devices, or shards on Ray workers (:mod:`.distributed`). By default the block
+    count is even (both host devices busy) and a block holds at most ``BLOCK_EPISODES`` episodes.
+    ``block`` fixes B (results are bit-identical for the same seed, episodes and B)."""
+    if not (isinstance(episodes, int) and episodes >= 1):
+        raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
+    if block is None:
+        blocks = 2 * math.ceil(episodes / (2 * BLOCK_EPISODES))
+        return math.ceil(episodes / blocks), blocks
+    if not (isinstance(block, int) and block >= 1):
+        raise ValueError(f"block must be a positive integer, got {block!r}")
+    return block, math.ceil(episodes / block)
+
+
+class BlockRunner:
+    """Flies whole blocks of episodes of ``env`` under ``policy`` (see :func:`block_plan`), as many at
+    once as the host has JAX devices (``pmap``), each block until all its episodes have ended.
+
+    The compiled programs are built once per runner and reused for every call of :meth:`run`."""
+
+    def __init__(self, env: Env, policy, block: int, chunk: int = 64):
+        if not (isinstance(chunk, int) and chunk >= 1):
+            raise ValueError(f"chunk must be a positive integer, got {chunk!r}")
+        self.env, self.policy, self.block, self.chunk = env, policy, int(block), chunk
+        self.devices = jax.local_device_count()
+
+        def start(seed, block_index):
+            kp, kr, kpol, ks = rollout.episode_keys(seed, block_index * self.block + jnp.arange(self.block))
+            params, state, obs = rollout.start(env, kp, kr)
+            return params, state, obs, policy_init(policy, kpol), jnp.zeros(self.block, env.dtype), ks
+
+        def run_chunk(params, state, obs, pcarry, ret, ks, t_start):
+            def act(carry, obs, state):
+                return policy_act(env, policy, carry, obs, state, params)
+
+            (state, obs, pcarry, ret), _ = rollout.run(env, act, pcarry, state, obs, params, ks, t_start, chunk, ret)
+            return state, obs, pcarry, ret, jnp.sum(~state.done)
+
+        self._start = jax.pmap(start, in_axes=(None, 0))
+        self._chunk = jax.pmap(run_chunk, in_axes=(0, 0, 0, 0, 0, 0, None))
+        self._finish = jax.pmap(partial(_episode_columns, env))
+
+    def run(self, seed: int, blocks: Iterable[int], progress: Progress | None = None) -> dict:
+        """Per-episode NumPy arrays (see :func:`monte_carlo`) of the episodes of ``blocks`` of ``seed``,
+        block after block in the order given (``len(blocks) * block`` episodes)."""
+        blocks = [int(b) for b in blocks]
+        d, env = self.devices, self.env
+        parts = []
+        for r in range(0, len(blocks), d):
+            group = blocks[r : r + d]
+            idx = jnp.asarray(group + [group[-1]] * (d - len(group)), jnp.int32)  # pad: fly one again, drop it
+            params, state, obs, pcarry, ret, ks = self._start(seed, idx)
+            steps = 0
+            while steps < env.max_steps:
+                state, obs, pcarry, ret, running = self._chunk(params, state, obs, pcarry, ret, ks, steps)
+                steps += self.chunk
+                running = int(np.sum(running))
+                if progress is not None:
+                    progress.update(r // d * env.max_steps + min(steps, env.max_steps), f"running {running}")
+                if running == 0:
+                    break
+            cols = jax.tree.map(np.asarray, self._finish(state, params, ret))
+            parts.append({k: v[: len(group)].reshape(-1) for k, v in cols.items()})
+        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+def _episode_columns(env: Env, state: EnvState, params: EpisodeParams, ret: jax.Array) -> dict:
+    """Per-episode outcome, terminal metrics and sampled parameters of a finished batch."""
+    m = jax.vmap(env.metrics)(state.phys, params)
+    p = params
+    return {
+        **m,
+        "cause": state.cause,
+        "good_landing": jax.vmap(env.good_landing)(state, params),
+        "good_landing_aim": jax.vmap(lambda s_, p_: env.good_landing(s_, p_, "aim"))(state, params),
+        "steps": state.steps,
+        "t_s": state.t,
+        "return": ret,
+        "param/a_m": p.phys.axes_m[:, 0],
+        "param/b_m": p.phys.axes_m[:, 1],
+        "param/c_m": p.phys.axes_m[:, 2],
+        "param/density_kgm3": p.density,
+        "param/mu_m3s2": p.phys.mu,
+        "param/spin_rate_rads": p.phys.omega0,
+        "param/nutation_rad": p.phys.nutation,
+        "param/mass_kg": p.phys.m0,
+        "param/fail_thruster": p.fail_index + 1,
+        "param/fail_scale": p.fail_scale,
+        "param/range_bias": p.r_bias,
+        "param/angle_bias": p.a_bias,
+        **{f"param/com0_{ax}_m": p.phys.com0_B[:, i] for i, ax in enumerate("xyz")},
+        **{f"param/srp_{ax}_ms2": p.phys.srp_N[:, i] for i, ax in enumerate("xyz")},
+    }
+
+
+def finish_results(cols: dict, episodes: int, wall_s: float) -> dict:
+    """The first ``episodes`` rows of per-episode columns (blocks merged in order), with ``wall_s``
+    and ``env_steps``: the result of :func:`monte_carlo`."""
+    out = {k: np.asarray(v)[:episodes] for k, v in cols.items()}
+    out["wall_s"] = float(wall_s)
+    out["env_steps"] = int(np.sum(out["steps"]))
+    return out
+
+
 def monte_carlo(
-    env: Env, policy, episodes: int, seed: int = 0, chunk: int = 64, progress: bool = True, label: str = "evaluate"
+    env: Env,
+    policy,
+    episodes: int,
+    seed: int = 0,
+    chunk: int = 64,
+    progress: bool = True,
+    label: str = "evaluate",
+    block: int | None = None,
 ) -> dict:
     """Run ``episodes`` episodes of ``env`` under ``policy``; returns per-episode NumPy arrays.
 
-    Episode i's random draws are determined by (seed, i) alone, whatever the batch size or device
-    count; its trajectory then agrees across batch sizes to rounding (XLA's vectorization changes
-    the last bits; in float64 final positions agree to ~1e-12 m, float32 amplifies it). The same
-    seed, episode count and device count give bitwise-identical results.
+    Episode i's random draws are determined by (seed, i) alone, whatever the batch. The episodes are
+    flown in fixed-size blocks (:func:`block_plan`), so the same seed, episode count and ``block``
+    give bit-identical per-episode results on any number of devices or processes (the Ray backend,
+    :func:`.distributed.monte_carlo_ray`, flies the same blocks). Between plans of different block
+    size a trajectory agrees to rounding (XLA's vectorization changes the last bits; in float64
+    final positions agree to ~1e-12 m, float32 amplifies it).
     Keys: ``cause`` (index into CAUSES), ``good_landing`` (criterion "paper"), ``good_landing_aim``
-    (criterion "aim"; see :meth:`Env.good_landing`), the terminal metrics, ``steps``,
+    (criterion "aim"; see :meth:`Env.good_landing`), the terminal metrics, ``steps``, ``t_s``,
     ``return``, ``wall_s``, ``env_steps`` and the sampled parameters under ``param/...``.
     """
-    if not (isinstance(episodes, int) and episodes >= 1):
-        raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
-    d = jax.local_device_count()
-    n = int(math.ceil(episodes / d) * d)
+    size, nblocks = block_plan(episodes, block)
     t0 = time.perf_counter()
-    kp, kr, kpol, ks = rollout.episode_keys(seed, jnp.arange(n))
-
-    def start(kp, kr, kpol):
-        params, state, obs = rollout.start(env, kp, kr)
-        return params, state, obs, policy_init(policy, kpol), jnp.zeros(kp.shape[0], env.dtype)
-
-    def run_chunk(params, state, obs, pcarry, ret, ks, t_start):
-        def act(carry, obs, state):
-            return policy_act(env, policy, carry, obs, state, params)
-
-        (state, obs, pcarry, ret), _ = rollout.run(env, act, pcarry, state, obs, params, ks, t_start, chunk, ret)
-        return state, obs, pcarry, ret, jnp.sum(~state.done)
-
-    pstart = jax.pmap(start)
-    pchunk = jax.pmap(run_chunk, in_axes=(0, 0, 0, 0, 0, 0, None))
-    params, state, obs, pcarry, ret = pstart(*(_split_devices(k, d) for k in (kp, kr, kpol)))
-    ks_d = _split_devices(ks, d)
-    bar = Progress(env.max_steps, label, progress)
-    steps = 0
-    while steps < env.max_steps:
-        state, obs, pcarry, ret, running = pchunk(params, state, obs, pcarry, ret, ks_d, steps)
-        steps += chunk
-        running = int(np.sum(running))
-        bar.update(min(steps, env.max_steps), f"running {running}/{n}")
-        if running == 0:
-            break
+    runner = BlockRunner(env, policy, size, chunk)
+    bar = Progress(math.ceil(nblocks / runner.devices) * env.max_steps, label, progress)
+    cols = runner.run(seed, range(nblocks), bar)
     bar.close()
-    params, state, ret = _merge_devices(params), _merge_devices(state), _merge_devices(ret)
-    m = jax.vmap(env.metrics)(state.phys, params)
-    good = jax.vmap(env.good_landing)(state, params)
-    good_aim = jax.vmap(lambda s_, p_: env.good_landing(s_, p_, "aim"))(state, params)
-    wall = time.perf_counter() - t0
-    sl = slice(0, episodes)
-    out = {k: np.asarray(v)[sl] for k, v in m.items()}
-    out.update(
-        cause=np.asarray(state.cause)[sl],
-        good_landing=np.asarray(good)[sl],
-        good_landing_aim=np.asarray(good_aim)[sl],
-        steps=np.asarray(state.steps)[sl],
-        t_s=np.asarray(state.t)[sl],
-        **{"return": np.asarray(ret)[sl]},
-    )
-    p = params
-    out.update(
-        {
-            "param/a_m": np.asarray(p.phys.axes_m[:, 0])[sl],
-            "param/b_m": np.asarray(p.phys.axes_m[:, 1])[sl],
-            "param/c_m": np.asarray(p.phys.axes_m[:, 2])[sl],
-            "param/density_kgm3": np.asarray(p.density)[sl],
-            "param/mu_m3s2": np.asarray(p.phys.mu)[sl],
-            "param/spin_rate_rads": np.asarray(p.phys.omega0)[sl],
-            "param/nutation_rad": np.asarray(p.phys.nutation)[sl],
-            "param/mass_kg": np.asarray(p.phys.m0)[sl],
-            "param/fail_thruster": np.asarray(p.fail_index)[sl] + 1,
-            "param/fail_scale": np.asarray(p.fail_scale)[sl],
-            "param/range_bias": np.asarray(p.r_bias)[sl],
-            "param/angle_bias": np.asarray(p.a_bias)[sl],
-            **{f"param/com0_{ax}_m": np.asarray(p.phys.com0_B[:, i])[sl] for i, ax in enumerate("xyz")},
-            **{f"param/srp_{ax}_ms2": np.asarray(p.phys.srp_N[:, i])[sl] for i, ax in enumerate("xyz")},
-        }
-    )
-    out["wall_s"] = wall
-    out["env_steps"] = int(np.sum(out["steps"]))
-    return out
+    return finish_results(cols, episodes, time.perf_counter() - t0)
 
 
 def numerics_campaign(

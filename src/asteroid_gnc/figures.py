@@ -13,7 +13,8 @@ import os
 import numpy as np
 
 
-def _plt():
+def pyplot():
+    """matplotlib.pyplot on the file-only Agg backend (no display needed)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -22,7 +23,7 @@ def _plt():
     return plt
 
 
-def _write_png(fig, path: str, dpi: int) -> None:
+def write_png(fig, path: str, dpi: int) -> None:
     """Render ``fig`` to PNG in memory and write it atomically (temporary file + rename)."""
     import io
 
@@ -33,11 +34,12 @@ def _write_png(fig, path: str, dpi: int) -> None:
     atomic_write_bytes(path, buf.getvalue())
 
 
-def _save(plt, fig, path: str, title: str) -> str:
+def save_figure(plt, fig, path: str, title: str) -> str:
+    """Title, lay out and write ``fig`` to ``path`` (PNG, 90 dpi, atomically), then close it."""
     fig.suptitle(title)
     fig.tight_layout()
     try:
-        _write_png(fig, path, 90)
+        write_png(fig, path, 90)
     finally:
         plt.close(fig)
     return path
@@ -45,7 +47,7 @@ def _save(plt, fig, path: str, title: str) -> str:
 
 def plot_trajectory(rec: dict, path: str, title: str = "") -> str:
     """Write the sample-trajectory figure of one recorded episode to ``path`` (PNG)."""
-    plt = _plt()
+    plt = pyplot()
     t = rec["t_s"]
     fig, ax = plt.subplots(4, 2, figsize=(11, 12))
     ax = ax.ravel()
@@ -78,14 +80,14 @@ def plot_trajectory(rec: dict, path: str, title: str = "") -> str:
         if a.get_legend_handles_labels()[0]:
             a.legend(fontsize=7)
         a.grid(alpha=0.3)
-    return _save(plt, fig, path, title or f"sample trajectory ({rec['cause']})")
+    return save_figure(plt, fig, path, title or f"sample trajectory ({rec['cause']})")
 
 
 def plot_histograms(results: dict, path: str, title: str = "") -> str:
     """Histograms of terminal position, speed, worst rate and fuel over the landed episodes."""
     from .env import LANDED
 
-    plt = _plt()
+    plt = pyplot()
     landed = np.asarray(results["cause"]) == LANDED
     items = [
         ("position_error_m", 100, "terminal position [cm]"),
@@ -102,7 +104,7 @@ def plot_histograms(results: dict, path: str, title: str = "") -> str:
             a.hist(x, bins=40)
         a.set_xlabel(lab)
         a.grid(alpha=0.3)
-    return _save(plt, fig, path, title or f"{int(landed.sum())} landed of {landed.size}")
+    return save_figure(plt, fig, path, title or f"{int(landed.sum())} landed of {landed.size}")
 
 
 def read_log(run_dir: str) -> list[dict]:
@@ -133,7 +135,7 @@ def plot_training(run_dir: str, out_dir: str | None = None) -> list[str]:
     good-landing rate against env-steps. Returns the written paths."""
     import numpy as np
 
-    plt = _plt()
+    plt = pyplot()
     rows = read_log(run_dir)
     out_dir = out_dir or run_dir
     os.makedirs(out_dir, exist_ok=True)
@@ -195,7 +197,7 @@ def plot_training(run_dir: str, out_dir: str | None = None) -> list[str]:
     fig.tight_layout()
     p1 = os.path.join(out_dir, "training.png")
     try:
-        _write_png(fig, p1, 110)
+        write_png(fig, p1, 110)
     finally:
         plt.close(fig)
     return [p1]
@@ -241,7 +243,7 @@ def plot_asteroid_3d(rec: dict, others: list[dict], path: str, title: str = "") 
     """Left: episode ``rec`` in 3-D in its asteroid's frame (ellipsoid, site, path). Right: the
     approach paths of ``rec`` and ``others`` (each on its own asteroid) in their sites' local frames:
     height along the surface normal against horizontal distance from the site [m]."""
-    plt = _plt()
+    plt = pyplot()
     fig = plt.figure(figsize=(12, 5.5))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     _draw_scene(
@@ -265,14 +267,14 @@ def plot_asteroid_3d(rec: dict, others: list[dict], path: str, title: str = "") 
         title=f"{1 + len(others)} approaches, each on its own asteroid (green landed, red not)",
     )
     ax2.grid(alpha=0.3)
-    return _save(plt, fig, path, title)
+    return save_figure(plt, fig, path, title)
 
 
 def render_scene_rgb(
     axes_m: np.ndarray, site_A: np.ndarray, traj_A: np.ndarray, size_px: int = 480, title: str = ""
 ) -> np.ndarray:
     """The 3-D scene of :func:`_draw_scene` as an RGB uint8 array (size_px, size_px, 3)."""
-    plt = _plt()
+    plt = pyplot()
     fig = plt.figure(figsize=(size_px / 100, size_px / 100), dpi=100)
     ax = fig.add_subplot(1, 1, 1, projection="3d")
     _draw_scene(ax, axes_m, site_A, np.asarray(traj_A), title)

@@ -402,10 +402,10 @@ def _conops_paths(path: str, seed: int, episodes: int = 12) -> str:
     site), mode site (`compact`) beside mode aim_point (`aim`); returns a caption."""
     from .env import Env
     from .evaluation import record_episodes
-    from .figures import _plt, _save
+    from .figures import pyplot, save_figure
     from .policies import make_policy, observation_overrides
 
-    plt = _plt()
+    plt = pyplot()
     fig, axs = plt.subplots(1, 2, figsize=(11, 4.5), sharey=True)
     for ax, (pol, preset, title) in zip(
         axs, (("compact", "paper", "mode site (`compact`)"), ("aim", "aim-point", "mode aim_point (`aim`)"))
@@ -427,7 +427,7 @@ def _conops_paths(path: str, seed: int, episodes: int = 12) -> str:
         ax.set_ylim(-2, 45)
         ax.set_aspect("equal")
     axs[0].set_ylabel("height above the site's tangent plane m")
-    _save(plt, fig, path, f"Last 60 m of {episodes} approaches (seed {seed}); + = aim point, dots = arrival")
+    save_figure(plt, fig, path, f"Last 60 m of {episodes} approaches (seed {seed}); + = aim point, dots = arrival")
     return (
         f"Last 60 m of the first {episodes} episodes of seed {seed} in the site's local frame: homing on the "
         "beacon, the spacecraft reaches the 10 m sphere wherever the pursuit brings it; with the virtual "

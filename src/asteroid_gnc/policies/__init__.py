@@ -64,6 +64,28 @@ def observation_overrides(name: str) -> dict:
     return {}
 
 
+def flight_config(policy: str, preset: str = "paper", overrides: dict | None = None):
+    """The config ``policy`` flies in: preset ``preset`` with ``overrides`` (qualified field names),
+    and, for a trained policy, what it observed in training (:func:`observation_overrides`) where
+    ``overrides`` do not set it. A trained policy flies in its own task mode whatever the preset: a
+    ``task.target`` override that would give it another seeker raises ValueError."""
+    from ..config import make_config, with_overrides
+    from .trained import seeker_kind
+
+    sets = dict(overrides or {})
+    trained = observation_overrides(policy)
+    mode = trained.get("task.target")
+    if mode and seeker_kind(sets.get("task.target", mode)) != seeker_kind(mode):
+        raise ValueError(
+            f"policy {policy!r} was trained in task mode task.target={mode}; --set "
+            f"task.target={sets['task.target']} would give it another seeker (it flies in its own mode "
+            "whatever the preset; aim_point and hover share the virtual seeker)"
+        )
+    for k, v in trained.items():  # fly a policy with what it observed in training, in its task mode
+        sets.setdefault(k, v)
+    return with_overrides(make_config(preset), sets)
+
+
 def make_policy(name: str, env: Env, mode: str = "sample"):
     """A registered policy by name (see ``REGISTRY``), a shipped trained policy (``paper``, ...),
     a policy file or training checkpoint (``.npz``), or ``file.py[:factory]`` returning one.

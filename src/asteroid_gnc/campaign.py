@@ -1,0 +1,426 @@
+"""Monte Carlo campaigns: a grid of config overrides x policies, every cell a Monte Carlo flown
+through one backend (in-process or Ray), resumable cell by cell, tabulated (CSV + Markdown) with a
+heat map of good landing over the grid.
+
+A campaign (TOML, ``src/asteroid_gnc/campaigns/<name>.toml`` or any path) is either a grid, the
+product of its axes (first axis: heat-map rows, second: columns, one panel per policy)::
+
+    title = "Sensitivity: spin rate x centre-of-mass offset"
+    preset = "paper"
+    episodes = 5000
+    seed = 0
+    dtype = "float64"
+    act = "greedy"                 # trained policies: greedy or sample
+    policies = ["compact"]
+    [[axis]]
+    field = "asteroid.spin_rate_range_rads"
+    values = [[1e-6, 5e-4], [1e-6, 1e-3]]
+    labels = ["5e-4", "1e-3"]      # optional, one per value
+    [[axis]]
+    field = "spacecraft.com_offset_max_m"
+    values = [0.05, 0.1, 0.2]
+
+or a list of named cases (heat-map rows; columns: the policies)::
+
+    [[case]]
+    name = "sensor biases 0.1"
+    preset = "paper"               # optional, default the campaign's
+    set = { "sensors.range_bias_max" = 0.1, "sensors.angle_bias_max" = 0.1 }
+
+Every cell's config is built and checked when the file is loaded, before anything flies. A cell's
+summary is written to ``OUT/cells/<key>.json`` (atomically) as soon as it is done; ``key`` hashes
+what decides its episodes (policy and its file contents, act, preset, overrides, episodes, seed,
+dtype, block), so a rerun of the same command skips the cells already flown and a changed cell is
+flown again.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import itertools
+import json
+import os
+import tomllib
+
+HERE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "campaigns")
+_TOP = {"title", "description", "preset", "episodes", "seed", "dtype", "act", "policies", "axis", "case"}
+_AXIS = {"field", "values", "labels"}
+_CASE = {"name", "preset", "set"}
+
+
+class CampaignError(ValueError):
+    """A campaign file that cannot be run (the message names the file and the entry)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Cell:
+    """One Monte Carlo of a campaign: ``policy`` flown on ``preset`` with ``overrides``; ``row`` and
+    ``col`` place it in the heat map (axis labels or case name and policy)."""
+
+    row: str
+    col: str
+    policy: str
+    preset: str
+    overrides: tuple  # ((qualified field, value), ...), in file order
+
+    def label(self) -> str:
+        return f"{self.policy} | {self.row}" + (f" | {self.col}" if self.col != self.policy else "")
+
+
+@dataclasses.dataclass(frozen=True)
+class Campaign:
+    title: str
+    episodes: int
+    seed: int
+    dtype: str
+    act: str
+    policies: tuple
+    cells: tuple
+    row_name: str  # heat-map row axis (field name, or "case")
+    col_name: str  # heat-map column axis (field name, or "policy")
+    rows: tuple
+    cols: tuple
+    path: str
+
+
+def campaign_names() -> list[str]:
+    """Campaign files shipped in the package."""
+    return sorted(f[:-5] for f in os.listdir(HERE) if f.endswith(".toml")) if os.path.isdir(HERE) else []
+
+
+def _label(v) -> str:
+    if isinstance(v, list | tuple):
+        return "(" + ", ".join(_label(x) for x in v) + ")"
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def _int(path, key, v, lo):
+    if not isinstance(v, int) or isinstance(v, bool) or v < lo:
+        raise CampaignError(f"{path}: {key} = {v!r}: expected an integer >= {lo}")
+    return v
+
+
+def load_campaign(name_or_path: str, episodes: int | None = None) -> Campaign:
+    """Read and check a campaign: a shipped name (:func:`campaign_names`) or a path to a TOML file.
+    ``episodes`` replaces the file's episode count. Every cell's config and policy are checked here."""
+    from .config import make_config, qualified_name
+    from .policies import flight_config
+
+    path = name_or_path
+    if not os.path.isfile(path):
+        if os.sep in name_or_path or name_or_path.endswith(".toml"):
+            raise CampaignError(f"{name_or_path}: no such campaign file")
+        path = os.path.join(HERE, f"{name_or_path}.toml")
+        if not os.path.isfile(path):
+            raise CampaignError(
+                f"unknown campaign {name_or_path!r}; shipped campaigns: {', '.join(campaign_names())} "
+                "(or pass a path to a .toml file)"
+            )
+    with open(path, "rb") as f:
+        try:
+            d = tomllib.load(f)
+        except tomllib.TOMLDecodeError as e:
+            raise CampaignError(f"{path}: not valid TOML: {e}") from None
+    unknown = set(d) - _TOP
+    if unknown:
+        raise CampaignError(f"{path}: unknown keys {', '.join(sorted(unknown))}; allowed: {', '.join(sorted(_TOP))}")
+    if ("axis" in d) == ("case" in d):
+        raise CampaignError(f"{path}: give either [[axis]] entries (a grid) or [[case]] entries, not both or neither")
+    preset = str(d.get("preset", "paper"))
+    try:
+        make_config(preset)
+    except ValueError as e:
+        raise CampaignError(f"{path}: {e}") from None
+    n = _int(path, "episodes", d.get("episodes", 1000) if episodes is None else episodes, 1)
+    seed = _int(path, "seed", d.get("seed", 0), 0)
+    dtype = d.get("dtype", "float64")
+    if dtype not in ("float32", "float64"):
+        raise CampaignError(f"{path}: dtype = {dtype!r}: allowed float32, float64")
+    act = d.get("act", "sample")
+    if act not in ("greedy", "sample"):
+        raise CampaignError(f"{path}: act = {act!r}: allowed greedy, sample")
+    policies = d.get("policies")
+    if not (isinstance(policies, list) and policies and all(isinstance(p, str) for p in policies)):
+        raise CampaignError(f"{path}: policies must be a non-empty list of policy names")
+
+    def qualified(key, where):
+        try:
+            return qualified_name(key)
+        except ValueError as e:
+            raise CampaignError(f"{path}: {where}: {e}") from None
+
+    groups = []  # (row label, column label or None, preset, overrides)
+    if "axis" in d:
+        axes = d["axis"]
+        if not (isinstance(axes, list) and 1 <= len(axes) <= 2):
+            raise CampaignError(f"{path}: a grid has one or two [[axis]] entries, got {len(axes)}")
+        parsed = []
+        for i, ax in enumerate(axes):
+            unknown = set(ax) - _AXIS
+            if unknown or "field" not in ax or "values" not in ax:
+                raise CampaignError(f"{path}: axis {i + 1}: needs 'field' and 'values' (optional 'labels')")
+            vals = ax["values"]
+            if not (isinstance(vals, list) and vals):
+                raise CampaignError(f"{path}: axis {i + 1}: values must be a non-empty list")
+            labels = ax.get("labels", [_label(v) for v in vals])
+            if not (isinstance(labels, list) and len(labels) == len(vals)):
+                raise CampaignError(f"{path}: axis {i + 1}: labels must be a list as long as values")
+            parsed.append((qualified(str(ax["field"]), f"axis {i + 1}"), vals, [str(x) for x in labels]))
+        row_name = parsed[0][0]
+        col_name = parsed[1][0] if len(parsed) == 2 else "policy"
+        rows = tuple(parsed[0][2])
+        cols = tuple(parsed[1][2]) if len(parsed) == 2 else tuple(policies)
+        for combo in itertools.product(*[list(zip(p[1], p[2])) for p in parsed]):
+            over = tuple((p[0], v) for p, (v, _) in zip(parsed, combo))
+            groups.append((combo[0][1], combo[1][1] if len(combo) == 2 else None, preset, over))
+    else:
+        cases = d["case"]
+        if not (isinstance(cases, list) and cases):
+            raise CampaignError(f"{path}: [[case]] must be a non-empty array of tables")
+        for i, c in enumerate(cases):
+            unknown = set(c) - _CASE
+            if unknown or "name" not in c:
+                raise CampaignError(f"{path}: case {i + 1}: needs 'name' (optional 'preset', 'set')")
+            sets = c.get("set", {})
+            if not isinstance(sets, dict):
+                raise CampaignError(f"{path}: case {i + 1}: set must be a table of field = value")
+            over = tuple((qualified(k, f"case {c['name']!r}"), v) for k, v in sets.items())
+            groups.append((str(c["name"]), None, str(c.get("preset", preset)), over))
+        row_name, col_name = "case", "policy"
+        rows, cols = tuple(g[0] for g in groups), tuple(policies)
+        if len(set(rows)) != len(rows):
+            raise CampaignError(f"{path}: case names must be distinct")
+    cells = []
+    for row, col, pre, over in groups:
+        for pol in policies:
+            cell = Cell(row, col if col is not None else pol, pol, pre, over)
+            try:
+                flight_config(pol, pre, {**dict(over), "sim.dtype": dtype})
+                _check_policy(pol)
+            except ValueError as e:
+                raise CampaignError(f"{path}: cell {cell.label()}: {e}") from None
+            cells.append(cell)
+    title = str(d.get("title", os.path.basename(path)[:-5]))
+    return Campaign(title, n, seed, dtype, act, tuple(policies), tuple(cells), row_name, col_name, rows, cols, path)
+
+
+def _check_policy(name: str) -> None:
+    from .policies import REGISTRY
+    from .policies.trained import shipped_names
+
+    if name in REGISTRY or name in shipped_names():
+        return
+    if (name.endswith(".npz") or name.split(":")[0].endswith(".py")) and os.path.isfile(name.split(":")[0]):
+        return
+    raise ValueError(f"unknown policy {name!r} (a registered or shipped name, a .npz or a file.py[:factory])")
+
+
+def cell_key(c: Campaign, cell: Cell, block: int | None) -> str:
+    """What decides a cell's episodes, hashed: a stored cell with this key is that cell's result."""
+    pol = cell.policy
+    digest = None
+    if os.path.isfile(pol.split(":")[0]):
+        with open(pol.split(":")[0], "rb") as f:
+            digest = hashlib.sha256(f.read()).hexdigest()
+    doc = {
+        "policy": pol,
+        "policy_sha256": digest,
+        "act": c.act,
+        "preset": cell.preset,
+        "overrides": [[k, v] for k, v in cell.overrides],
+        "episodes": c.episodes,
+        "seed": c.seed,
+        "dtype": c.dtype,
+        "block": block,
+    }
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def run_campaign(
+    c: Campaign,
+    out_dir: str,
+    backend: str = "inprocess",
+    address: str | None = None,
+    block: int | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+    log=print,
+) -> list[dict]:
+    """Fly every cell not yet stored in ``out_dir/cells``; returns one record per cell (file order):
+    the cell, its summary (:func:`.evaluation.summarize`) and whether it was flown now."""
+    from .env import Env
+    from .evaluation import monte_carlo, summarize
+    from .learning.checkpoint import atomic_write_bytes, dumps_strict
+    from .policies import flight_config, make_policy
+
+    cells_dir = os.path.join(out_dir, "cells")
+    os.makedirs(cells_dir, exist_ok=True)
+    records = []
+    for i, cell in enumerate(c.cells):
+        key = cell_key(c, cell, block)
+        path = os.path.join(cells_dir, f"{key}.json")
+        if os.path.isfile(path):
+            with open(path) as f:
+                doc = json.load(f)
+            log(f"[{i + 1}/{len(c.cells)}] {cell.label()}: stored ({doc['summary']['good_landing_pct']:.2f} %)")
+            records.append({"cell": cell, "summary": doc["summary"], "flown": False})
+            continue
+        cfg = flight_config(cell.policy, cell.preset, {**dict(cell.overrides), "sim.dtype": c.dtype})
+        label = f"[{i + 1}/{len(c.cells)}] {cell.label()}"[:60]
+        if backend == "ray":
+            from .distributed import monte_carlo_ray
+
+            res = monte_carlo_ray(
+                cfg, cell.policy, c.episodes, c.seed, c.act, block, address, progress=progress, label=label,
+                num_cpus=workers,
+            )  # fmt: skip
+        else:
+            env = Env(cfg)
+            res = monte_carlo(env, make_policy(cell.policy, env, mode=c.act), c.episodes, c.seed, progress=progress,
+                              label=label, block=block)  # fmt: skip
+        s = summarize(res)
+        doc = {
+            "cell": dataclasses.asdict(cell),
+            "act": c.act,
+            "episodes": c.episodes,
+            "seed": c.seed,
+            "dtype": c.dtype,
+            "block": block,
+            "backend": backend,
+            "wall_s": res["wall_s"],
+            "summary": s,
+        }
+        atomic_write_bytes(path, (dumps_strict(doc, indent=2) + "\n").encode())
+        log(f"{label}: {s['good_landing_pct']:.2f} % paper, {s['good_landing_aim_pct']:.2f} % aim, "
+            f"{res['wall_s']:.1f} s")  # fmt: skip
+        records.append({"cell": cell, "summary": s, "flown": True})
+    return records
+
+
+COLUMNS = (
+    "row", "col", "policy", "preset", "overrides", "episodes", "good_landing_pct", "ci95_lo", "ci95_hi",
+    "good_landing_aim_pct", "aim_ci95_lo", "aim_ci95_hi", "position_cm_mean", "position_cm_max", "speed_cms_mean",
+    "speed_cms_max", "fuel_kg_mean", "failures",
+)  # fmt: skip
+
+
+def _table_rows(c: Campaign, records: list[dict]) -> list[dict]:
+    rows = []
+    for r in records:
+        s, cell = r["summary"], r["cell"]
+        fails = {k: v for k, v in s["causes"].items() if k != "landed"}
+        rows.append(
+            {
+                "row": cell.row,
+                "col": cell.col,
+                "policy": cell.policy,
+                "preset": cell.preset,
+                "overrides": "; ".join(f"{k}={_label(v)}" for k, v in cell.overrides),
+                "episodes": s["episodes"],
+                "good_landing_pct": s["good_landing_pct"],
+                "ci95_lo": s["good_landing_ci95"][0],
+                "ci95_hi": s["good_landing_ci95"][1],
+                "good_landing_aim_pct": s["good_landing_aim_pct"],
+                "aim_ci95_lo": s["good_landing_aim_ci95"][0],
+                "aim_ci95_hi": s["good_landing_aim_ci95"][1],
+                "position_cm_mean": s["terminal_position_cm"]["mean"],
+                "position_cm_max": s["terminal_position_cm"]["max"],
+                "speed_cms_mean": s["terminal_velocity_cms"]["mean"],
+                "speed_cms_max": s["terminal_velocity_cms"]["max"],
+                "fuel_kg_mean": s["fuel_kg"]["mean"],
+                "failures": ", ".join(f"{k} {v}" for k, v in fails.items()) or "none",
+            }
+        )
+    return rows
+
+
+def _shown(path: str) -> str:
+    if os.path.dirname(os.path.abspath(path)) == HERE:
+        return f"src/asteroid_gnc/campaigns/{os.path.basename(path)}"
+    rel = os.path.relpath(path)
+    return path if rel.startswith("..") else rel
+
+
+def write_tables(c: Campaign, records: list[dict], out_dir: str) -> tuple[str, str]:
+    """``OUT/table.csv`` (every column, full precision) and ``OUT/table.md``; returns their paths."""
+    import csv
+    import io
+
+    from .learning.checkpoint import atomic_write_bytes
+
+    rows = _table_rows(c, records)
+    buf = io.StringIO(newline="")
+    w = csv.DictWriter(buf, fieldnames=COLUMNS)
+    w.writeheader()
+    w.writerows(rows)
+    csv_path = os.path.join(out_dir, "table.csv")
+    atomic_write_bytes(csv_path, buf.getvalue().encode())
+    f = lambda x: "n/a" if x is None or x != x else f"{x:.1f}"  # noqa: E731
+    f2 = lambda x: "n/a" if x is None or x != x else f"{x:.2f}"  # noqa: E731
+    head = [c.row_name] + ([c.col_name] if c.col_name != "policy" else []) + ["policy"]
+    lines = [
+        f"# {c.title}",
+        "",
+        f"{c.episodes} episodes per cell, seed {c.seed}, {c.dtype}, act={c.act}; campaign file `{_shown(c.path)}`.",
+        "",
+        "| " + " | ".join(head) + " | good landing % (paper) [95 % CI] | good landing % (aim) [95 % CI] | "
+        "position cm mean / max | speed cm/s mean / max | fuel kg | failures |",
+        "|" + "---|" * (len(head) + 6),
+    ]
+    for r in rows:
+        keys = [r["row"]] + ([r["col"]] if c.col_name != "policy" else []) + [r["policy"]]
+        lines.append(
+            "| " + " | ".join(f"`{k}`" if k == r["policy"] else k for k in keys) + " | "
+            f"{r['good_landing_pct']:.2f} [{r['ci95_lo']:.2f}, {r['ci95_hi']:.2f}] | "
+            f"{r['good_landing_aim_pct']:.2f} [{r['aim_ci95_lo']:.2f}, {r['aim_ci95_hi']:.2f}] | "
+            f"{f(r['position_cm_mean'])} / {f(r['position_cm_max'])} | {f(r['speed_cms_mean'])} / "
+            f"{f(r['speed_cms_max'])} | {f2(r['fuel_kg_mean'])} | "
+            f"{r['failures']} |"
+        )
+    lines += [
+        "",
+        "Good landing: paper = | |r - r_site| - d | < 1 m (Table 8), aim = within 1 m of the point d above "
+        "the site; both: landed without surface contact, speed < 10 cm/s, every rate < 25 mrad/s.",
+    ]
+    md_path = os.path.join(out_dir, "table.md")
+    atomic_write_bytes(md_path, ("\n".join(lines) + "\n").encode())
+    return csv_path, md_path
+
+
+def plot_heatmap(c: Campaign, records: list[dict], path: str) -> str:
+    """Good landing (criterion paper) over the grid, one panel per policy for a two-axis grid (rows:
+    first axis, columns: second), else one panel (rows: cases or axis values, columns: policies)."""
+    import numpy as np
+
+    from .figures import pyplot, write_png
+
+    plt = pyplot()
+    panels = list(c.policies) if c.col_name != "policy" else [None]
+    width = 2.8 + 1.5 * len(c.cols) * len(panels) + 0.08 * max(len(r) for r in c.rows)
+    fig, axs = plt.subplots(
+        1, len(panels), figsize=(width, 2.0 + 0.5 * len(c.rows)), squeeze=False, layout="constrained"
+    )
+    for ax, pol in zip(axs[0], panels):
+        grid = np.full((len(c.rows), len(c.cols)), np.nan)
+        for r in records:
+            cell = r["cell"]
+            if pol is None or cell.policy == pol:
+                grid[c.rows.index(cell.row), c.cols.index(cell.col)] = r["summary"]["good_landing_pct"]
+        im = ax.imshow(grid, cmap="viridis", vmin=min(90.0, np.nanmin(grid)), vmax=100.0, aspect="auto")
+        for (i, j), v in np.ndenumerate(grid):
+            if v == v:
+                ax.text(j, i, f"{v:.1f}", ha="center", va="center", color="w" if v < 97 else "k", fontsize=8)
+        ax.set_xticks(range(len(c.cols)), c.cols, rotation=30, ha="right", fontsize=8)
+        ax.set_yticks(range(len(c.rows)), c.rows, fontsize=8)
+        ax.set_xlabel(c.col_name)
+        ax.set_ylabel(c.row_name)
+        if pol is not None:
+            ax.set_title(pol, fontsize=9)
+    fig.colorbar(im, ax=axs[0].tolist(), label="good landing % (paper)", shrink=0.8)
+    fig.suptitle(c.title, fontsize=10)
+    try:
+        write_png(fig, path, 90)
+    finally:
+        plt.close(fig)
+    return path

@@ -1,0 +1,160 @@
+"""Monte Carlo on Ray: the blocks of :func:`.evaluation.block_plan` flown as Ray tasks and merged in
+block order, so a Ray run gives the in-process run's per-episode results bit for bit.
+
+``pip install 'asteroid_gnc[ray]'``. Without an address a local Ray is started on the spot (one worker
+per core) and stopped at the end; ``address="host:port"`` (or ``"auto"``) joins a running cluster,
+whose nodes must have this package installed. A shard is one block: a task that dies with its worker
+is retried by Ray (``max_retries``) and, the episodes being fixed by (seed, episode index), gives the
+same result; nothing is merged or written before every shard has come back.
+
+Each worker process flies with one JAX device (``XLA_FLAGS``) and its dtype (``JAX_ENABLE_X64``), set
+through the task's runtime environment, and keeps its compiled programs between the shards of a run.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import socket
+import tempfile
+import time
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from .config import EnvConfig
+
+MAX_RETRIES = 3  # a shard whose worker dies is flown again this many times at most
+
+_RUNNERS: dict = {}  # in a worker process: (config, policy, act, block, chunk) -> BlockRunner
+
+
+def _ray():
+    try:
+        import ray
+    except ImportError:
+        raise RuntimeError("the Ray backend needs Ray, an optional extra: pip install 'asteroid_gnc[ray]'") from None
+    return ray
+
+
+def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """A clear error now, not a long hang in ``ray.init``, when ``host:port`` does not answer."""
+    if address == "auto" or address.startswith("ray://") and address.count(":") < 2:
+        return
+    hostport = address.split("://", 1)[-1]
+    host, sep, port = hostport.rpartition(":")
+    if not sep or not port.isdigit():
+        raise ValueError(f"--address {address!r}: expected host:port, ray://host:port or auto")
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout_s):
+            pass
+    except OSError as e:
+        raise RuntimeError(f"cannot reach the Ray cluster at {address}: {e.strerror or e}") from None
+
+
+def _policy_payload(policy: str) -> tuple[str, bytes | None]:
+    """(name, bytes): a policy file's contents travel with the task (workers may be on other nodes)."""
+    if policy.endswith(".npz") and os.path.isfile(policy):
+        with open(policy, "rb") as f:
+            return os.path.basename(policy), f.read()
+    return policy, None
+
+
+def _worker_policy(policy: str, payload: bytes | None) -> str:
+    if payload is None:
+        return policy
+    digest = hashlib.sha256(payload).hexdigest()[:16]
+    path = os.path.join(tempfile.gettempdir(), f"asteroid-gnc-policy-{digest}-{policy}")
+    if not os.path.isfile(path):
+        fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), suffix=".npz")
+        with os.fdopen(fd, "wb") as f:
+            f.write(payload)
+        os.replace(tmp, path)
+    return path
+
+
+def fly_blocks(cfg: EnvConfig, policy: str, act: str, payload: bytes | None, seed: int, block: int, blocks, chunk: int):
+    """In a worker: the per-episode columns of ``blocks`` (see :class:`.evaluation.BlockRunner`), the
+    seconds spent flying them and the worker's process id."""
+    from .env import Env
+    from .evaluation import BlockRunner
+    from .policies import make_policy
+
+    key = (cfg, policy, act, None if payload is None else hashlib.sha256(payload).digest(), block, chunk)
+    if key not in _RUNNERS:
+        env = Env(cfg)
+        _RUNNERS.clear()  # one run at a time per worker: keep its compiled programs only
+        _RUNNERS[key] = BlockRunner(env, make_policy(_worker_policy(policy, payload), env, mode=act), block, chunk)
+    t0 = time.perf_counter()
+    cols = _RUNNERS[key].run(seed, blocks)
+    return cols, time.perf_counter() - t0, os.getpid()
+
+
+def monte_carlo_ray(
+    cfg: EnvConfig,
+    policy: str,
+    episodes: int,
+    seed: int = 0,
+    act: str = "sample",
+    block: int | None = None,
+    address: str | None = None,
+    chunk: int = 64,
+    progress: bool = True,
+    label: str = "evaluate",
+    num_cpus: int | None = None,
+) -> dict:
+    """:func:`.evaluation.monte_carlo` of ``cfg`` under ``policy`` (a name :func:`.policies.make_policy`
+    knows; ``act`` its mode), one Ray task per block. Returns the same per-episode arrays, plus
+    ``shards`` (blocks), ``workers`` (distinct worker processes that flew them) and ``shard_wall_s``
+    (seconds each shard spent flying, compile included on a worker's first shard).
+
+    ``address``: None starts a local Ray (``num_cpus`` workers, default every core) and stops it at
+    the end; otherwise the cluster to join (checked first: a clear error if it does not answer)."""
+    from .evaluation import Progress, block_plan, finish_results
+
+    size, nblocks = block_plan(episodes, block)
+    ray = _ray()
+    if address is not None:
+        _check_reachable(address)
+    started = False
+    t0 = time.perf_counter()
+    if not ray.is_initialized():
+        try:
+            if address is None:
+                ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
+            else:
+                ray.init(address=address, log_to_driver=False, logging_level="ERROR")
+        except (ConnectionError, RuntimeError, ValueError) as e:
+            raise RuntimeError(f"cannot start or join Ray (address {address or 'local'}): {e}") from None
+        started = True
+    try:
+        env_vars = {
+            "JAX_ENABLE_X64": "1" if cfg.sim.dtype == "float64" else "0",
+            "XLA_FLAGS": "--xla_force_host_platform_device_count=1",
+        }
+        task = ray.remote(fly_blocks).options(
+            num_cpus=1, max_retries=MAX_RETRIES, runtime_env={"env_vars": env_vars}, name="asteroid_gnc.fly_blocks"
+        )
+        name, payload = _policy_payload(policy)
+        payload_ref = ray.put(payload)
+        refs = {task.remote(cfg, name, act, payload_ref, seed, size, [b], chunk): b for b in range(nblocks)}
+        bar = Progress(nblocks, f"{label} (ray)", progress)
+        results: dict[int, tuple] = {}
+        pending = list(refs)
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            for ref in done:
+                results[refs[ref]] = ray.get(ref)
+            bar.update(len(results), f"shards {len(results)}/{nblocks}")
+        bar.close()
+    finally:
+        if started:
+            ray.shutdown()
+    parts = [results[b][0] for b in range(nblocks)]
+    cols = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    out = finish_results(cols, episodes, time.perf_counter() - t0)
+    out["shards"] = nblocks
+    out["workers"] = len({results[b][2] for b in range(nblocks)})
+    out["shard_wall_s"] = np.asarray([results[b][1] for b in range(nblocks)])
+    return out

@@ -1,0 +1,107 @@
+"""Campaigns: the file is checked before anything flies, the grid expands as written, every cell is the
+Monte Carlo it names, a rerun flies only what is missing, and the table and heat map are written."""
+
+import csv
+import json
+import os
+
+import pytest
+
+from asteroid_gnc import cli
+from asteroid_gnc.campaign import CampaignError, campaign_names, load_campaign, run_campaign, write_tables
+from asteroid_gnc.config import make_config, with_overrides
+from asteroid_gnc.env import Env
+from asteroid_gnc.evaluation import monte_carlo, summarize
+from asteroid_gnc.policies import make_policy
+
+GRID = """
+title = "grid"
+episodes = 3
+seed = 5
+act = "greedy"
+policies = ["scripted"]
+[[axis]]
+field = "time_limit_s"
+values = [200.0, 300.0]
+[[axis]]
+field = "spacecraft.com_offset_max_m"
+values = [0.05, 0.2]
+labels = ["small", "large"]
+"""
+
+
+def _write(tmp_path, text, name="c.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return str(p)
+
+
+def test_shipped_campaigns_load_and_expand():
+    assert {"increased-variation", "spin-com"} <= set(campaign_names())
+    iv = load_campaign("increased-variation")
+    assert len(iv.cells) == 12 and iv.cols == ("paper", "compact") and iv.rows[-1] == "all together"
+    assert [c.preset for c in iv.cells[-2:]] == ["increased-variation"] * 2
+    sc = load_campaign("spin-com", episodes=7)
+    assert sc.episodes == 7 and len(sc.cells) == 9 and len(set(c.overrides for c in sc.cells)) == 9
+
+
+@pytest.mark.parametrize(
+    "text, said",
+    [
+        (GRID + "\nfoo = 1\n", "unknown keys foo"),
+        (GRID.replace('"time_limit_s"', '"no_such_field"'), "no_such_field"),
+        (GRID.replace('["scripted"]', '["no-such-policy"]'), "no-such-policy"),
+        (GRID.replace("[0.05, 0.2]", "[0.05, 99.0]"), "com_offset_max_m"),
+        (GRID.replace('act = "greedy"', 'act = "best"'), "act"),
+        (GRID + '\n[[case]]\nname = "x"\n', "either [[axis]]"),
+        (GRID.replace("episodes = 3", "episodes = 0"), "episodes"),
+        ('policies = ["null"]\n[[case]]\nname = "a"\n[[case]]\nname = "a"\n', "distinct"),
+        ("episodes = [\n", "not valid TOML"),
+    ],
+)
+def test_bad_campaign_files_are_refused_when_loaded(tmp_path, text, said):
+    with pytest.raises(CampaignError, match=None) as e:
+        load_campaign(_write(tmp_path, text))
+    assert said in str(e.value) and "c.toml" in str(e.value)
+
+
+def test_cells_are_their_monte_carlos_and_a_rerun_flies_only_what_is_missing(tmp_path):
+    c = load_campaign(_write(tmp_path, GRID))
+    assert [(x.row, x.col) for x in c.cells] == [("200", "small"), ("200", "large"), ("300", "small"), ("300", "large")]
+    out = str(tmp_path / "out")
+    logs = []
+    recs = run_campaign(c, out, progress=False, log=logs.append)
+    assert [r["flown"] for r in recs] == [True] * 4
+    # cell (300, large) is the Monte Carlo it names, flown independently here
+    cfg = with_overrides(make_config("paper"), {"task.time_limit_s": 300.0, "spacecraft.com_offset_max_m": 0.2,
+                                                "sim.dtype": "float64"})  # fmt: skip
+    env = Env(cfg)
+    s = summarize(monte_carlo(env, make_policy("scripted", env, mode="greedy"), 3, seed=5, progress=False))
+    assert recs[3]["summary"]["causes"] == s["causes"]
+    assert recs[3]["summary"]["fuel_kg"]["mean"] == pytest.approx(s["fuel_kg"]["mean"], rel=1e-12)
+    assert recs[0]["summary"]["causes"] != s["causes"] or recs[0]["summary"]["fuel_kg"] != s["fuel_kg"]
+    # a rerun flies nothing; a changed cell (one value of the first axis) flies only its two cells
+    again = run_campaign(c, out, progress=False, log=logs.append)
+    assert [r["flown"] for r in again] == [False] * 4 and [r["summary"] for r in again] == [r["summary"] for r in recs]
+    c2 = load_campaign(_write(tmp_path, GRID.replace("[200.0, 300.0]", "[250.0, 300.0]"), "c2.toml"))
+    assert [r["flown"] for r in run_campaign(c2, out, progress=False, log=logs.append)] == [True, True, False, False]
+    csv_path, md_path = write_tables(c, again, out)
+    with open(csv_path) as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 4 and float(rows[3]["fuel_kg_mean"]) == pytest.approx(s["fuel_kg"]["mean"], rel=1e-9)
+    assert open(md_path).read().count("| `scripted` |") == 4
+    stored = [json.load(open(os.path.join(out, "cells", f))) for f in sorted(os.listdir(os.path.join(out, "cells")))]
+    assert len(stored) == 6 and all(d["episodes"] == 3 and d["seed"] == 5 for d in stored)
+
+
+def test_campaign_command_writes_table_and_heat_map(tmp_path, capsys):
+    path = _write(tmp_path, GRID.replace("[200.0, 300.0]", "[200.0]").replace('["scripted"]', '["scripted", "null"]')
+                  .replace("episodes = 3", "episodes = 2"))  # fmt: skip
+    out = str(tmp_path / "out")
+    assert cli.main(["campaign", path, "--out", out, "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert "| 200 | small | `null` | 0.00" in text
+    png = open(os.path.join(out, "heatmap.png"), "rb").read()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5000
+    assert cli.main(["campaign", path, "--out", out, "--workers", "2", "--quiet"]) == 2
+    assert "--workers needs --backend ray" in capsys.readouterr().err
