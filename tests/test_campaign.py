@@ -25,8 +25,8 @@ field = "time_limit_s"
 values = [200.0, 300.0]
 [[axis]]
 field = "spacecraft.com_offset_max_m"
-values = [0.05, 0.2]
-labels = ["small", "large"]
+values = [0.05]
+labels = ["small"]
 """
 
 
@@ -48,10 +48,11 @@ def test_shipped_campaigns_load_and_expand():
 @pytest.mark.parametrize(
     "text, said",
     [
-        (GRID + "\nfoo = 1\n", "unknown keys foo"),
+        ("foo = 1\n" + GRID, "unknown keys foo"),
+        (GRID + "bar = 2\n", "axis 2: unknown keys bar"),
         (GRID.replace('"time_limit_s"', '"no_such_field"'), "no_such_field"),
         (GRID.replace('["scripted"]', '["no-such-policy"]'), "no-such-policy"),
-        (GRID.replace("[0.05, 0.2]", "[0.05, 99.0]"), "com_offset_max_m"),
+        (GRID.replace("[0.05]", "[99.0]"), "com_offset_max_m"),
         (GRID.replace('act = "greedy"', 'act = "best"'), "act"),
         (GRID + '\n[[case]]\nname = "x"\n', "either [[axis]]"),
         (GRID.replace("episodes = 3", "episodes = 0"), "episodes"),
@@ -67,35 +68,42 @@ def test_bad_campaign_files_are_refused_when_loaded(tmp_path, text, said):
 
 def test_cells_are_their_monte_carlos_and_a_rerun_flies_only_what_is_missing(tmp_path):
     c = load_campaign(_write(tmp_path, GRID))
-    assert [(x.row, x.col) for x in c.cells] == [("200", "small"), ("200", "large"), ("300", "small"), ("300", "large")]
+    assert [(x.row, x.col) for x in c.cells] == [("200", "small"), ("300", "small")]
+    g = load_campaign(_write(tmp_path, GRID.replace('[0.05]\nlabels = ["small"]', "[0.05, 0.2]"), "g.toml"))
+    assert [(x.row, x.col) for x in g.cells] == [("200", "0.05"), ("200", "0.2"), ("300", "0.05"), ("300", "0.2")]
+    assert g.cells[1].overrides == (("task.time_limit_s", 200.0), ("spacecraft.com_offset_max_m", 0.2))
     out = str(tmp_path / "out")
     logs = []
     recs = run_campaign(c, out, progress=False, log=logs.append)
-    assert [r["flown"] for r in recs] == [True] * 4
-    # cell (300, large) is the Monte Carlo it names, flown independently here
-    cfg = with_overrides(make_config("paper"), {"task.time_limit_s": 300.0, "spacecraft.com_offset_max_m": 0.2,
+    assert [r["flown"] for r in recs] == [True] * 2
+    # cell (300, small) is the Monte Carlo it names, flown independently here
+    cfg = with_overrides(make_config("paper"), {"task.time_limit_s": 300.0, "spacecraft.com_offset_max_m": 0.05,
                                                 "sim.dtype": "float64"})  # fmt: skip
     env = Env(cfg)
-    s = summarize(monte_carlo(env, make_policy("scripted", env, mode="greedy"), 3, seed=5, progress=False))
-    assert recs[3]["summary"]["causes"] == s["causes"]
-    assert recs[3]["summary"]["fuel_kg"]["mean"] == pytest.approx(s["fuel_kg"]["mean"], rel=1e-12)
-    assert recs[0]["summary"]["causes"] != s["causes"] or recs[0]["summary"]["fuel_kg"] != s["fuel_kg"]
-    # a rerun flies nothing; a changed cell (one value of the first axis) flies only its two cells
+    res = monte_carlo(env, make_policy("scripted", env, mode="greedy"), 3, seed=5, progress=False)
+    s = summarize(res)
+    assert recs[1]["summary"]["causes"] == s["causes"] and recs[1]["doc"]["env_steps"] == res["env_steps"]
+    assert recs[1]["doc"]["return_mean"] == pytest.approx(float(res["return"].mean()), rel=1e-12)
+    assert recs[0]["doc"]["env_steps"] != res["env_steps"]  # the 200 s cell is another Monte Carlo
+    # a rerun flies nothing; a changed cell (one value of the first axis) flies only that cell
     again = run_campaign(c, out, progress=False, log=logs.append)
-    assert [r["flown"] for r in again] == [False] * 4 and [r["summary"] for r in again] == [r["summary"] for r in recs]
+    assert [r["flown"] for r in again] == [False] * 2
+    key = lambda r: (r["summary"]["causes"], r["summary"]["good_landing_pct"], r["doc"]["return_mean"])  # noqa: E731
+    assert [key(r) for r in again] == [key(r) for r in recs]
     c2 = load_campaign(_write(tmp_path, GRID.replace("[200.0, 300.0]", "[250.0, 300.0]"), "c2.toml"))
-    assert [r["flown"] for r in run_campaign(c2, out, progress=False, log=logs.append)] == [True, True, False, False]
+    assert [r["flown"] for r in run_campaign(c2, out, progress=False, log=logs.append)] == [True, False]
     csv_path, md_path = write_tables(c, again, out)
     with open(csv_path) as f:
         rows = list(csv.DictReader(f))
-    assert len(rows) == 4 and float(rows[3]["fuel_kg_mean"]) == pytest.approx(s["fuel_kg"]["mean"], rel=1e-9)
-    assert open(md_path).read().count("| `scripted` |") == 4
+    assert len(rows) == 2 and [r["col"] for r in rows] == ["small"] * 2
+    assert float(rows[1]["good_landing_pct"]) == s["good_landing_pct"] and rows[1]["failures"] == "time_limit 3"
+    assert open(md_path).read().count("| `scripted` |") == 2
     stored = [json.load(open(os.path.join(out, "cells", f))) for f in sorted(os.listdir(os.path.join(out, "cells")))]
-    assert len(stored) == 6 and all(d["episodes"] == 3 and d["seed"] == 5 for d in stored)
+    assert len(stored) == 3 and all(d["episodes"] == 3 and d["seed"] == 5 for d in stored)
 
 
 def test_campaign_command_writes_table_and_heat_map(tmp_path, capsys):
-    path = _write(tmp_path, GRID.replace("[200.0, 300.0]", "[200.0]").replace('["scripted"]', '["scripted", "null"]')
+    path = _write(tmp_path, GRID.replace("[200.0, 300.0]", "[200.0]").replace('["scripted"]', '["null"]')
                   .replace("episodes = 3", "episodes = 2"))  # fmt: skip
     out = str(tmp_path / "out")
     assert cli.main(["campaign", path, "--out", out, "--quiet"]) == 0

@@ -38,7 +38,7 @@ def _assert_identical(a, b):
 
 @pytest.mark.parametrize(
     "episodes, block, plan",
-    [(1, None, (1, 2)), (64, None, (32, 2)), (500, None, (250, 2)), (501, None, (126, 4)), (5000, None, (250, 20)),
+    [(1, None, (1, 1)), (3, None, (2, 2)), (64, None, (32, 2)), (500, None, (250, 2)), (501, None, (126, 4)), (5000, None, (250, 20)),
      (10, 3, (3, 4)), (7, 7, (7, 1))],
 )  # fmt: skip
 def test_block_plan(episodes, block, plan):

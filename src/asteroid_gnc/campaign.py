@@ -95,6 +95,11 @@ def _label(v) -> str:
     return f"{v:g}" if isinstance(v, float) else str(v)
 
 
+def _freeze(v):
+    """TOML arrays as tuples (hashable, and what the config's range fields hold)."""
+    return tuple(_freeze(x) for x in v) if isinstance(v, list) else v
+
+
 def _int(path, key, v, lo):
     if not isinstance(v, int) or isinstance(v, bool) or v < lo:
         raise CampaignError(f"{path}: {key} = {v!r}: expected an integer >= {lo}")
@@ -158,7 +163,11 @@ def load_campaign(name_or_path: str, episodes: int | None = None) -> Campaign:
         parsed = []
         for i, ax in enumerate(axes):
             unknown = set(ax) - _AXIS
-            if unknown or "field" not in ax or "values" not in ax:
+            if unknown:
+                raise CampaignError(
+                    f"{path}: axis {i + 1}: unknown keys {', '.join(sorted(unknown))}; allowed: field, values, labels"
+                )
+            if "field" not in ax or "values" not in ax:
                 raise CampaignError(f"{path}: axis {i + 1}: needs 'field' and 'values' (optional 'labels')")
             vals = ax["values"]
             if not (isinstance(vals, list) and vals):
@@ -172,7 +181,7 @@ def load_campaign(name_or_path: str, episodes: int | None = None) -> Campaign:
         rows = tuple(parsed[0][2])
         cols = tuple(parsed[1][2]) if len(parsed) == 2 else tuple(policies)
         for combo in itertools.product(*[list(zip(p[1], p[2])) for p in parsed]):
-            over = tuple((p[0], v) for p, (v, _) in zip(parsed, combo))
+            over = tuple((p[0], _freeze(v)) for p, (v, _) in zip(parsed, combo))
             groups.append((combo[0][1], combo[1][1] if len(combo) == 2 else None, preset, over))
     else:
         cases = d["case"]
@@ -180,12 +189,16 @@ def load_campaign(name_or_path: str, episodes: int | None = None) -> Campaign:
             raise CampaignError(f"{path}: [[case]] must be a non-empty array of tables")
         for i, c in enumerate(cases):
             unknown = set(c) - _CASE
-            if unknown or "name" not in c:
+            if unknown:
+                raise CampaignError(
+                    f"{path}: case {i + 1}: unknown keys {', '.join(sorted(unknown))}; allowed: name, preset, set"
+                )
+            if "name" not in c:
                 raise CampaignError(f"{path}: case {i + 1}: needs 'name' (optional 'preset', 'set')")
             sets = c.get("set", {})
             if not isinstance(sets, dict):
                 raise CampaignError(f"{path}: case {i + 1}: set must be a table of field = value")
-            over = tuple((qualified(k, f"case {c['name']!r}"), v) for k, v in sets.items())
+            over = tuple((qualified(k, f"case {c['name']!r}"), _freeze(v)) for k, v in sets.items())
             groups.append((str(c["name"]), None, str(c.get("preset", preset)), over))
         row_name, col_name = "case", "policy"
         rows, cols = tuple(g[0] for g in groups), tuple(policies)
@@ -248,7 +261,8 @@ def run_campaign(
     log=print,
 ) -> list[dict]:
     """Fly every cell not yet stored in ``out_dir/cells``; returns one record per cell (file order):
-    the cell, its summary (:func:`.evaluation.summarize`) and whether it was flown now."""
+    the cell, its summary (:func:`.evaluation.summarize`), whether it was flown now and the stored
+    document (``doc``: also env-steps, mean return over every episode, wall time, backend)."""
     from .env import Env
     from .evaluation import monte_carlo, summarize
     from .learning.checkpoint import atomic_write_bytes, dumps_strict
@@ -264,7 +278,7 @@ def run_campaign(
             with open(path) as f:
                 doc = json.load(f)
             log(f"[{i + 1}/{len(c.cells)}] {cell.label()}: stored ({doc['summary']['good_landing_pct']:.2f} %)")
-            records.append({"cell": cell, "summary": doc["summary"], "flown": False})
+            records.append({"cell": cell, "summary": doc["summary"], "flown": False, "doc": doc})
             continue
         cfg = flight_config(cell.policy, cell.preset, {**dict(cell.overrides), "sim.dtype": c.dtype})
         label = f"[{i + 1}/{len(c.cells)}] {cell.label()}"[:60]
@@ -289,12 +303,14 @@ def run_campaign(
             "block": block,
             "backend": backend,
             "wall_s": res["wall_s"],
+            "env_steps": res["env_steps"],
+            "return_mean": float(res["return"].mean()),  # over every episode, landed or not
             "summary": s,
         }
         atomic_write_bytes(path, (dumps_strict(doc, indent=2) + "\n").encode())
         log(f"{label}: {s['good_landing_pct']:.2f} % paper, {s['good_landing_aim_pct']:.2f} % aim, "
             f"{res['wall_s']:.1f} s")  # fmt: skip
-        records.append({"cell": cell, "summary": s, "flown": True})
+        records.append({"cell": cell, "summary": s, "flown": True, "doc": doc})
     return records
 
 

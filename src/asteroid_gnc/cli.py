@@ -1,4 +1,4 @@
-"""Command line: ``asteroid-gnc [demo|evaluate|campaign|train|plot-training|reproduce|presets|fields] ...``.
+"""Command line: ``asteroid-gnc [demo|evaluate|campaign|train|sweep|plot-training|reproduce|presets|fields] ...``.
 
 With no sub-command it runs the built-in default job, ``demo``: the shipped ``compact`` policy (the
 best one) flying a 500-episode Monte Carlo of preset ``paper``, its results table beside the
@@ -459,6 +459,37 @@ def cmd_campaign(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from .recipe import RecipeError, load_recipe
+    from .sweep import run_sweep, write_sweep_tables
+
+    try:
+        for r in args.recipes:
+            load_recipe(r)
+        if args.address and args.backend != "ray":
+            raise ValueError("--address needs --backend ray")
+        if (args.cpus_per_run != 1 or args.gpus_per_run) and args.backend != "ray":
+            raise ValueError("--cpus-per-run and --gpus-per-run need --backend ray")
+        check_output_dir(args.out, "--out")
+    except (RecipeError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    _setup_jax("float32")
+    print(f"sweep: {len(args.recipes)} recipes x seeds {args.seeds}, backend {args.backend}, out {args.out}")
+    try:
+        rows = run_sweep(
+            args.recipes, args.seeds, args.out, args.backend, args.address, args.cpus_per_run, args.gpus_per_run
+        )
+    except (RuntimeError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    csv_path, md_path = write_sweep_tables(rows, args.out)
+    with open(md_path) as f:
+        print(f.read())
+    print(f"wrote {md_path}, {csv_path}")
+    return 0 if all(r.get("status") == "done" for r in rows) else 1
+
+
 def _backend_args(e) -> None:
     e.add_argument(
         "--backend",
@@ -571,6 +602,14 @@ def main(argv=None) -> int:
     cp.add_argument("--episodes", type=_int_arg(1, EPISODES_MAX), default=None, help="replace the file's count")
     _backend_args(cp)
     cp.add_argument("--quiet", action="store_true")
+    sw = sub.add_parser("sweep", help="train recipes over seeds (in process or as Ray tasks); one table")
+    sw.add_argument("recipes", nargs="+", metavar="RECIPE", help="shipped recipe names or recipe files")
+    sw.add_argument("--seeds", nargs="+", type=_int_arg(0, SEED_MAX), required=True, metavar="N")
+    sw.add_argument("--out", default=os.path.join("runs", "sweep"), metavar="DIR", help="default runs/sweep")
+    sw.add_argument("--backend", default="inprocess", choices=["inprocess", "ray"])
+    sw.add_argument("--address", default=None, metavar="HOST:PORT", help="Ray cluster to join (default: a local Ray)")
+    sw.add_argument("--cpus-per-run", type=_int_arg(1, 1024), default=1, help="Ray: cores (XLA host devices) per run")
+    sw.add_argument("--gpus-per-run", type=float, default=0.0, help="Ray: GPUs per run (0: train on the CPU)")
     sub.add_parser("presets", help="list presets")
     fl = sub.add_parser("fields", help="list the config fields --set accepts, with their defaults and units")
     fl.add_argument("--preset", default="paper", help="show this preset's values (default: paper)")
@@ -591,6 +630,8 @@ def main(argv=None) -> int:
             print("error: --episodes must be >= 1", file=sys.stderr)
             return 2
         return cmd_demo(args) if args.cmd == "demo" else cmd_reproduce(args)
+    if args.cmd == "sweep":
+        return cmd_sweep(args)
     if args.cmd == "campaign":
         return cmd_campaign(args)
     if args.cmd == "plot-training":

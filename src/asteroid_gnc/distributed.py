@@ -13,11 +13,13 @@ through the task's runtime environment, and keeps its compiled programs between 
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import socket
 import tempfile
 import time
+import warnings
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -30,7 +32,8 @@ MAX_RETRIES = 3  # a shard whose worker dies is flown again this many times at m
 _RUNNERS: dict = {}  # in a worker process: (config, policy, act, block, chunk) -> BlockRunner
 
 
-def _ray():
+def require_ray():
+    """The ``ray`` module, or RuntimeError saying how to install the optional extra."""
     try:
         import ray
     except ImportError:
@@ -38,8 +41,9 @@ def _ray():
     return ray
 
 
-def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
-    """A clear error now, not a long hang in ``ray.init``, when ``host:port`` does not answer."""
+def check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """A clear error now, not a long hang in ``ray.init``, when ``host:port`` does not answer
+    (RuntimeError; ValueError for an address that is not ``host:port``, ``ray://host:port`` or ``auto``)."""
     if address == "auto" or address.startswith("ray://") and address.count(":") < 2:
         return
     hostport = address.split("://", 1)[-1]
@@ -51,6 +55,32 @@ def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
             pass
     except OSError as e:
         raise RuntimeError(f"cannot reach the Ray cluster at {address}: {e.strerror or e}") from None
+
+
+@contextlib.contextmanager
+def ray_session(address: str | None = None, num_cpus: int | None = None):
+    """Ray, initialised: joined at ``address`` (checked first), or a local Ray of ``num_cpus`` workers
+    (default every core) started now and stopped on exit; a Ray this process had already initialised
+    is used as it is."""
+    ray = require_ray()
+    if address is not None:
+        check_reachable(address)
+    if ray.is_initialized():
+        yield ray
+        return
+    try:
+        with warnings.catch_warnings():  # Ray starts its processes by fork+exec: JAX's fork warning does not apply
+            warnings.filterwarnings("ignore", message="os.fork", category=RuntimeWarning)
+            if address is None:
+                ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
+            else:
+                ray.init(address=address, log_to_driver=False, logging_level="ERROR")
+    except (ConnectionError, RuntimeError, ValueError) as e:
+        raise RuntimeError(f"cannot start or join Ray (address {address or 'local'}): {e}") from None
+    try:
+        yield ray
+    finally:
+        ray.shutdown()
 
 
 def _policy_payload(policy: str) -> tuple[str, bytes | None]:
@@ -114,21 +144,8 @@ def monte_carlo_ray(
     from .evaluation import Progress, block_plan, finish_results
 
     size, nblocks = block_plan(episodes, block)
-    ray = _ray()
-    if address is not None:
-        _check_reachable(address)
-    started = False
     t0 = time.perf_counter()
-    if not ray.is_initialized():
-        try:
-            if address is None:
-                ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
-            else:
-                ray.init(address=address, log_to_driver=False, logging_level="ERROR")
-        except (ConnectionError, RuntimeError, ValueError) as e:
-            raise RuntimeError(f"cannot start or join Ray (address {address or 'local'}): {e}") from None
-        started = True
-    try:
+    with ray_session(address, num_cpus) as ray:
         env_vars = {
             "JAX_ENABLE_X64": "1" if cfg.sim.dtype == "float64" else "0",
             "XLA_FLAGS": "--xla_force_host_platform_device_count=1",
@@ -148,9 +165,6 @@ def monte_carlo_ray(
                 results[refs[ref]] = ray.get(ref)
             bar.update(len(results), f"shards {len(results)}/{nblocks}")
         bar.close()
-    finally:
-        if started:
-            ray.shutdown()
     parts = [results[b][0] for b in range(nblocks)]
     cols = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     out = finish_results(cols, episodes, time.perf_counter() - t0)

@@ -148,12 +148,12 @@ def block_plan(episodes: int, block: int | None = None) -> tuple[int, int]:
     padded with episodes past the end, flown and dropped), and every block is one batch of the same
     compiled program. So episode i's results are bit-identical whatever runs the blocks: one process
     with any number of devices, or shards on Ray workers (:mod:`.distributed`). By default the block
-    count is even (both host devices busy) and a block holds at most ``BLOCK_EPISODES`` episodes.
+    count is even (both host devices busy; one block for one episode) and a block holds at most ``BLOCK_EPISODES`` episodes.
     ``block`` fixes B (results are bit-identical for the same seed, episodes and B)."""
     if not (isinstance(episodes, int) and episodes >= 1):
         raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
     if block is None:
-        blocks = 2 * math.ceil(episodes / (2 * BLOCK_EPISODES))
+        blocks = min(episodes, 2 * math.ceil(episodes / (2 * BLOCK_EPISODES)))
         return math.ceil(episodes / blocks), blocks
     if not (isinstance(block, int) and block >= 1):
         raise ValueError(f"block must be a positive integer, got {block!r}")

@@ -1,0 +1,77 @@
+"""Monte Carlo throughput: in-process (two XLA host devices) vs Ray (local, 2 workers), in one run.
+
+Prints one line per case:
+  monte_carlo backend=<inprocess|ray> block=<B> episodes=<N> wall_s=<w> episodes_per_s=<x> ...
+and the ratios against the in-process default. The shipped ``compact`` policy flies preset ``paper``
+greedily in float64 (seed 0), compile included (every in-process call and every fresh Ray worker
+compiles). The Ray lines: ``cold`` is a fresh local Ray (worker start, JAX import and compile on each
+worker included); ``warm`` flies the same Monte Carlo again on the same workers, whose compiled
+programs are kept. ``overhead_per_shard_s`` = (wall x workers - seconds the shards spent flying) /
+shards: scheduling, transfer and idle time per shard. Every case's per-episode results are checked
+bit-identical to the in-process default run.
+
+Usage: python bench/monte_carlo_backends.py [--quick]
+"""
+
+import os
+import sys
+
+os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
+
+import time  # noqa: E402
+
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+
+import asteroid_gnc  # noqa: E402
+
+asteroid_gnc.enable_x64()
+from asteroid_gnc.config import make_config  # noqa: E402
+from asteroid_gnc.env import Env  # noqa: E402
+from asteroid_gnc.evaluation import block_plan, monte_carlo  # noqa: E402
+from asteroid_gnc.policies import make_policy  # noqa: E402
+
+
+def same(a, b):
+    return all(np.array_equal(a[k], b[k]) for k in a if isinstance(a[k], np.ndarray) and k != "shard_wall_s")
+
+
+def main():
+    quick = "--quick" in sys.argv
+    n = 500 if quick else 2000
+    cfg = make_config("paper", dtype="float64")
+    env = Env(cfg)
+    pol = make_policy("compact", env, mode="greedy")
+    print(f"# jax {jax.__version__}, backend {jax.default_backend()}, {jax.local_device_count()} devices, "
+          f"{os.cpu_count()} cpus; compact greedy on paper, float64, seed 0")  # fmt: skip
+    ref = monte_carlo(env, pol, n, seed=0, progress=False)
+    size, blocks = block_plan(n)
+    base = ref["wall_s"]
+    print(f"monte_carlo backend=inprocess block={size} blocks={blocks} episodes={n} wall_s={base:.1f} "
+          f"episodes_per_s={n / base:.1f} env_steps={ref['env_steps']} (default plan)")  # fmt: skip
+    one = monte_carlo(env, pol, n, seed=0, progress=False, block=n // 2)
+    print(f"monte_carlo backend=inprocess block={n // 2} blocks=2 episodes={n} wall_s={one['wall_s']:.1f} "
+          f"episodes_per_s={n / one['wall_s']:.1f} speed_vs_default={base / one['wall_s']:.2f} "
+          "(one block per device)")  # fmt: skip
+    import ray
+
+    from asteroid_gnc.distributed import monte_carlo_ray
+
+    t0 = time.perf_counter()
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
+    init_s = time.perf_counter() - t0
+    try:
+        for label in ("cold", "warm"):
+            r = monte_carlo_ray(cfg, "compact", n, seed=0, act="greedy", progress=False)
+            w = r["wall_s"]
+            over = (w * r["workers"] - float(np.sum(r["shard_wall_s"]))) / r["shards"]
+            print(f"monte_carlo backend=ray {label} workers={r['workers']} block={size} shards={r['shards']} "
+                  f"episodes={n} wall_s={w:.1f} episodes_per_s={n / w:.1f} speed_vs_inprocess={base / w:.2f} "
+                  f"overhead_per_shard_s={over:.2f} identical={same(ref, r)}"
+                  + (f" (ray.init {init_s:.1f} s not included)" if label == "cold" else ""))  # fmt: skip
+    finally:
+        ray.shutdown()
+
+
+if __name__ == "__main__":
+    main()
