@@ -219,22 +219,28 @@ def load_campaign(name_or_path: str, episodes: int | None = None) -> Campaign:
 
 
 def _check_policy(name: str) -> None:
-    from .policies import REGISTRY
+    from .policies import REGISTRY, policy_file
     from .policies.trained import shipped_names
 
     if name in REGISTRY or name in shipped_names():
         return
-    if (name.endswith(".npz") or name.split(":")[0].endswith(".py")) and os.path.isfile(name.split(":")[0]):
-        return
-    raise ValueError(f"unknown policy {name!r} (a registered or shipped name, a .npz or a file.py[:factory])")
+    path = policy_file(name)
+    if path is None:
+        raise ValueError(
+            f"unknown policy {name!r} (a registered or shipped name, a .npz, a file.py[:factory] or sb3:MODEL.zip)"
+        )
+    if not os.path.isfile(path):
+        raise ValueError(f"policy file {path!r} does not exist")
 
 
 def cell_key(c: Campaign, cell: Cell, block: int | None) -> str:
     """What decides a cell's episodes, hashed: a stored cell with this key is that cell's result."""
+    from .policies import policy_file
+
     pol = cell.policy
-    digest = None
-    if os.path.isfile(pol.split(":")[0]):
-        with open(pol.split(":")[0], "rb") as f:
+    digest, path = None, policy_file(pol)
+    if path is not None and os.path.isfile(path):
+        with open(path, "rb") as f:
             digest = hashlib.sha256(f.read()).hexdigest()
     doc = {
         "policy": pol,

@@ -84,24 +84,30 @@ def ray_session(address: str | None = None, num_cpus: int | None = None):
 
 
 def _policy_payload(policy: str) -> tuple[str, bytes | None]:
-    """(name, bytes): a policy file's contents travel with the task (workers may be on other nodes)."""
-    if policy.endswith(".npz") and os.path.isfile(policy):
-        with open(policy, "rb") as f:
-            return os.path.basename(policy), f.read()
+    """(name, bytes): a policy file's contents (``.npz``, ``sb3:model.zip``) travel with the task, as
+    workers may be on other nodes (a ``file.py`` policy is read from the same path on every node)."""
+    from .policies import policy_file
+
+    path = policy_file(policy)
+    if path is not None and not path.split(":")[0].endswith(".py") and os.path.isfile(path):
+        with open(path, "rb") as f:
+            return ("sb3:" if policy.startswith("sb3:") else "") + os.path.basename(path), f.read()
     return policy, None
 
 
 def _worker_policy(policy: str, payload: bytes | None) -> str:
+    """In a worker: the policy name, with a travelling file written to this node's temporary folder."""
     if payload is None:
         return policy
+    prefix, base = ("sb3:", policy[4:]) if policy.startswith("sb3:") else ("", policy)
     digest = hashlib.sha256(payload).hexdigest()[:16]
-    path = os.path.join(tempfile.gettempdir(), f"asteroid-gnc-policy-{digest}-{policy}")
+    path = os.path.join(tempfile.gettempdir(), f"asteroid-gnc-policy-{digest}-{base}")
     if not os.path.isfile(path):
-        fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), suffix=".npz")
+        fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), suffix=os.path.splitext(base)[1])
         with os.fdopen(fd, "wb") as f:
             f.write(payload)
         os.replace(tmp, path)
-    return path
+    return prefix + path
 
 
 def fly_blocks(cfg: EnvConfig, policy: str, act: str, payload: bytes | None, seed: int, block: int, blocks, chunk: int):

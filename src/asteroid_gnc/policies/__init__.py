@@ -49,6 +49,18 @@ def _from_file(spec: str, env):
     return pol
 
 
+def policy_file(name: str) -> str | None:
+    """The file a policy name points to (``x.npz``, ``file.py[:factory]``, ``sb3:model.zip``), None for
+    a registered or shipped name."""
+    if name.startswith("sb3:"):
+        return name[4:]
+    if name.endswith(".npz"):
+        return name
+    if name.split(":")[0].endswith(".py"):
+        return name.split(":")[0]
+    return None
+
+
 def observation_overrides(name: str) -> dict:
     """The observation-model fields (``env.OBSERVATION_FIELDS``) a trained policy was trained with,
     as ``{"reward.v0_ms": ..., ...}`` overrides (the defaults where its training changed none), and for
@@ -88,17 +100,22 @@ def flight_config(policy: str, preset: str = "paper", overrides: dict | None = N
 
 def make_policy(name: str, env: Env, mode: str = "sample"):
     """A registered policy by name (see ``REGISTRY``), a shipped trained policy (``paper``, ...),
-    a policy file or training checkpoint (``.npz``), or ``file.py[:factory]`` returning one.
+    a policy file or training checkpoint (``.npz``), ``file.py[:factory]`` returning one, or
+    ``sb3:MODEL.zip``, a saved sb3-contrib RecurrentPPO model (:mod:`.integrations.sb3`).
     ``mode`` (trained policies): ``sample`` (as trained) or ``greedy`` (fire where the mean > 0)."""
     from .trained import TrainedPolicy, shipped_names
 
     if name in REGISTRY:
         return REGISTRY[name](env)
+    if name.startswith("sb3:"):
+        from ..integrations.sb3 import SB3RecurrentPolicy
+
+        return SB3RecurrentPolicy(name[4:], env, mode=mode)
     if name.split(":")[0].endswith(".py"):
         return _from_file(name, env)
     if name.endswith(".npz") or name in shipped_names():
         return TrainedPolicy(name, env, mode=mode)
     raise ValueError(
         f"unknown policy {name!r}; allowed: {', '.join(sorted(REGISTRY) + shipped_names())}, "
-        "a policy or checkpoint .npz, or a file.py[:factory]"
+        "a policy or checkpoint .npz, a file.py[:factory], or sb3:MODEL.zip (a saved sb3-contrib RecurrentPPO)"
     )
