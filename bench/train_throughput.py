@@ -45,6 +45,8 @@ def main():
     ap.add_argument("--variant", action="append", default=None)
     a = ap.parse_args()
     sets = _sets(a.set)
+    print(f"# jax {jax.__version__}, backend {jax.default_backend()}, {jax.local_device_count()} devices, "
+          f"{os.cpu_count()} cpus", flush=True)  # fmt: skip
     variants = a.variant if a.variant else [None]
     for arch in a.arch:
         runs = []

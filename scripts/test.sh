@@ -9,8 +9,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ./scripts/setup.sh test
-.venv/bin/ruff check src tests bench scripts
-.venv/bin/ruff format --check src tests bench scripts
+.venv/bin/ruff check src tests bench scripts examples
+.venv/bin/ruff format --check src tests bench scripts examples
 if [ -z "${ASTEROID_GNC_TEST_CACHE:-}" ]; then
   ASTEROID_GNC_TEST_CACHE="$(mktemp -d -t asteroid-gnc-xla-XXXXXX)"
   trap 'rm -rf "$ASTEROID_GNC_TEST_CACHE"' EXIT
