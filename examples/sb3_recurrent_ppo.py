@@ -8,8 +8,13 @@ The environment is :class:`asteroid_gnc.integrations.sb3.SB3VecEnv` over preset 
 paper's Table 3-5 ranges, as our own learner trains on): 64 episodes stepped by one jitted call. The
 hyper-parameters follow our learner where SB3 has the same knob (discount 0.95, GAE 0.98, 60-step
 sequences, 4 epochs, clip 0.2, entropy 0); the network is SB3's default MlpLstmPolicy with a
-64-unit LSTM. A JSONL line per rollout (env-steps, wall time, episodes and their good-landing share)
+64-unit LSTM. A JSONL line per rollout (env-steps, wall time, episodes ended and the share that landed)
 goes to ``OUT.log.jsonl``.
+
+Budget, measured on the 2-core development machine: 1 M env-steps take ~16 min (1,000-1,800
+env-steps/s) and the model does not land yet (0.00 % good landing on 1,000 episodes; our learner,
+also at 0 % after 1 M env-steps, reaches 98 % at 20 M in 10-15 min). docs/distributed.md has the
+comparison and its commands.
 """
 
 import argparse

@@ -12,29 +12,44 @@ import pytest
 from asteroid_gnc import cli
 from asteroid_gnc.integrations.sb3 import SB3RecurrentPolicy, SB3VecEnv, read_sb3_model
 
+SHORT = {"task.time_limit_s": 150.0}  # 70 guidance steps: every episode ends within the tests' horizons
+
 
 @pytest.fixture(scope="module")
-def model_path(tmp_path_factory):
+def venv():  # one environment for the module: one compiled step
+    return SB3VecEnv(6, preset="paper-train", seed=0, **SHORT)
+
+
+@pytest.fixture(scope="module")
+def model_path(tmp_path_factory, venv):
     from sb3_contrib import RecurrentPPO
 
-    venv = SB3VecEnv(8, preset="paper-train", seed=0)
-    model = RecurrentPPO("MlpLstmPolicy", venv, n_steps=60, batch_size=240, n_epochs=1, seed=0, device="cpu",
+    model = RecurrentPPO("MlpLstmPolicy", venv, n_steps=60, batch_size=180, n_epochs=1, seed=0, device="cpu",
                          policy_kwargs={"lstm_hidden_size": 16, "n_lstm_layers": 2})  # fmt: skip
-    model.learn(960)  # two rollouts and updates: a few thousand steps' worth of the real loop
-    assert model.num_timesteps == 960
+    model.learn(720)  # two rollouts and updates, episodes ending and restarting within them
+    assert model.num_timesteps == 720
     path = str(tmp_path_factory.mktemp("sb3") / "model.zip")
     model.save(path)
     return path
 
 
-def test_vec_env_is_seeded_and_hands_out_terminal_observations():
-    a, b = SB3VecEnv(4, seed=3, **{"task.time_limit_s": 120.0}), SB3VecEnv(4, seed=3, **{"task.time_limit_s": 120.0})
-    oa, ob = a.reset(), b.reset()
-    assert oa.shape == (4, 13) and oa.dtype == np.float32 and np.array_equal(oa, ob)
+def test_vec_env_is_seeded_and_hands_out_terminal_observations(venv):
+    a = venv
+    a.seed(3)
+    oa = a.reset()
+    a.step_async(np.ones((6, 12), int))
+    a.step_wait()
+    a.seed(3)
+    ob = a.reset()
+    assert oa.shape == (6, 13) and oa.dtype == np.float32 and np.array_equal(oa, ob)
+    a.seed(4)
+    assert not np.array_equal(a.reset(), oa)
+    a.seed(3)
+    a.reset()
     assert a.action_space.nvec.tolist() == [2] * 12
     ends = 0
-    for t in range(60):  # the 120 s limit (55 guidance steps) truncates every episode
-        act = np.full((4, 12), t % 2)
+    for t in range(75):  # the 150 s limit (70 guidance steps) truncates every episode still running
+        act = np.full((6, 12), t % 2)
         a.step_async(act)
         obs, r, done, infos = a.step_wait()
         assert r.dtype == np.float32 and done.dtype == bool and np.all(np.isfinite(r))
@@ -42,27 +57,28 @@ def test_vec_env_is_seeded_and_hands_out_terminal_observations():
             ends += 1
             assert infos[i]["terminal_observation"].shape == (13,)
             assert infos[i]["TimeLimit.truncated"] == (infos[i]["cause"] == "time_limit")
-    assert ends >= 4
+    assert ends >= 6
 
 
-def test_jax_policy_equals_sb3_forward_pass_across_episode_restarts(model_path):
+def test_jax_policy_equals_sb3_forward_pass_across_episode_restarts(model_path, venv):
     from sb3_contrib import RecurrentPPO
 
     model = RecurrentPPO.load(model_path, device="cpu")
     pol = SB3RecurrentPolicy(model_path, mode="greedy")
     assert pol.info["lstm_layers"] == 2 and pol.info["lstm_hidden"] == 16 and pol.info["action"] == "two-way"
-    venv = SB3VecEnv(6, seed=11, **{"task.time_limit_s": 150.0})
+    venv.seed(11)
     obs, state, starts = venv.reset(), None, np.ones(6, bool)
     carry = pol.init(jax.random.PRNGKey(0), 6)
+    logits, act = jax.jit(pol.logits), jax.jit(pol.act)
     import torch
 
     zero = np.zeros((2, 6, 16), np.float32)
-    for _ in range(90):  # past the 150 s limit: every episode restarts once
+    for _ in range(80):  # past the 150 s limit: every episode restarts at least once
         before = (zero, zero) if state is None else state
         a_sb3, state = model.predict(obs, state=state, episode_start=starts, deterministic=True)
         carry = tuple(jnp.where(jnp.asarray(starts)[:, None, None], 0.0, x) for x in carry[:2]) + carry[2:]
-        _, _, z = pol.logits(carry[0], carry[1], jnp.asarray(obs))
-        carry, a_jax = pol.act(carry, jnp.asarray(obs))
+        _, _, z = logits(carry[0], carry[1], jnp.asarray(obs))
+        carry, a_jax = act(carry, jnp.asarray(obs))
         assert np.array_equal(np.asarray(a_jax), a_sb3)
         np.testing.assert_allclose(np.asarray(carry[0]).transpose(1, 0, 2), state[0], atol=2e-6)
         with torch.no_grad():  # the on - off logit of every thruster, from SB3's own distribution
@@ -80,7 +96,7 @@ def test_jax_policy_equals_sb3_forward_pass_across_episode_restarts(model_path):
 def test_sb3_model_flies_in_the_harness_by_name(model_path, tmp_path, capsys):
     out = tmp_path / "r.json"
     code = cli.main(["evaluate", "--policy", f"sb3:{model_path}", "--act", "greedy", "--episodes", "3",
-                     "--set", "task.time_limit_s=300", "--json", str(out), "--quiet"])  # fmt: skip
+                     "--set", "task.time_limit_s=150", "--json", str(out), "--quiet"])  # fmt: skip
     assert code == 0
     doc = json.loads(out.read_text())
     assert doc["policy"] == f"sb3:{model_path}" and sum(doc["causes"].values()) == 3

@@ -269,6 +269,15 @@ def run_campaign(
     """Fly every cell not yet stored in ``out_dir/cells``; returns one record per cell (file order):
     the cell, its summary (:func:`.evaluation.summarize`), whether it was flown now and the stored
     document (``doc``: also env-steps, mean return over every episode, wall time, backend)."""
+    if backend == "ray":  # one Ray for every cell: its workers (JAX imported) serve them all
+        from .distributed import ray_session
+
+        with ray_session(address, workers):
+            return _run_cells(c, out_dir, backend, address, block, workers, progress, log)
+    return _run_cells(c, out_dir, backend, address, block, workers, progress, log)
+
+
+def _run_cells(c, out_dir, backend, address, block, workers, progress, log) -> list[dict]:
     from .env import Env
     from .evaluation import monte_carlo, summarize
     from .learning.checkpoint import atomic_write_bytes, dumps_strict
