@@ -111,7 +111,10 @@ def gravity_cost(dtype, form, n=4096, reps=200):
 
 def main():
     quick = "--quick" in sys.argv
-    print(f"# jax {jax.__version__}, backend {jax.default_backend()}, {jax.local_device_count()} devices, {os.cpu_count()} cpus", flush=True)
+    print(
+        f"# jax {jax.__version__}, backend {jax.default_backend()}, {jax.local_device_count()} devices, {os.cpu_count()} cpus",
+        flush=True,
+    )
     for dtype in ("float32", "float64"):
         for form in ("prolate", "general"):
             gravity_cost(dtype, form)
