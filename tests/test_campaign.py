@@ -58,6 +58,12 @@ def test_shipped_campaigns_load_and_expand():
         (GRID.replace("episodes = 3", "episodes = 0"), "episodes"),
         ('policies = ["null"]\n[[case]]\nname = "a"\n[[case]]\nname = "a"\n', "distinct"),
         ("episodes = [\n", "not valid TOML"),
+        (
+            GRID.replace("values = [200.0, 300.0]", 'values = [200.0, 300.0]\nlabels = ["a", "a"]'),
+            "labels must be distinct",
+        ),
+        (GRID.replace('"time_limit_s"', '"sim.dtype"'), "sim.dtype is the campaign's own"),
+        (GRID.replace("seed = 5", "seed = 4294967296"), "at most 2**31 - 1"),
     ],
 )
 def test_bad_campaign_files_are_refused_when_loaded(tmp_path, text, said):

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from asteroid_gnc import cli
-from asteroid_gnc.integrations.sb3 import SB3RecurrentPolicy, SB3VecEnv, read_sb3_model
+from asteroid_gnc.integrations.sb3 import SB3RecurrentPolicy, SB3VecEnv, read_sb3_model, read_torch_state_dict
 
 SHORT = {"task.time_limit_s": 150.0}  # 70 guidance steps: every episode ends within the tests' horizons
 
@@ -100,6 +100,51 @@ def test_sb3_model_flies_in_the_harness_by_name(model_path, tmp_path, capsys):
     assert code == 0
     doc = json.loads(out.read_text())
     assert doc["policy"] == f"sb3:{model_path}" and sum(doc["causes"].values()) == 3
+
+
+def test_an_unsupported_activation_is_refused(model_path, tmp_path):
+    with zipfile.ZipFile(model_path) as z:
+        entries = {n: z.read(n) for n in z.namelist()}
+    data = json.loads(entries["data"])
+    assert read_sb3_model(model_path)[1]["activation"] == "tanh"
+    for name, ok in (("ReLU", True), ("LeakyReLU", False), ("Tanhshrink", False)):
+        data["policy_kwargs"]["activation_fn"] = f"<class 'torch.nn.modules.activation.{name}'>"
+        path = tmp_path / f"{name}.zip"
+        with zipfile.ZipFile(path, "w") as z:
+            for n, b in entries.items():
+                z.writestr(n, json.dumps(data) if n == "data" else b)
+        if ok:
+            assert read_sb3_model(str(path))[1]["activation"] == "relu"
+        else:
+            with pytest.raises(ValueError, match="not supported"):
+                read_sb3_model(str(path))
+
+
+def test_state_dict_reader_equals_torch_and_runs_nothing(tmp_path):
+    import io
+    import os
+
+    import torch
+
+    sd = {"w": torch.randn(3, 4), "t": torch.randn(4, 3).t(), "i": torch.arange(5), "s": torch.tensor(2.5)}
+    buf = io.BytesIO()
+    torch.save(sd, buf)
+    got = read_torch_state_dict(buf.getvalue())
+    ref = torch.load(io.BytesIO(buf.getvalue()), weights_only=True)  # PyTorch's own reader, as the reference
+    assert set(got) == set(ref)
+    for k in ref:
+        assert got[k].shape == tuple(ref[k].shape) and np.array_equal(got[k], ref[k].numpy()), k
+    marker = tmp_path / "pwned"
+
+    class Evil:
+        def __reduce__(self):
+            return (os.system, (f"touch {marker}",))
+
+    buf = io.BytesIO()
+    torch.save({"w": torch.zeros(2), "x": Evil()}, buf)
+    with pytest.raises(ValueError, match="not a plain state dict"):
+        read_torch_state_dict(buf.getvalue())
+    assert not marker.exists()
 
 
 def test_files_that_are_not_sb3_models_are_refused(tmp_path):

@@ -29,9 +29,10 @@ or a list of named cases (heat-map rows; columns: the policies)::
 
 Every cell's config is built and checked when the file is loaded, before anything flies. A cell's
 summary is written to ``OUT/cells/<key>.json`` (atomically) as soon as it is done; ``key`` hashes
-what decides its episodes (policy and its file contents, act, preset, overrides, episodes, seed,
-dtype, block), so a rerun of the same command skips the cells already flown and a changed cell is
-flown again.
+what decides its episodes (policy and its file's contents, shipped policies included, act, preset,
+overrides, episodes, seed, dtype, block, the package version), so a rerun of the same command skips
+the cells already flown and a changed cell is flown again. A change of the simulator within one
+package version is not seen: give such a campaign a fresh ``--out``.
 """
 
 from __future__ import annotations
@@ -139,6 +140,8 @@ def load_campaign(name_or_path: str, episodes: int | None = None) -> Campaign:
         raise CampaignError(f"{path}: {e}") from None
     n = _int(path, "episodes", d.get("episodes", 1000) if episodes is None else episodes, 1)
     seed = _int(path, "seed", d.get("seed", 0), 0)
+    if seed > 2**31 - 1:
+        raise CampaignError(f"{path}: seed = {seed}: at most 2**31 - 1")
     dtype = d.get("dtype", "float64")
     if dtype not in ("float32", "float64"):
         raise CampaignError(f"{path}: dtype = {dtype!r}: allowed float32, float64")
@@ -175,7 +178,10 @@ def load_campaign(name_or_path: str, episodes: int | None = None) -> Campaign:
             labels = ax.get("labels", [_label(v) for v in vals])
             if not (isinstance(labels, list) and len(labels) == len(vals)):
                 raise CampaignError(f"{path}: axis {i + 1}: labels must be a list as long as values")
-            parsed.append((qualified(str(ax["field"]), f"axis {i + 1}"), vals, [str(x) for x in labels]))
+            labels = [str(x) for x in labels]
+            if len(set(labels)) != len(labels):
+                raise CampaignError(f"{path}: axis {i + 1}: labels must be distinct, got {labels} (give 'labels')")
+            parsed.append((qualified(str(ax["field"]), f"axis {i + 1}"), vals, labels))
         row_name = parsed[0][0]
         col_name = parsed[1][0] if len(parsed) == 2 else "policy"
         rows = tuple(parsed[0][2])
@@ -204,6 +210,9 @@ def load_campaign(name_or_path: str, episodes: int | None = None) -> Campaign:
         rows, cols = tuple(g[0] for g in groups), tuple(policies)
         if len(set(rows)) != len(rows):
             raise CampaignError(f"{path}: case names must be distinct")
+    for _, _, _, over in groups:
+        if any(k == "sim.dtype" for k, _ in over):
+            raise CampaignError(f"{path}: sim.dtype is the campaign's own 'dtype', not an override")
     cells = []
     for row, col, pre, over in groups:
         for pol in policies:
@@ -235,14 +244,19 @@ def _check_policy(name: str) -> None:
 
 def cell_key(c: Campaign, cell: Cell, block: int | None) -> str:
     """What decides a cell's episodes, hashed: a stored cell with this key is that cell's result."""
+    from . import __version__
     from .policies import policy_file
+    from .policies.trained import shipped_names, shipped_path
 
     pol = cell.policy
     digest, path = None, policy_file(pol)
+    if path is None and pol in shipped_names():
+        path = shipped_path(pol)  # a re-shipped policy of the same name is another policy
     if path is not None and os.path.isfile(path):
         with open(path, "rb") as f:
             digest = hashlib.sha256(f.read()).hexdigest()
     doc = {
+        "version": __version__,
         "policy": pol,
         "policy_sha256": digest,
         "act": c.act,
@@ -336,6 +350,11 @@ COLUMNS = (
 )  # fmt: skip
 
 
+def _num(x) -> float:
+    """A statistic as a float: NaN where there is none (stored cells hold null for NaN)."""
+    return float("nan") if x is None else float(x)
+
+
 def _table_rows(c: Campaign, records: list[dict]) -> list[dict]:
     rows = []
     for r in records:
@@ -355,11 +374,11 @@ def _table_rows(c: Campaign, records: list[dict]) -> list[dict]:
                 "good_landing_aim_pct": s["good_landing_aim_pct"],
                 "aim_ci95_lo": s["good_landing_aim_ci95"][0],
                 "aim_ci95_hi": s["good_landing_aim_ci95"][1],
-                "position_cm_mean": s["terminal_position_cm"]["mean"],
-                "position_cm_max": s["terminal_position_cm"]["max"],
-                "speed_cms_mean": s["terminal_velocity_cms"]["mean"],
-                "speed_cms_max": s["terminal_velocity_cms"]["max"],
-                "fuel_kg_mean": s["fuel_kg"]["mean"],
+                "position_cm_mean": _num(s["terminal_position_cm"]["mean"]),
+                "position_cm_max": _num(s["terminal_position_cm"]["max"]),
+                "speed_cms_mean": _num(s["terminal_velocity_cms"]["mean"]),
+                "speed_cms_max": _num(s["terminal_velocity_cms"]["max"]),
+                "fuel_kg_mean": _num(s["fuel_kg"]["mean"]),
                 "failures": ", ".join(f"{k} {v}" for k, v in fails.items()) or "none",
             }
         )
@@ -432,13 +451,15 @@ def plot_heatmap(c: Campaign, records: list[dict], path: str) -> str:
     fig, axs = plt.subplots(
         1, len(panels), figsize=(width, 2.0 + 0.5 * len(c.rows)), squeeze=False, layout="constrained"
     )
+    lowest = min((r["summary"]["good_landing_pct"] for r in records), default=100.0)
+    vmin = min(90.0, lowest)  # one colour scale for every panel (the colorbar's)
     for ax, pol in zip(axs[0], panels):
         grid = np.full((len(c.rows), len(c.cols)), np.nan)
         for r in records:
             cell = r["cell"]
             if pol is None or cell.policy == pol:
                 grid[c.rows.index(cell.row), c.cols.index(cell.col)] = r["summary"]["good_landing_pct"]
-        im = ax.imshow(grid, cmap="viridis", vmin=min(90.0, np.nanmin(grid)), vmax=100.0, aspect="auto")
+        im = ax.imshow(grid, cmap="viridis", vmin=vmin, vmax=100.0, aspect="auto")
         for (i, j), v in np.ndenumerate(grid):
             if v == v:
                 ax.text(j, i, f"{v:.1f}", ha="center", va="center", color="w" if v < 97 else "k", fontsize=8)

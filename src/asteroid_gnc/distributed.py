@@ -89,7 +89,9 @@ def _policy_payload(policy: str) -> tuple[str, bytes | None]:
     from .policies import policy_file
 
     path = policy_file(policy)
-    if path is not None and not path.split(":")[0].endswith(".py") and os.path.isfile(path):
+    if path is not None and path.endswith(".py"):  # the file, by its absolute path on every node
+        return os.path.abspath(path) + policy[len(path) :], None
+    if path is not None and os.path.isfile(path):
         with open(path, "rb") as f:
             return ("sb3:" if policy.startswith("sb3:") else "") + os.path.basename(path), f.read()
     return policy, None
@@ -112,7 +114,7 @@ def _worker_policy(policy: str, payload: bytes | None) -> str:
 
 def fly_blocks(cfg: EnvConfig, policy: str, act: str, payload: bytes | None, seed: int, block: int, blocks, chunk: int):
     """In a worker: the per-episode columns of ``blocks`` (see :class:`.evaluation.BlockRunner`), the
-    seconds spent flying them and the worker's process id."""
+    seconds spent flying them and the worker's (host, process id)."""
     from .env import Env
     from .evaluation import BlockRunner
     from .policies import make_policy
@@ -124,7 +126,7 @@ def fly_blocks(cfg: EnvConfig, policy: str, act: str, payload: bytes | None, see
         _RUNNERS[key] = BlockRunner(env, make_policy(_worker_policy(policy, payload), env, mode=act), block, chunk)
     t0 = time.perf_counter()
     cols = _RUNNERS[key].run(seed, blocks)
-    return cols, time.perf_counter() - t0, os.getpid()
+    return cols, time.perf_counter() - t0, (socket.gethostname(), os.getpid())
 
 
 def monte_carlo_ray(
@@ -168,7 +170,11 @@ def monte_carlo_ray(
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
             for ref in done:
-                results[refs[ref]] = ray.get(ref)
+                try:
+                    results[refs[ref]] = ray.get(ref)
+                except ray.exceptions.RayError as e:  # a shard that failed past its retries: nothing merged
+                    bar.close()
+                    raise RuntimeError(f"shard {refs[ref]} (block of {size} episodes) failed on Ray: {e}") from None
             bar.update(len(results), f"shards {len(results)}/{nblocks}")
         bar.close()
     parts = [results[b][0] for b in range(nblocks)]

@@ -192,6 +192,8 @@ class BlockRunner:
         """Per-episode NumPy arrays (see :func:`monte_carlo`) of the episodes of ``blocks`` of ``seed``,
         block after block in the order given (``len(blocks) * block`` episodes)."""
         blocks = [int(b) for b in blocks]
+        if not blocks:
+            raise ValueError("no blocks to fly")
         d, env = self.devices, self.env
         parts = []
         for r in range(0, len(blocks), d):

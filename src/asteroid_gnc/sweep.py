@@ -3,7 +3,7 @@ in this process one after another or as Ray tasks (one per ``cpus_per_run`` core
 one table of what each run's validation chose.
 
 A run is resumable as a recipe is: the same command continues every unfinished run from its last
-checkpoint and skips the finished ones (a run folder holds one recipe and seed; another recipe or
+checkpoint and does not train the finished ones again (their validation is recomputed, deterministically) (a run folder holds one recipe and seed; another recipe or
 seed in it is refused). On Ray, a task whose worker dies is retried and resumes from the checkpoint
 it had written. A run that fails is reported in its row (``status``) and does not stop the others.
 
@@ -72,13 +72,18 @@ def run_sweep(
     for r in recipes:
         rec = load_recipe(r)  # RecipeError now, not after hours
         for s in seeds:
-            runs.append((rec.path, int(s), os.path.join(out_dir, f"{rec.name}-seed{s}")))
-    if len({d for _, _, d in runs}) != len(runs):
-        raise ValueError("two runs of the sweep share a folder (a recipe or seed given twice)")
+            runs.append((rec.path, int(s), os.path.join(out_dir, f"{rec.name}-seed{s}"), rec.name))
+    folders = [d for _, _, d, _ in runs]
+    twice = sorted({os.path.basename(d) for d in folders if folders.count(d) > 1})
+    if twice:
+        raise ValueError(
+            f"two runs of the sweep share a folder ({', '.join(twice)}): a seed given twice, or two recipes "
+            "with the same name"
+        )
     os.makedirs(out_dir, exist_ok=True)
     if backend != "ray":
         rows = []
-        for i, (p, s, d) in enumerate(runs):
+        for i, (p, s, d, _) in enumerate(runs):
             log(f"[{i + 1}/{len(runs)}] {os.path.basename(d)}: training")
             rows.append(train_one(p, s, d))
             log(f"[{i + 1}/{len(runs)}] {os.path.basename(d)}: {_brief(rows[-1])}")
@@ -86,8 +91,17 @@ def run_sweep(
     from .distributed import MAX_RETRIES, ray_session
 
     with ray_session(address) as ray:
+        nodes = [n["Resources"] for n in ray.nodes() if n.get("Alive")]
+        if not any(r.get("CPU", 0) >= cpus_per_run and r.get("GPU", 0) >= gpus_per_run for r in nodes):
+            raise ValueError(
+                f"no Ray node has {cpus_per_run} CPUs and {gpus_per_run} GPUs for one run (nodes: "
+                + "; ".join(f"{r.get('CPU', 0):g} CPUs, {r.get('GPU', 0):g} GPUs" for r in nodes)
+                + "): the tasks could never start"
+            )
         env_vars = {"JAX_ENABLE_X64": "0"}
-        if not gpus_per_run:
+        if gpus_per_run:  # runs may share a GPU: each allocates what it needs, not 75 % of it
+            env_vars["XLA_PYTHON_CLIENT_PREALLOCATE"] = "false"
+        else:
             env_vars["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={cpus_per_run}"
         task = ray.remote(train_one).options(
             num_cpus=cpus_per_run,
@@ -96,7 +110,7 @@ def run_sweep(
             runtime_env={"env_vars": env_vars},
             name="asteroid_gnc.train_one",
         )
-        refs = {task.remote(p, s, os.path.abspath(d)): i for i, (p, s, d) in enumerate(runs)}
+        refs = {task.remote(p, s, os.path.abspath(d)): i for i, (p, s, d, _) in enumerate(runs)}
         rows: list[dict | None] = [None] * len(runs)
         pending = list(refs)
         while pending:
@@ -106,8 +120,8 @@ def run_sweep(
                 try:
                     rows[i] = ray.get(ref)
                 except Exception as e:  # the task could not run (worker lost past its retries, ...)
-                    p, s, d = runs[i]
-                    rows[i] = {"recipe": os.path.basename(p)[:-5], "seed": s, "run": d, "status": f"failed: {e}"}
+                    _, s, d, name = runs[i]
+                    rows[i] = {"recipe": name, "seed": s, "run": d, "status": f"failed: {e}"}
                 log(
                     f"[{sum(r is not None for r in rows)}/{len(runs)}] {os.path.basename(runs[i][2])}: {_brief(rows[i])}"
                 )

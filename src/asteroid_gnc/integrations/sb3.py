@@ -17,9 +17,9 @@ the Monte Carlo harness.
   fires where z > 0 (SB3's ``deterministic=True``), sampled fires with probability sigmoid(z), drawn
   from the episode's own key.
 
-The model file is read without unpickling anything: ``policy.pth`` through ``torch.load(...,
-weights_only=True)`` (tensors only) and the ``data`` entry as plain JSON, whose pickled fields are not
-decoded. The architecture is read from the weights' shapes and checked (13 observations, 12 thrusters,
+The model file is read without unpickling anything and without PyTorch: ``policy.pth`` by
+:func:`read_torch_state_dict` (the pickle stream walked opcode by opcode, nothing executed, tensors
+only) and the ``data`` entry as plain JSON, whose pickled fields are not decoded. The architecture is read from the weights' shapes and checked (13 observations, 12 thrusters,
 no custom feature extractor); the activation is read from the JSON's readable ``policy_kwargs`` and
 must be ``Tanh`` (SB3's default) or ``ReLU``.
 """
@@ -31,6 +31,7 @@ import json
 import os
 import re
 import zipfile
+from pickletools import genops
 from typing import TYPE_CHECKING, Any
 
 import jax
@@ -106,27 +107,129 @@ class SB3VecEnv(VecEnv):
         return [False] * len(self._get_indices(indices))
 
 
+_TORCH_GLOBALS = {("collections", "OrderedDict"), ("torch._utils", "_rebuild_tensor_v2")}
+_STORAGE_DTYPES = {
+    "FloatStorage": "<f4", "DoubleStorage": "<f8", "HalfStorage": "<f2", "LongStorage": "<i8",
+    "IntStorage": "<i4", "ShortStorage": "<i2", "CharStorage": "i1", "ByteStorage": "u1", "BoolStorage": "?",
+}  # fmt: skip
+
+
+def read_torch_state_dict(pth: bytes, where: str = "policy.pth") -> dict[str, np.ndarray]:
+    """The tensors of a PyTorch state dict file (``torch.save``'s zip format) as NumPy arrays, read
+    without unpickling: the pickle stream is walked opcode by opcode (:func:`pickletools.genops`
+    decodes, it executes nothing) through a small interpreter that builds only dicts, tuples, strings,
+    numbers and tensors, and accepts no global but ``OrderedDict``, ``_rebuild_tensor_v2`` and the
+    storage types. Anything else (a class to construct, a function to call) is a ValueError."""
+    try:
+        z = zipfile.ZipFile(io.BytesIO(pth))
+        names = z.namelist()
+    except zipfile.BadZipFile as e:
+        raise ValueError(f"{where}: not a PyTorch zip file ({e})") from None
+    pkl = [n for n in names if n.endswith("/data.pkl")]
+    if len(pkl) != 1:
+        raise ValueError(f"{where}: not a PyTorch zip file (no data.pkl)")
+    prefix = pkl[0][: -len("data.pkl")]
+    if prefix + "byteorder" in names and z.read(prefix + "byteorder").strip() != b"little":
+        raise ValueError(f"{where}: big-endian tensors are not supported")
+    stack: list = []
+    marks: list[int] = []
+    memo: dict = {}
+    bad = lambda what: ValueError(f"{where}: {what}: not a plain state dict of tensors")  # noqa: E731
+    try:
+        ops = list(genops(z.read(pkl[0])))
+    except ValueError as e:
+        raise ValueError(f"{where}: unreadable pickle stream ({e})") from None
+    for op, arg, _ in ops:
+        n = op.name
+        if n == "PROTO":
+            continue
+        if n == "STOP":
+            break
+        if n == "GLOBAL":
+            mod, name = arg.split(" ", 1)
+            if (mod, name) not in _TORCH_GLOBALS and not (mod == "torch" and name in _STORAGE_DTYPES):
+                raise bad(f"global {mod}.{name}")
+            stack.append(("global", mod, name))
+        elif n in ("BINPUT", "LONG_BINPUT", "PUT", "MEMOIZE"):
+            memo[arg if n != "MEMOIZE" else len(memo)] = stack[-1]
+        elif n in ("BINGET", "LONG_BINGET", "GET"):
+            stack.append(memo[arg])
+        elif n == "MARK":
+            marks.append(len(stack))
+        elif n in ("BINUNICODE", "SHORT_BINUNICODE", "BINUNICODE8", "BININT", "BININT1", "BININT2", "LONG1",
+                   "BINFLOAT", "INT", "LONG"):  # fmt: skip
+            stack.append(arg)
+        elif n in ("NEWFALSE", "NEWTRUE", "NONE"):
+            stack.append({"NEWFALSE": False, "NEWTRUE": True, "NONE": None}[n])
+        elif n == "EMPTY_TUPLE":
+            stack.append(())
+        elif n in ("TUPLE1", "TUPLE2", "TUPLE3"):
+            k = int(n[-1])
+            stack[-k:] = [tuple(stack[-k:])]
+        elif n == "TUPLE":
+            k = marks.pop()
+            stack[k:] = [tuple(stack[k:])]
+        elif n == "EMPTY_DICT":
+            stack.append({})
+        elif n in ("SETITEM", "SETITEMS"):
+            k = len(stack) - 2 if n == "SETITEM" else marks.pop()
+            items, d = stack[k:], stack[k - 1]
+            del stack[k:]
+            if not isinstance(d, dict):
+                raise bad("item set on a non-dict")
+            d.update(zip(items[0::2], items[1::2]))
+        elif n == "BINPERSID":  # ('storage', storage type, key, location, numel)
+            pid = stack.pop()
+            if not (isinstance(pid, tuple) and len(pid) == 5 and pid[0] == "storage"):
+                raise bad("persistent id")
+            raw = z.read(f"{prefix}data/{pid[2]}")
+            stack.append(("storage", np.frombuffer(raw, dtype=_STORAGE_DTYPES[pid[1][2]])[: int(pid[4])]))
+        elif n == "REDUCE":
+            args, fn = stack.pop(), stack.pop()
+            if fn == ("global", "collections", "OrderedDict") and args == ():
+                stack.append({})
+            elif fn == ("global", "torch._utils", "_rebuild_tensor_v2") and isinstance(args, tuple) and len(args) >= 4:
+                (kind, storage), offset, size, stride = args[0], args[1], args[2], args[3]
+                if kind != "storage":
+                    raise bad("tensor without storage")
+                item = storage.itemsize
+                view = np.lib.stride_tricks.as_strided(
+                    storage[offset:], shape=tuple(size), strides=tuple(st * item for st in stride)
+                )
+                stack.append(np.array(view))
+            else:
+                raise bad(f"call of {fn!r}")
+        elif n == "BUILD":  # the state dict's _metadata attribute: not needed
+            stack.pop()
+        else:
+            raise bad(f"pickle opcode {n}")
+    if len(stack) != 1 or not isinstance(stack[0], dict):
+        raise bad("top-level object")
+    return {k: v for k, v in stack[0].items() if isinstance(v, np.ndarray)}
+
+
 def read_sb3_model(path: str) -> tuple[dict[str, np.ndarray], dict]:
     """(actor weights as NumPy arrays, info) of a saved RecurrentPPO ``MlpLstmPolicy`` model, read
     without unpickling (see the module docstring); ValueError naming the file when it is not one."""
     if not os.path.isfile(path):
         raise ValueError(f"SB3 model {path!r} does not exist")
     try:
-        import torch
-    except ImportError:
-        raise RuntimeError("reading an SB3 model needs PyTorch: pip install 'asteroid_gnc[sb3]'") from None
-    try:
         with zipfile.ZipFile(path) as z:
             names = set(z.namelist())
             if "policy.pth" not in names or "data" not in names:
                 raise ValueError(f"{path}: not an SB3 model file (no policy.pth / data entries)")
             data = json.loads(z.read("data").decode())
-            state = torch.load(io.BytesIO(z.read("policy.pth")), map_location="cpu", weights_only=True)
+            pth = z.read("policy.pth")
     except (zipfile.BadZipFile, json.JSONDecodeError, UnicodeDecodeError) as e:
         raise ValueError(f"{path}: not an SB3 model file ({e})") from None
-    except RuntimeError as e:  # torch's refusal of anything but tensors
-        raise ValueError(f"{path}: policy.pth is not plain tensors ({e})") from None
-    sd = {k: v.detach().cpu().numpy() for k, v in state.items() if hasattr(v, "detach")}
+    sd = read_torch_state_dict(pth, f"{path}: policy.pth")
+    try:
+        return _actor_layout(path, sd, data if isinstance(data, dict) else {})
+    except KeyError as e:
+        raise ValueError(f"{path}: policy.pth lacks {e}: not a RecurrentPPO MlpLstmPolicy model") from None
+
+
+def _actor_layout(path: str, sd: dict, data: dict) -> tuple[dict[str, np.ndarray], dict]:
     if any("features_extractor" in k for k in sd):
         raise ValueError(f"{path}: a custom feature extractor is not supported (SB3's FlattenExtractor only)")
     layers = sorted(int(m.group(1)) for k in sd if (m := re.fullmatch(r"lstm_actor\.weight_ih_l(\d+)", k)))
@@ -135,9 +238,10 @@ def read_sb3_model(path: str) -> tuple[dict[str, np.ndarray], dict]:
     mlp = sorted(int(m.group(1)) for k in sd if (m := re.fullmatch(r"mlp_extractor\.policy_net\.(\d+)\.weight", k)))
     kwargs = data.get("policy_kwargs", {})
     act_repr = str(kwargs.get("activation_fn", "")) if isinstance(kwargs, dict) else ""
-    activation = "relu" if "ReLU" in act_repr else "tanh"
-    if act_repr and "ReLU" not in act_repr and "Tanh" not in act_repr:
+    m = re.fullmatch(r"<class 'torch\.nn\.modules\.activation\.(\w+)'>", act_repr)
+    if act_repr and (m is None or m.group(1) not in ("Tanh", "ReLU")):
         raise ValueError(f"{path}: activation {act_repr!r} is not supported (Tanh or ReLU)")
+    activation = "relu" if m is not None and m.group(1) == "ReLU" else "tanh"
     w_in = sd["lstm_actor.weight_ih_l0"]
     out = sd.get("action_net.weight")
     if out is None or w_in.shape[1] != 13 or out.shape[0] not in (12, 24):
@@ -167,6 +271,8 @@ class SB3RecurrentPolicy:
         if mode not in ("greedy", "sample"):
             raise ValueError(f"mode must be 'greedy' or 'sample', got {mode!r}")
         sd, self.info = read_sb3_model(path)
+        if env is not None and env.n_thrusters != 12:
+            raise ValueError(f"{path}: the model commands 12 thrusters, the environment has {env.n_thrusters}")
         self.path, self.mode = path, mode
         f = lambda k: jnp.asarray(sd[k], jnp.float32)  # noqa: E731
         self.lstm = [

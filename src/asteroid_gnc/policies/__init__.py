@@ -89,7 +89,7 @@ def flight_config(policy: str, preset: str = "paper", overrides: dict | None = N
     mode = trained.get("task.target")
     if mode and seeker_kind(sets.get("task.target", mode)) != seeker_kind(mode):
         raise ValueError(
-            f"policy {policy!r} was trained in task mode task.target={mode}; --set "
+            f"policy {policy!r} was trained in task mode task.target={mode}; the override "
             f"task.target={sets['task.target']} would give it another seeker (it flies in its own mode "
             "whatever the preset; aim_point and hover share the virtual seeker)"
         )
