@@ -112,17 +112,9 @@ def load_campaign(name_or_path: str, episodes: int | None = None) -> Campaign:
     ``episodes`` replaces the file's episode count. Every cell's config and policy are checked here."""
     from .config import make_config, qualified_name
     from .policies import flight_config
+    from .recipe import find_toml
 
-    path = name_or_path
-    if not os.path.isfile(path):
-        if os.sep in name_or_path or name_or_path.endswith(".toml"):
-            raise CampaignError(f"{name_or_path}: no such campaign file")
-        path = os.path.join(HERE, f"{name_or_path}.toml")
-        if not os.path.isfile(path):
-            raise CampaignError(
-                f"unknown campaign {name_or_path!r}; shipped campaigns: {', '.join(campaign_names())} "
-                "(or pass a path to a .toml file)"
-            )
+    path = find_toml(name_or_path, HERE, "campaign", campaign_names(), CampaignError)
     with open(path, "rb") as f:
         try:
             d = tomllib.load(f)

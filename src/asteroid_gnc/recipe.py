@@ -123,21 +123,27 @@ def _check_keys(where: str, d: dict, allowed: set):
         raise RecipeError(f"{where}: unknown keys {', '.join(sorted(unknown))}; allowed: {', '.join(sorted(allowed))}")
 
 
+def find_toml(name_or_path: str, folder: str, what: str, shipped: list[str], error: type[Exception]) -> str:
+    """The path of a ``what`` file (recipe, campaign): ``name_or_path`` itself if it is a file, else the
+    shipped ``folder/<name>.toml``; ``error`` (one line naming the shipped ones) if neither exists."""
+    if os.path.isfile(name_or_path):
+        return name_or_path
+    if os.sep in name_or_path or name_or_path.endswith(".toml"):
+        raise error(f"{name_or_path}: no such {what} file")
+    path = os.path.join(folder, f"{name_or_path}.toml")
+    if not os.path.isfile(path):
+        raise error(
+            f"unknown {what} {name_or_path!r}; shipped {what}s: {', '.join(shipped)} (or pass a path to a .toml file)"
+        )
+    return path
+
+
 def load_recipe(name_or_path: str) -> Recipe:
     """Read and check a recipe: a shipped name (:func:`recipe_names`) or a path to a TOML file.
     Every stage's PPO config and environment overrides are validated here, before any training."""
     from .config import make_config, with_overrides
 
-    path = name_or_path
-    if not os.path.isfile(path):
-        if os.sep in name_or_path or name_or_path.endswith(".toml"):
-            raise RecipeError(f"{name_or_path}: no such recipe file")
-        path = os.path.join(HERE, f"{name_or_path}.toml")
-        if not os.path.isfile(path):
-            raise RecipeError(
-                f"unknown recipe {name_or_path!r}; shipped recipes: {', '.join(recipe_names())} "
-                "(or pass a path to a .toml file)"
-            )
+    path = find_toml(name_or_path, HERE, "recipe", recipe_names(), RecipeError)
     with open(path, "rb") as f:
         source = f.read().decode()
     try:
