@@ -1,6 +1,12 @@
 #!/usr/bin/env bash
 # Set everything up, check lint and format (ruff, configured in pyproject.toml), and run the test
-# suite on every core (pytest-xdist). Extra arguments go to pytest (e.g. -n 0, -k name).
+# suite on every core (pytest-xdist).
+#
+#   ./scripts/test.sh          the quick tier: every test not marked long (~8 min on 2 cores)
+#   ./scripts/test.sh --all    both tiers, as CI runs it (.ci/run)
+#   ./scripts/test.sh --long   the long tier alone (tests/conftest.py LONG says what and why)
+#
+# Other arguments go to pytest (e.g. -n 0, -k name).
 #
 # The test processes (the xdist workers and the CLI subprocesses some tests start) share one
 # persistent XLA compilation cache, so a program that several tests build is compiled once per run:
@@ -8,6 +14,11 @@
 # (a rerun with a kept cache is faster still). See tests/conftest.py.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+tier=(-m "not long")
+case "${1:-}" in
+  --all) tier=(); shift ;;
+  --long) tier=(-m long); shift ;;
+esac
 ./scripts/setup.sh test
 .venv/bin/ruff check src tests bench scripts examples
 .venv/bin/ruff format --check src tests bench scripts examples
@@ -16,4 +27,4 @@ if [ -z "${ASTEROID_GNC_TEST_CACHE:-}" ]; then
   trap 'rm -rf "$ASTEROID_GNC_TEST_CACHE"' EXIT
 fi
 export ASTEROID_GNC_TEST_CACHE
-.venv/bin/python -m pytest -n "${TEST_WORKERS:-2}" --durations=15 tests "$@"
+.venv/bin/python -m pytest -n "${TEST_WORKERS:-2}" --durations=15 "${tier[@]}" tests "$@"

@@ -67,7 +67,52 @@ _LONG_FIRST = (
 )
 
 
+# The long tier (marker ``long``): checks that train end to end, start Ray or PyTorch, fly
+# campaign-scale Monte Carlos, or repeat a matrix whose representative the quick tier keeps.
+# ``scripts/test.sh`` runs the quick tier (``-m "not long"``); ``scripts/test.sh --all`` (CI) runs both.
+# Each entry is a node-id prefix and why it is long; a prefix that matches no collected test is an
+# error when the whole suite is collected (a renamed test cannot drop out of the tier unnoticed).
+LONG = {
+    "tests/test_recipe.py::test_recipe_runs": "trains a two-stage recipe, then again with a stop and resume",
+    "tests/test_sweep.py": "trains recipe runs in process and as Ray tasks",
+    "tests/test_sb3.py": "trains sb3-contrib's RecurrentPPO (PyTorch) and flies its model",
+    "tests/test_distributed.py::test_ray_backend": "starts a local Ray cluster and kills a worker",
+    "tests/test_campaign.py::test_cells_are": "flies a campaign's cells, then resumes it",
+    "tests/test_campaign.py::test_campaign_command": "flies a campaign from the command line",
+    "tests/learning/test_ppo.py::test_short_training_run": "12 PPO updates of 64 environments",
+    "tests/learning/test_ppo.py::test_resume_is": "trains three runs to compare a resume bit for bit",
+    "tests/learning/test_ppo.py::test_policy_file_flies": "trains, then flies the policy in three harnesses",
+    "tests/learning/test_ppo.py::test_value_network_width": "trains a run to refuse its checkpoint",
+    "tests/test_fuzz.py::test_random_action_campaign": "100,000 random-thruster episodes over eight cases",
+    "tests/test_fuzz.py::test_valid_numeric": "flies four simulators built from drawn overrides",
+    "tests/test_reports.py": "reproduce and demo: Monte Carlo reports with figures",
+    "tests/test_approach.py": "geometric feasibility over thousands of episodes",
+    # matrices: the quick tier keeps preset paper (both dtypes), one seed, the shipped compact policy
+    **{
+        f"tests/test_env.py::test_reset_and_step_every_preset[{p}-": "the preset matrix beyond paper"
+        for p in ("aim-point", "hover", "increased-variation", "paper-train", "reference-code", "small-lander")
+    },
+    "tests/test_navigation.py::test_virtual_seeker_is_the_true_geometry_without_errors[4]": "a second seed",
+    "tests/test_navigation.py::test_virtual_seeker_is_the_true_geometry_without_errors[5]": "a third seed",
+    "tests/test_runtime.py::test_runtime_matches_the_jax_policy_on_a_logged_episode[paper-": "the Table 6 network",
+    "tests/test_runtime.py::test_runtime_matches_the_jax_policy_on_a_logged_episode[aim-": "the aim-point policy",
+}
+
+
+def _long_reason(nodeid: str) -> str | None:
+    return next((why for prefix, why in LONG.items() if nodeid.startswith(prefix)), None)
+
+
+@pytest.hookimpl(tryfirst=True)  # before -m deselects: marks are added first
 def pytest_collection_modifyitems(config, items):
+    if {os.path.normpath(a) for a in config.args} <= {"tests", os.path.abspath("tests")} and not config.option.keyword:
+        unmatched = [p for p in LONG if not any(i.nodeid.startswith(p) for i in items)]
+        if unmatched:
+            raise pytest.UsageError(f"tests/conftest.py LONG names no collected test: {unmatched}")
+    for item in items:
+        if _long_reason(item.nodeid):
+            item.add_marker(pytest.mark.long)
+
     def rank(item):
         for i, prefix in enumerate(_LONG_FIRST):
             if item.nodeid.startswith(prefix):

@@ -7,7 +7,7 @@ import pytest
 
 from asteroid_gnc import cli
 from asteroid_gnc.env import CAUSES, Env
-from asteroid_gnc.evaluation import format_table, monte_carlo, summarize, wilson_interval
+from asteroid_gnc.evaluation import BlockRunner, block_runner, format_table, monte_carlo, summarize, wilson_interval
 from asteroid_gnc.policies import make_policy
 
 
@@ -41,6 +41,14 @@ def test_seed_fixes_results_and_episode_identity(env):
         assert np.array_equal(a[k], c[k][:10])  # episode i's draws depend on (seed, i) only
     d = monte_carlo(env, pol, 10, seed=4, progress=False)
     assert not np.array_equal(a["param/a_m"], d["param/a_m"])
+    # the repeated calls flew one compiled runner (10 episodes: 2 blocks of 5); a freshly built one
+    # gives the same bits, and another policy object or block size gets its own runner
+    runner = block_runner(env, pol, 5)
+    assert block_runner(env, pol, 5) is runner and block_runner(env, pol, 6) is not runner
+    assert block_runner(env, make_policy("scripted", env), 5) is not runner
+    fresh = BlockRunner(env, pol, 5).run(3, [0, 1])
+    for k in ("cause", "position_error_m", "fuel_kg", "param/a_m"):
+        assert np.array_equal(a[k], fresh[k])
 
 
 def test_wilson_interval_known_values():

@@ -17,12 +17,29 @@ def env64():
     return Env("paper")
 
 
-def test_autoreset_draws_a_new_episode(env64):
-    auto = AutoReset(env64)
-    carry, obs = jax.jit(auto.reset)(jax.random.PRNGKey(11))
+class _Jitted:
+    """The wrapper's functions, each compiled once for the module (the tests share the programs)."""
+
+    def __init__(self, env):
+        self.auto = auto = AutoReset(env)
+        self.reset = jax.jit(auto.reset)
+        self.reset_batch = jax.jit(jax.vmap(auto.reset))
+        self.step = jax.jit(auto.step)
+        self.step_vmap = jax.jit(jax.vmap(auto.step))
+        self.step_batch = jax.jit(auto.step_batch)
+        self.step_pooled = jax.jit(auto.step_pooled)
+
+
+@pytest.fixture(scope="module")
+def jitted(env64):
+    return _Jitted(env64)
+
+
+def test_autoreset_draws_a_new_episode(env64, jitted):
+    carry, obs = jitted.reset(jax.random.PRNGKey(11))
     state, params = carry
     spin = _near_landing_state(env64, params, state, 300.0, 0.05, w=(0.2, 0.0, 0.0))
-    carry2, obs2, r, term, trunc, info = jax.jit(auto.step)(jax.random.PRNGKey(12), (spin, params), jnp.zeros(12))
+    carry2, obs2, r, term, trunc, info = jitted.step(jax.random.PRNGKey(12), (spin, params), jnp.zeros(12))
     s2, p2 = carry2
     assert bool(term) and int(info["cause"]) == E.RATE
     assert float(s2.t) == env64.config.initial.open_loop_burn_s and int(s2.steps) == 0 and not bool(s2.done)
@@ -30,12 +47,11 @@ def test_autoreset_draws_a_new_episode(env64):
     assert not np.array_equal(np.asarray(obs2), np.asarray(info["final_obs"]))
 
 
-def test_batched_autoreset_equals_the_per_episode_one(env64):
+def test_batched_autoreset_equals_the_per_episode_one(env64, jitted):
     """step_batch (new episodes drawn only on steps where one ended) gives exactly the
     per-episode step, on a batch where one episode ends and on one where none does."""
-    auto = AutoReset(env64)
     keys = jax.random.split(jax.random.PRNGKey(30), 3)
-    carry, obs = jax.vmap(auto.reset)(keys)
+    carry, obs = jitted.reset_batch(keys)
     state, params = carry
     spin = _near_landing_state(
         env64, jax.tree.map(lambda a: a[1], params), jax.tree.map(lambda a: a[1], state), 300.0, 0.05, w=(0.2, 0.0, 0.0)
@@ -44,29 +60,29 @@ def test_batched_autoreset_equals_the_per_episode_one(env64):
     step_keys = jax.random.split(jax.random.PRNGKey(31), 3)
     act = jnp.zeros((3, 12))
     for st, n_done in ((state_end, 1), (state, 0)):
-        a = jax.jit(jax.vmap(auto.step))(step_keys, (st, params), act)
-        b = jax.jit(auto.step_batch)(step_keys, (st, params), act)
+        a = jitted.step_vmap(step_keys, (st, params), act)
+        b = jitted.step_batch(step_keys, (st, params), act)
         assert int(np.sum(np.asarray(a[3]) | np.asarray(a[4]))) == n_done
         for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
             np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
-def test_pooled_autoreset_hands_out_pool_entries_in_order_then_draws(env64):
+def test_pooled_autoreset_hands_out_pool_entries_in_order_then_draws(env64, jitted):
     """step_pooled: episodes that end take the next unused pool entries in batch order
     (exactly draw_pool's episodes), the others continue exactly as in step_batch, and
     once the pool is used up an ended episode gets step_batch's own fresh draw."""
-    auto = AutoReset(env64)
+    auto = jitted.auto
     keys = jax.random.split(jax.random.PRNGKey(40), 3)
-    (state, params), obs = jax.vmap(auto.reset)(keys)
+    (state, params), obs = jitted.reset_batch(keys)
     one = lambda t, i: jax.tree.map(lambda a: a[i], t)  # noqa: E731
     for i in (0, 2):  # episodes 0 and 2 trip the rate limit on this step, episode 1 does not
         spin = _near_landing_state(env64, one(params, i), one(state, i), 300.0, 0.05, w=(0.2, 0.0, 0.0))
         state = jax.tree.map(lambda a, b: a.at[i].set(b), state, spin)
     step_keys = jax.random.split(jax.random.PRNGKey(41), 3)
     act = jnp.zeros((3, 12))
-    ref = jax.jit(auto.step_batch)(step_keys, (state, params), act)
+    ref = jitted.step_batch(step_keys, (state, params), act)
     assert np.asarray(ref[3]).tolist() == [True, False, True]
-    pooled = jax.jit(auto.step_pooled)
+    pooled = jitted.step_pooled
     (pool_carry, pool_obs), taken0 = auto.draw_pool(jax.random.PRNGKey(42), 3)
     assert int(taken0) == 0
     leaves_eq = lambda a, b: all(
@@ -85,6 +101,6 @@ def test_pooled_autoreset_hands_out_pool_entries_in_order_then_draws(env64):
         assert leaves_eq((one(carry, 1), one(o, 1)), (one(ref[0], 1), one(ref[1], 1)))  # continues
     # the pool's episodes are draw_pool's: entry j = reset_autoreset(split(key, size)[j]) (one episode
     # alone rather than vmapped: the same to rounding)
-    j1 = jax.jit(auto.reset)(jax.random.split(jax.random.PRNGKey(42), 3)[1])
+    j1 = jitted.reset(jax.random.split(jax.random.PRNGKey(42), 3)[1])
     for x, y in zip(jax.tree.leaves(j1), jax.tree.leaves((one(pool_carry, 1), one(pool_obs, 1)))):
         np.testing.assert_allclose(np.asarray(x, float), np.asarray(y, float), rtol=1e-12, atol=1e-12)

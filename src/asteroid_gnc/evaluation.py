@@ -82,9 +82,14 @@ def record_episodes(env: Env, policy, seed: int = 0, episodes: Iterable[int] = (
     from .sensors import seeker_truth
 
     episodes = [int(e) for e in episodes]
-    kp, kr, kpol, ks = rollout.episode_keys(seed, jnp.asarray(episodes, jnp.int32))
-    params, state, obs = rollout.start(env, kp, kr)
-    pcarry = policy_init(policy, kpol)
+
+    @jax.jit
+    def start(index):  # one compiled program (op by op, the draws and the reset compile hundreds)
+        kp, kr, kpol, ks = rollout.episode_keys(seed, index)
+        params, state, obs = rollout.start(env, kp, kr)
+        return params, state, obs, policy_init(policy, kpol), ks
+
+    params, state, obs, pcarry, ks = start(jnp.asarray(episodes, jnp.int32))
 
     def record(state, new, obs, act, r, next_obs, info):
         x = new.phys
@@ -118,11 +123,14 @@ def record_episodes(env: Env, policy, seed: int = 0, episodes: Iterable[int] = (
     def act(carry, obs, state):
         return policy_act(env, policy, carry, obs, state, params)
 
-    (state, _, _, _), hist = jax.jit(
-        lambda st, ob, pc: rollout.run(env, act, pc, st, ob, params, ks, 0, env.max_steps, record=record)
-    )(state, obs, pcarry)
+    @jax.jit
+    def run(st, ob, pc):
+        (st, _, _, _), hist = rollout.run(env, act, pc, st, ob, params, ks, 0, env.max_steps, record=record)
+        return st, hist, jax.vmap(env.good_landing)(st, params)
+
+    state, hist, good = run(state, obs, pcarry)
     hist = {k: np.asarray(v) for k, v in hist.items()}
-    good = np.asarray(jax.vmap(env.good_landing)(state, params))
+    good = np.asarray(good)
     out = []
     for j in range(len(episodes)):
         n = int(np.sum(~hist["done_before"][:, j]))
@@ -214,6 +222,25 @@ class BlockRunner:
         return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
 
+_RECENT_RUNNERS: list[tuple[Env, object, int, int, BlockRunner]] = []  # the last few, newest last
+_RECENT_MAX = 4
+
+
+def block_runner(env: Env, policy, block: int, chunk: int = 64) -> BlockRunner:
+    """The :class:`BlockRunner` of ``env``, ``policy`` (the same objects), ``block`` and ``chunk``:
+    one of the last few built is reused, so repeated Monte Carlos of the same simulator and policy
+    trace and compile their programs once. The few kept hold their env and policy alive (identity
+    is the key); older ones are dropped."""
+    for i, (e, p, b, c, runner) in enumerate(_RECENT_RUNNERS):
+        if e is env and p is policy and b == int(block) and c == chunk:
+            _RECENT_RUNNERS.append(_RECENT_RUNNERS.pop(i))
+            return runner
+    runner = BlockRunner(env, policy, block, chunk)
+    _RECENT_RUNNERS.append((env, policy, int(block), chunk, runner))
+    del _RECENT_RUNNERS[:-_RECENT_MAX]
+    return runner
+
+
 def _episode_columns(env: Env, state: EnvState, params: EpisodeParams, ret: jax.Array) -> dict:
     """Per-episode outcome, terminal metrics and sampled parameters of a finished batch."""
     m = jax.vmap(env.metrics)(state.phys, params)
@@ -267,7 +294,8 @@ def monte_carlo(
     Episode i's random draws are determined by (seed, i) alone, whatever the batch. The episodes are
     flown in fixed-size blocks (:func:`block_plan`), so the same seed, episode count and ``block``
     give bit-identical per-episode results on any number of devices or processes (the Ray backend,
-    :func:`.distributed.monte_carlo_ray`, flies the same blocks). Between plans of different block
+    :func:`.distributed.monte_carlo_ray`, flies the same blocks). A repeated call with the same
+    ``env`` and ``policy`` objects and block size reuses the compiled programs (:func:`block_runner`). Between plans of different block
     size a trajectory agrees to rounding (XLA's vectorization changes the last bits; in float64
     final positions agree to ~1e-12 m, float32 amplifies it).
     Keys: ``cause`` (index into CAUSES), ``good_landing`` (criterion "paper"), ``good_landing_aim``
@@ -276,7 +304,7 @@ def monte_carlo(
     """
     size, nblocks = block_plan(episodes, block)
     t0 = time.perf_counter()
-    runner = BlockRunner(env, policy, size, chunk)
+    runner = block_runner(env, policy, size, chunk)
     bar = Progress(math.ceil(nblocks / runner.devices) * env.max_steps, label, progress)
     cols = runner.run(seed, range(nblocks), bar)
     bar.close()
