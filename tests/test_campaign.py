@@ -14,6 +14,8 @@ from asteroid_gnc.env import Env
 from asteroid_gnc.evaluation import monte_carlo, summarize
 from asteroid_gnc.policies import make_policy
 
+# its cells (200 and 300 s, small) are the configs of tests/test_distributed.py (2-episode blocks): one
+# compiled Monte Carlo each, shared through the test run's persistent compilation cache
 GRID = """
 title = "grid"
 episodes = 3

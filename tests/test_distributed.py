@@ -16,13 +16,21 @@ from asteroid_gnc.env import Env
 from asteroid_gnc.evaluation import BlockRunner, block_plan, monte_carlo
 from asteroid_gnc.policies import make_policy
 
-# short episodes (the 300 s time limit: 145 guidance steps), so that many blocks fly in seconds
-SHORT = {"task.time_limit_s": 300.0, "sim.dtype": "float64"}
+# short episodes (the 300 s time limit: 145 guidance steps; 200 s: 95), so that many blocks fly in
+# seconds. The two configs (and the 2-episode blocks) are the cells of tests/test_campaign.py's grid:
+# one compiled Monte Carlo each, shared through the persistent compilation cache of the test run.
+SHORT = {"task.time_limit_s": 300.0, "spacecraft.com_offset_max_m": 0.05, "sim.dtype": "float64"}
+SHORTER = dict(SHORT, **{"task.time_limit_s": 200.0})
 
 
 @pytest.fixture(scope="module")
 def cfg():
     return with_overrides(make_config("paper"), SHORT)
+
+
+@pytest.fixture(scope="module")
+def cfg200():
+    return with_overrides(make_config("paper"), SHORTER)
 
 
 def _per_episode(r):
@@ -53,14 +61,14 @@ def test_block_plan_refuses_bad_sizes(bad):
         block_plan(10, bad)
 
 
-def test_any_subset_of_blocks_gives_the_same_episodes(cfg):
-    env = Env(cfg)
+def test_any_subset_of_blocks_gives_the_same_episodes(cfg200):
+    env = Env(cfg200)
     pol = make_policy("scripted", env)
-    full = monte_carlo(env, pol, 9, seed=4, progress=False, block=3)
-    runner = BlockRunner(env, pol, 3)
-    part = runner.run(4, [2, 0])  # blocks out of order, one device or two: episodes 6-8 then 0-2
+    full = monte_carlo(env, pol, 9, seed=4, progress=False, block=2)  # 5 blocks, the last one padded
+    runner = BlockRunner(env, pol, 2)
+    part = runner.run(4, [3, 0])  # blocks out of order, one device or two: episodes 6-7 then 0-1
     for k, v in part.items():
-        assert np.array_equal(v, np.concatenate([full[k][6:9], full[k][0:3]])), k
+        assert np.array_equal(v, np.concatenate([full[k][6:8], full[k][0:2]])), k
     assert full["cause"].shape == (9,) and len(set(full["param/a_m"])) == 9
 
 

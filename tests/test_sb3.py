@@ -15,6 +15,18 @@ from asteroid_gnc.integrations.sb3 import SB3RecurrentPolicy, SB3VecEnv, read_sb
 SHORT = {"task.time_limit_s": 150.0}  # 70 guidance steps: every episode ends within the tests' horizons
 
 
+@pytest.fixture(scope="module", autouse=True)
+def _one_torch_thread():
+    """PyTorch's ops here are tiny (6 episodes, 16 LSTM units): one intra-op thread runs them many
+    times faster than a pool of threads contending with JAX's for the same cores."""
+    import torch
+
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
 @pytest.fixture(scope="module")
 def venv():  # one environment for the module: one compiled step
     return SB3VecEnv(6, preset="paper-train", seed=0, **SHORT)

@@ -9,6 +9,13 @@ same result; nothing is merged or written before every shard has come back.
 
 Each worker process flies with one JAX device (``XLA_FLAGS``) and its dtype (``JAX_ENABLE_X64``), set
 through the task's runtime environment, and keeps its compiled programs between the shards of a run.
+When the driver has a JAX persistent compilation cache (``jax_compilation_cache_dir``, also set by
+``JAX_COMPILATION_CACHE_DIR``), the workers get the same cache folder and thresholds
+(``JAX_COMPILATION_CACHE_DIR``, ``JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS``,
+``JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES``): workers on the driver's machine load the programs the
+driver or another worker has already compiled instead of compiling them again (a worker restarted after
+a crash too). A cached program is the very executable the compiler would build, so results are unchanged;
+on other nodes the path is that node's own (where it cannot be used, JAX warns and compiles).
 """
 
 from __future__ import annotations
@@ -81,6 +88,22 @@ def ray_session(address: str | None = None, num_cpus: int | None = None):
         yield ray
     finally:
         ray.shutdown()
+
+
+def compilation_cache_env() -> dict[str, str]:
+    """Environment variables giving a worker this process's JAX persistent compilation cache (folder,
+    minimum compile time, minimum entry size); empty when it has none or the cache is disabled."""
+    import jax
+
+    path = jax.config.jax_compilation_cache_dir or os.environ.get("JAX_COMPILATION_CACHE_DIR")
+    if not path or not jax.config.jax_enable_compilation_cache:
+        return {}
+    cfg = jax.config
+    return {
+        "JAX_COMPILATION_CACHE_DIR": path if "://" in path else os.path.abspath(path),
+        "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": repr(float(cfg.jax_persistent_cache_min_compile_time_secs)),
+        "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES": str(int(cfg.jax_persistent_cache_min_entry_size_bytes)),
+    }
 
 
 def _policy_payload(policy: str) -> tuple[str, bytes | None]:
@@ -157,6 +180,7 @@ def monte_carlo_ray(
         env_vars = {
             "JAX_ENABLE_X64": "1" if cfg.sim.dtype == "float64" else "0",
             "XLA_FLAGS": "--xla_force_host_platform_device_count=1",
+            **compilation_cache_env(),  # the driver's compiled programs, reused by workers on its machine
         }
         task = ray.remote(fly_blocks).options(
             num_cpus=1, max_retries=MAX_RETRIES, runtime_env={"env_vars": env_vars}, name="asteroid_gnc.fly_blocks"

@@ -13,14 +13,15 @@ from asteroid_gnc.env import CAUSES
 from asteroid_gnc.learning import checkpoint as ck
 from asteroid_gnc.learning.config import PPOConfig
 from asteroid_gnc.learning.networks import action_log_prob, gaussian_log_prob
-from asteroid_gnc.learning.ppo import AXIS, Learner, _pmean_flat, servo_clip
+from asteroid_gnc.learning.ppo import AXIS, Learner, _pmean_flat, servo_clip, shared_learner
 
 SMALL = dict(arch="compact", n_envs=8, rollout_steps=60, bptt_chunk=20, minibatches=4, epochs=2, test_every=0)
 
 
 @pytest.fixture(scope="module", params=["gaussian", "bernoulli"])
 def learner(request):
-    return Learner(PPOConfig(**SMALL, dist=request.param))
+    # the learner the trainers of these settings below use too (shared_learner): traced once
+    return shared_learner(PPOConfig(**SMALL, dist=request.param))
 
 
 def test_kl_servo_moves_clip_the_right_way():
@@ -89,8 +90,9 @@ def test_chunked_bptt_from_stored_states_reproduces_the_rollout(learner):
 
 def test_one_chunk_gradient_equals_full_sequence_bptt():
     """With bptt_chunk = rollout_steps, the minibatch loss gradient equals an independent full-sequence
-    BPTT written here with a plain Python loop over time."""
-    L = Learner(PPOConfig(**dict(SMALL, rollout_steps=20, bptt_chunk=20, minibatches=1)))
+    BPTT written here with a plain Python loop over time. (SMALL's 60-step rollout: the same rollout
+    program as the tests above, so it is compiled once.)"""
+    L = Learner(PPOConfig(**dict(SMALL, bptt_chunk=SMALL["rollout_steps"], minibatches=1)))
     ts, traj, v_last = _rollout(L)
     adv, ret = L.advantages(traj, v_last)
     data = L.sequences(traj, adv, ret)
@@ -101,7 +103,7 @@ def test_one_chunk_gradient_equals_full_sequence_bptt():
         model = L.model(params)
         h_p, h_v = ts.h_policy, ts.h_value  # the state the rollout started from
         lp, vs = [], []
-        for t in range(20):
+        for t in range(L.cfg.rollout_steps):
             h_p, mu = jax.vmap(model.policy.step)(h_p, traj["obs"][t], traj["first"][t])
             h_v, v = jax.vmap(model.value.step)(h_v, traj["obs"][t], traj["first"][t])
             lp.append(gaussian_log_prob(traj["u"][t], mu, params.log_std))
@@ -288,7 +290,7 @@ def test_sharpen_keeps_the_greedy_policy_and_sharpens_the_firing_probabilities(d
 
     from asteroid_gnc.learning.train import sharpen
 
-    L = Learner(PPOConfig(**SMALL, dist=dist))
+    L = shared_learner(PPOConfig(**SMALL, dist=dist))
     params = jax.tree.map(lambda a: a[0], L.init_state().params)
     k = 2.5
     sharp = sharpen(params, dist, k)
@@ -328,14 +330,14 @@ def test_value_network_width_defaults_old_configs_and_init_from_mismatch(tmp_pat
     assert PPOConfig.from_dict(old).value_width_resolved == 130
     with pytest.raises(ValueError, match="value_width"):
         PPOConfig(value_width=-1)
-    L48 = Learner(PPOConfig(**SMALL))
+    L48 = shared_learner(PPOConfig(**SMALL))
     small = L48.model(L48.params0).value
     # 13 -> 48 (tanh) -> GRU 15 -> 5 (tanh) -> 2
     assert count_params(small) == (13 * 48 + 48) + (3 * 15 * 48 + 3 * 15 * 15 + 3 * 15 + 15) + (15 * 5 + 5) + (
         5 * 2 + 2
     )
     assert small.hidden_size == 15
-    table6 = Learner(PPOConfig(**dict(SMALL, value_width=130)))
+    table6 = shared_learner(PPOConfig(**dict(SMALL, value_width=130)))  # the trainer's below
     assert table6.model(table6.params0).value.hidden_size == 25
     tr = _trainer(tmp_path / "v130", 8 * 60, value_width=130)
     tr.run()

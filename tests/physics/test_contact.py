@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from scipy.optimize import minimize
+from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from asteroid_gnc import env as E
@@ -19,8 +20,15 @@ from asteroid_gnc.physics import contact, dynamics
 
 @functools.cache
 def _jit_step(env):
-    """jit(env.step), compiled once per environment."""
+    """jit(env.step), compiled once per environment (every caller hands it the same dtypes and weak
+    types: :func:`_place` gives its state and parameters those of a stepped state)."""
     return jax.jit(env.step)
+
+
+@functools.cache
+def _jit_reset(env):
+    """jit(env.reset), traced once per environment."""
+    return jax.jit(env.reset)
 
 
 def _surface_point(axes, d):
@@ -29,6 +37,25 @@ def _surface_point(axes, d):
     p = d / np.sqrt(np.sum((d / axes) ** 2))
     n = p / axes**2
     return p, n / np.linalg.norm(n)
+
+
+def _surface_points(axes, d):
+    """_surface_point(axes, d_i)[0] for every row d_i of d, the same numbers (the row norms as
+    np.linalg.norm computes them along an axis)."""
+    d = d / np.linalg.norm(d, axis=-1, keepdims=True)
+    return d / np.sqrt(np.sum((d / axes) ** 2, -1, keepdims=True))
+
+
+def _min_distance(P, q):
+    """min over every pair i, j of |P_i - q_j| (np.linalg.norm), the same number as the brute force
+    over all n x m pairs: a k-d tree finds the pairs within a hair (1e-9 relative) of the nearest, and
+    only their distances are computed."""
+    tree = cKDTree(q)
+    near = tree.query(P)[0].min()
+    cand = tree.query_ball_point(P, near * (1 + 1e-9) + 1e-12)
+    i = np.repeat(np.arange(len(P)), [len(c) for c in cand])
+    j = np.concatenate([np.asarray(c, int) for c in cand])
+    return float(np.min(np.linalg.norm(P[i] - q[j], axis=-1)))
 
 
 def _hull_points(half, k):
@@ -121,13 +148,11 @@ def test_clearance_lower_bound_is_a_lower_bound():
         axes, centre, R = _random_case(rng, t, (0.2, 20.0))
         f = contact.box_min_level(jnp.asarray(axes), jnp.asarray(centre), jnp.asarray(R), 1.0)
         lb = float(contact.clearance_lower_bound_m(jnp.asarray(axes), f))
-        # brute-force distance: nearest of many surface points to the sampled hull
+        # distance of the sampled hull to the nearest of many surface points (every pair: _min_distance)
         d = rng.normal(size=(20000, 3))
         P = centre + pts @ R.T
-        q = np.stack(
-            [_surface_point(axes, di)[0] for di in d[np.argsort(-(d @ (centre / np.linalg.norm(centre))))[:4000]]]
-        )
-        dist = np.min(np.linalg.norm(P[:, None, :] - q[None, :, :], axis=-1))
+        q = _surface_points(axes, d[np.argsort(-(d @ (centre / np.linalg.norm(centre))))[:4000]])
+        dist = _min_distance(P, q)
         assert 0.0 < lb <= dist + 1e-9, (t, lb, dist)
 
 
@@ -140,7 +165,7 @@ def env64():
 def _episode(env, seed):
     k = jax.random.PRNGKey(seed)
     p = env.sample_params(k)
-    s, _ = jax.jit(env.reset)(k, p)
+    s, _ = _jit_reset(env)(k, p)
     return k, p, s
 
 
@@ -163,9 +188,9 @@ def _place(env, p, s, r_A, v_A, w_B=(0.0, 0.0, 0.0), still_asteroid=False):
     phys = s.phys._replace(r_A=jnp.asarray(r_A), v_A=jnp.asarray(v_A), q_BN=q, w_B=jnp.asarray(w_B))
     if still_asteroid:
         phys = phys._replace(w_A=jnp.zeros(3))
-        p = p._replace(phys=p.phys._replace(mu=jnp.asarray(1e-9)))
+        p = p._replace(phys=p.phys._replace(mu=jnp.asarray(1e-9, p.phys.mu.dtype)))
     rng = float(np.linalg.norm(np.asarray(p.site_A) - np.asarray(r_A)))
-    return p, s._replace(phys=phys, q_BN0=q, q_PN=q, min_range=jnp.asarray(rng))
+    return p, s._replace(phys=phys, q_BN0=q, q_PN=q, min_range=jnp.asarray(rng, s.min_range.dtype))
 
 
 def _brute_level(env, p, x):

@@ -26,6 +26,7 @@ V = value_scale x network output and the loss taken in units of value_scale; opt
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import equinox as eqx
@@ -47,6 +48,7 @@ if TYPE_CHECKING:
     from collections.abc import Callable
 
 AXIS = "devices"
+_DEFAULT = PPOConfig()
 SHAPING_TERMS = ("velocity", "seeker", "effort", "progress")
 TERMINAL_TERMS = ("landing", "violation")
 
@@ -114,6 +116,17 @@ def servo_clip(cfg: PPOConfig, clip: jax.Array, kl: jax.Array) -> jax.Array:
     return jnp.clip(clip, cfg.clip_min, cfg.clip_max)
 
 
+@eqx.filter_jit
+def _init_model(key, act_dim: int, init_std: float, arch: str, value_width: int) -> ActorCritic:
+    """The initial networks, built under one jit: eagerly, each random draw of the initialisation
+    compiles on its own (~30 small programs, ~15 s on 2 cores); same draws, values equal to float32
+    rounding. One module-level function (the sizes are static arguments), so learners of the same
+    architecture share its trace instead of tracing a fresh closure each."""
+    return ActorCritic(
+        key, obs_dim=13, act_dim=act_dim, init_std=init_std, arch=arch, value_outputs=2, value_width=value_width
+    )
+
+
 class Learner:
     """Builds the networks, optimizers and the jitted update for one PPO config.
 
@@ -143,19 +156,9 @@ class Learner:
                 f"ppo.minibatches = {cfg.minibatches} must divide the {self.n_seq} sequences per device "
                 f"(n_envs / devices x rollout_steps / bptt_chunk)"
             )
-        # built under one jit: eagerly, each random draw of the initialisation compiles on its own (~30
-        # small programs, ~15 s on 2 cores); same draws, values equal to float32 rounding
-        model = eqx.filter_jit(
-            lambda key: ActorCritic(
-                key,
-                obs_dim=13,
-                act_dim=self.env.n_thrusters,
-                init_std=cfg.init_std,
-                arch=cfg.arch,
-                value_outputs=2,
-                value_width=cfg.value_width_resolved,
-            )
-        )(jax.random.PRNGKey(cfg.seed))
+        model = _init_model(
+            jax.random.PRNGKey(cfg.seed), self.env.n_thrusters, cfg.init_std, cfg.arch, cfg.value_width_resolved
+        )
         self.params0, self.static = eqx.partition(model, eqx.is_array)
         self.opt_policy = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(cfg.lr_policy))
         self.opt_value = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(cfg.lr_value))
@@ -163,9 +166,20 @@ class Learner:
         devices = jax.local_devices()[: self.n_devices]
         self._p_update = jax.pmap(self._update_local, axis_name=AXIS, devices=devices)
         self._p_init = jax.pmap(self._init_local, axis_name=AXIS, devices=devices)
+        self._greedy_tests: dict = {}
 
     def model(self, params) -> ActorCritic:
         return eqx.combine(params, self.static)
+
+    def greedy_test(self, preset: str, obs_overrides: dict, normalize_obs: bool) -> tuple[Env, Callable]:
+        """(test Env, :func:`greedy_test_fn` of this learner's networks on it): float32 episodes of
+        ``preset`` with ``obs_overrides`` applied. Kept on the learner (one per test setting), so the
+        trainers that share a learner (:func:`shared_learner`) share the jitted test too."""
+        key = (preset, _overrides_key(obs_overrides), bool(normalize_obs))
+        if key not in self._greedy_tests:
+            env = Env(with_overrides(make_config(preset, dtype="float32"), dict(obs_overrides)))
+            self._greedy_tests[key] = (env, greedy_test_fn(env, self.static, normalize_obs))
+        return self._greedy_tests[key]
 
     # ------------------------------------------------------------------ state
     def _init_local(self, key):
@@ -458,6 +472,52 @@ class Learner:
         """(params, obs_stats) of device 0, as used by the greedy policy."""
         first = lambda t: jax.tree.map(lambda a: a[0], t)  # noqa: E731
         return first(ts.params), first(ts.obs_stats)
+
+
+#: PPOConfig fields a Learner never reads: the training loop's budget, cadences, periodic test and
+#: initialisation from another run. Configs that differ only in these have the same learner.
+LOOP_FIELDS = (
+    "total_env_steps",
+    "checkpoint_every",
+    "test_every",
+    "test_preset",
+    "test_episodes",
+    "test_seed",
+    "init_sharpen",
+)
+SHARED_LEARNERS = 4  # learners kept by shared_learner
+_shared: OrderedDict = OrderedDict()
+
+
+def _overrides_key(overrides: dict | None) -> tuple:
+    """Hashable, type-exact key of an overrides dict (1, 1.0 and True are different settings)."""
+    return tuple(sorted((str(k), type(v).__name__, repr(v)) for k, v in (overrides or {}).items()))
+
+
+def shared_learner(cfg: PPOConfig, env_overrides: dict | None = None) -> Learner:
+    """The Learner of ``cfg`` and ``env_overrides``, reused where one of the last
+    :data:`SHARED_LEARNERS` built here had the same settings up to :data:`LOOP_FIELDS`.
+
+    A new Learner's first update and ``init_state`` trace its programs and compile them (or load
+    them from the persistent compilation cache, which still pays the tracing): tens of seconds
+    per learner on 2 cores, where the programs run in a fraction of a second for small runs. The
+    training stages of a recipe (a sharpening stage changes only ``init_sharpen`` and the budget), a
+    resumed run and a second run of the same config in one process therefore share one learner and
+    its traced programs. A Learner holds no mutable state (every update is a pure function of the
+    TrainState passed in), so a shared one trains bit-identically to a fresh one. Its ``cfg`` has the
+    :data:`LOOP_FIELDS` at their defaults; the trainer keeps its own. The cache holds Python
+    objects only: ``jax.clear_caches`` (``compiled.release_if_crowded``) still frees every compiled
+    program, which the next call then rebuilds."""
+    base = cfg.replace(**{k: getattr(_DEFAULT, k) for k in LOOP_FIELDS})
+    key = (_overrides_key(base.to_dict()), _overrides_key(env_overrides))
+    if key in _shared:
+        _shared.move_to_end(key)
+        return _shared[key]
+    learner = Learner(base, env_overrides)
+    _shared[key] = learner
+    while len(_shared) > SHARED_LEARNERS:
+        _shared.popitem(last=False)
+    return learner
 
 
 def greedy_test_fn(env: Env, static, normalize_obs: bool = True) -> Callable:

@@ -31,12 +31,11 @@ import equinox as eqx
 import jax
 import numpy as np
 
-from ..config import make_config, with_overrides
-from ..env import CAUSES, OBSERVATION_FIELDS, Env
+from ..env import CAUSES, OBSERVATION_FIELDS
 from . import checkpoint as ck
 from .config import PPOConfig, config_hash
 from .networks import count_params, policy_sizes
-from .ppo import Learner, TrainState, greedy_test_fn
+from .ppo import Learner, TrainState, shared_learner
 
 if TYPE_CHECKING:
     from .networks import ActorCritic
@@ -250,11 +249,12 @@ class Trainer:
                     f"ppo.init_sharpen = {cfg.init_sharpen} sharpens a loaded policy: it needs --init-from"
                 )
         self.cfg, self.env_overrides = cfg, env_overrides
-        self.learner = Learner(cfg, env_overrides)
+        # shared with earlier trainers of this config in this process (a recipe's stages, a resume):
+        # their traced update and test are reused, with bit-identical results (see shared_learner)
+        self.learner: Learner = shared_learner(cfg, env_overrides)
         # the test preset's episodes, observed as in training (the observation-model fields of the overrides)
         obs_over = {k: v for k, v in env_overrides.items() if k in OBSERVATION_FIELDS}
-        self.test_env = Env(with_overrides(make_config(cfg.test_preset_resolved, dtype="float32"), obs_over))
-        self._test = greedy_test_fn(self.test_env, self.learner.static, cfg.normalize_obs)
+        self.test_env, self._test = self.learner.greedy_test(cfg.test_preset_resolved, obs_over, cfg.normalize_obs)
         self.wall_s = 0.0
         self.best = None  # (good-landing rate, -fuel) of the best greedy test
         if resume:
