@@ -57,6 +57,9 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 # the longest tests first, so that neither xdist worker is left with one of them at the end
 _LONG_FIRST = (
     "tests/test_recipe.py::test_recipe_runs",
+    "tests/test_distributed.py::test_ray_backend",
+    "tests/test_sweep.py::test_sweep_trains",
+    "tests/test_campaign.py::test_cells_are",
     "tests/learning/test_ppo.py",
     "tests/test_fuzz.py::test_random_action_campaign",
     "tests/test_fuzz.py::test_valid_numeric",

@@ -28,6 +28,7 @@ class _Jitted:
         self.step_vmap = jax.jit(jax.vmap(auto.step))
         self.step_batch = jax.jit(auto.step_batch)
         self.step_pooled = jax.jit(auto.step_pooled)
+        self.draw_pool = jax.jit(auto.draw_pool, static_argnums=1)
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +72,6 @@ def test_pooled_autoreset_hands_out_pool_entries_in_order_then_draws(env64, jitt
     """step_pooled: episodes that end take the next unused pool entries in batch order
     (exactly draw_pool's episodes), the others continue exactly as in step_batch, and
     once the pool is used up an ended episode gets step_batch's own fresh draw."""
-    auto = jitted.auto
     keys = jax.random.split(jax.random.PRNGKey(40), 3)
     (state, params), obs = jitted.reset_batch(keys)
     one = lambda t, i: jax.tree.map(lambda a: a[i], t)  # noqa: E731
@@ -83,7 +83,7 @@ def test_pooled_autoreset_hands_out_pool_entries_in_order_then_draws(env64, jitt
     ref = jitted.step_batch(step_keys, (state, params), act)
     assert np.asarray(ref[3]).tolist() == [True, False, True]
     pooled = jitted.step_pooled
-    (pool_carry, pool_obs), taken0 = auto.draw_pool(jax.random.PRNGKey(42), 3)
+    (pool_carry, pool_obs), taken0 = jitted.draw_pool(jax.random.PRNGKey(42), 3)
     assert int(taken0) == 0
     leaves_eq = lambda a, b: all(
         np.array_equal(np.asarray(x), np.asarray(y))  # noqa: E731
