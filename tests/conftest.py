@@ -113,8 +113,9 @@ def pytest_collection_modifyitems(config, items):
         if unmatched:
             raise pytest.UsageError(f"tests/conftest.py LONG names no collected test: {unmatched}")
     for item in items:
-        if _long_reason(item.nodeid):
-            item.add_marker(pytest.mark.long)
+        why = _long_reason(item.nodeid)
+        if why:
+            item.add_marker(pytest.mark.long(why))  # the reason travels with the mark
 
     def rank(item):
         for i, prefix in enumerate(_LONG_FIRST):
