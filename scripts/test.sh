@@ -6,7 +6,7 @@
 #   ./scripts/test.sh --all    both tiers, as CI runs it (.ci/run)
 #   ./scripts/test.sh --long   the long tier alone (tests/conftest.py LONG says what and why)
 #
-# Other arguments go to pytest (e.g. -n 0, -k name).
+# --all / --long come first; the other arguments go to pytest (e.g. -n 0, -k name).
 #
 # The test processes (the xdist workers and the CLI subprocesses some tests start) share one
 # persistent XLA compilation cache, so a program that several tests build is compiled once per run:
@@ -27,4 +27,4 @@ if [ -z "${ASTEROID_GNC_TEST_CACHE:-}" ]; then
   trap 'rm -rf "$ASTEROID_GNC_TEST_CACHE"' EXIT
 fi
 export ASTEROID_GNC_TEST_CACHE
-.venv/bin/python -m pytest -n "${TEST_WORKERS:-2}" --durations=15 "${tier[@]}" tests "$@"
+.venv/bin/python -m pytest -n "${TEST_WORKERS:-2}" --durations=15 ${tier[@]+"${tier[@]}"} tests "$@"

@@ -74,7 +74,8 @@ _LONG_FIRST = (
 # campaign-scale Monte Carlos, or repeat a matrix whose representative the quick tier keeps.
 # ``scripts/test.sh`` runs the quick tier (``-m "not long"``); ``scripts/test.sh --all`` (CI) runs both.
 # Each entry is a node-id prefix and why it is long; a prefix that matches no collected test is an
-# error when the whole suite is collected (a renamed test cannot drop out of the tier unnoticed).
+# error when the whole suite is collected (not narrowed by -k, --lf or --ignore): a renamed test cannot
+# drop out of the tier unnoticed.
 LONG = {
     "tests/test_recipe.py::test_recipe_runs": "trains a two-stage recipe, then again with a stop and resume",
     "tests/test_sweep.py": "trains recipe runs in process and as Ray tasks",
@@ -108,7 +109,9 @@ def _long_reason(nodeid: str) -> str | None:
 
 @pytest.hookimpl(tryfirst=True)  # before -m deselects: marks are added first
 def pytest_collection_modifyitems(config, items):
-    if {os.path.normpath(a) for a in config.args} <= {"tests", os.path.abspath("tests")} and not config.option.keyword:
+    whole = {os.path.normpath(a) for a in config.args} <= {"tests", os.path.abspath("tests")}
+    narrowed = config.option.keyword or any(config.getoption(o, None) for o in ("lf", "ignore", "ignore_glob"))
+    if whole and not narrowed:
         unmatched = [p for p in LONG if not any(i.nodeid.startswith(p) for i in items)]
         if unmatched:
             raise pytest.UsageError(f"tests/conftest.py LONG names no collected test: {unmatched}")

@@ -102,6 +102,9 @@ def test_ray_backend_matches_in_process_bit_for_bit_even_when_a_worker_dies(cfg)
             pids = [int(p) for p in out.stdout.split()]
             if pids:
                 time.sleep(1.0)  # mid-shard: it has started flying (compiling) its block
+                out = subprocess.run(["pgrep", "-f", "ray::asteroid_gnc.fly_blocks"], capture_output=True, text=True)
+                if pids[0] not in [int(p) for p in out.stdout.split()]:
+                    continue  # its shard ended (an idle worker is titled ray::IDLE): a kill now tests no retry
                 try:
                     os.kill(pids[0], signal.SIGKILL)
                     killed.append(pids[0])

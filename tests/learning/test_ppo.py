@@ -128,13 +128,20 @@ def _trainer(run, total, resume=False, **kw):
     return Trainer(str(run), cfg, resume=resume, progress=False, tensorboard=False)
 
 
-def test_resume_is_bitwise_identical_and_errors_are_clear(tmp_path):
+def test_resume_is_bitwise_identical_and_errors_are_clear(tmp_path, monkeypatch):
+    from asteroid_gnc.learning import train as T
+
     per = 8 * 60
     a = _trainer(tmp_path / "a", 5 * per)
     a.run()
     b = _trainer(tmp_path / "b", 3 * per)
     b.run()
-    b2 = _trainer(tmp_path / "b", 5 * per, resume=True)
+    # the resume builds its own learner, as a resume in a new process does (a and b share one,
+    # shared_learner): a freshly built learner continues bit for bit
+    with monkeypatch.context() as m:
+        m.setattr(T, "shared_learner", lambda cfg, over=None: Learner(cfg, over))
+        b2 = _trainer(tmp_path / "b", 5 * per, resume=True)
+    assert b2.learner is not a.learner and b.learner is a.learner
     assert int(b2.state.updates[0]) == 3
     b2.run()
     # the resumed budget is the run's own now (a later --resume without --total-env-steps keeps it)
