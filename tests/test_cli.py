@@ -54,6 +54,7 @@ def test_absurd_integer_arguments_exit_2_with_one_line(argv, said, capsys):
 )
 def test_bad_set_items_exit_2_with_one_line(cmd, item, said, capsys, tmp_path, monkeypatch):
     import asteroid_gnc.env
+    import asteroid_gnc.learning.train
 
     def no_work(*a, **k):
         raise AssertionError("an input error must stop the command before any work")
@@ -61,6 +62,8 @@ def test_bad_set_items_exit_2_with_one_line(cmd, item, said, capsys, tmp_path, m
     # the class itself, not the module attribute: a module first imported during the test would keep
     # a patched name after the test (``from .env import Env``), for every later test in this process
     monkeypatch.setattr(asteroid_gnc.env.Env, "__init__", no_work)
+    # and the learner cache, which hands out an already-built learner without building an Env
+    monkeypatch.setattr(asteroid_gnc.learning.train, "shared_learner", no_work)
     cmd = [str(tmp_path / "run") if c == "RUN" else c for c in cmd]
     assert cli.main(cmd + ["--set", item, "--quiet"]) == 2
     assert said in _one_error_line(capsys)
@@ -82,12 +85,14 @@ def test_output_destinations_are_checked_before_any_work(tmp_path, capsys, monke
     """A destination that cannot be written (missing folder, a folder where a file goes, a file where
     a folder goes) is refused before the Monte Carlo, the demo or the training starts."""
     import asteroid_gnc.env
+    import asteroid_gnc.learning.train
     import asteroid_gnc.reports
 
     def no_work(*a, **k):
         raise AssertionError("the destination must be checked before any work")
 
     monkeypatch.setattr(asteroid_gnc.env.Env, "__init__", no_work)  # the class (see test_bad_set_items...)
+    monkeypatch.setattr(asteroid_gnc.learning.train, "shared_learner", no_work)
     for name in ("demo", "reproduce"):
         monkeypatch.setattr(asteroid_gnc.reports, name, no_work)
     a_file = tmp_path / "file.txt"
