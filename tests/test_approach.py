@@ -4,7 +4,7 @@ kinematic parallel-navigation approach flown over the Monte Carlo's own episodes
 import numpy as np
 import pytest
 
-from asteroid_gnc.approach import parallel_approach
+from asteroid_gnc.approach import navigation_floor, parallel_approach
 from asteroid_gnc.env import Env
 
 EPISODES = 300
@@ -54,3 +54,34 @@ def test_hover_transfer_is_geometrically_feasible():
     assert np.all(g.max_turn_deg < half - env.config.task.realign_deg)
     assert np.all(g.min_clearance_m > np.sqrt(3) * 0.5 * env.config.spacecraft.side_m)
     assert np.mean(g.beacon_off_fixed_deg > half) > 0.05  # one alignment would not do
+
+
+def _range_bias_only_fraction(b_max: float, h_lo: float, h_hi: float, miss_m: float = 1.0) -> float:
+    """P(|b| h / (1 + b) < miss) for b ~ U(+-b_max), h ~ U(h_lo, h_hi), by quadrature over h:
+    b > 0 needs b < miss / (h - miss), b < 0 needs -b < miss / (h + miss)."""
+    h = np.linspace(h_lo, h_hi, 200_001)
+    p_b = (np.minimum(b_max, miss_m / (h - miss_m)) + np.minimum(b_max, miss_m / (h + miss_m))) / (2 * b_max)
+    return float(np.trapezoid(p_b, h) / (h_hi - h_lo))
+
+
+def test_navigation_floor_rules_out_one_metre_hovers_but_not_the_aim_point():
+    """The miss the sensors' per-episode errors put under any policy (approach.navigation_floor),
+    against closed forms: hover targets 10-300 m from the beacon carry |b| |o| of the +-5 % range
+    bias, the aim point (10 m) at most (2 sin(phi_max / 2) + b_max) d / (1 - b_max)."""
+    n = 3000
+    hover = Env("hover", **{"sim.dtype": "float64"})
+    f = navigation_floor(hover, n, seed=0)
+    t, z = hover.config.task, hover.config.sensors
+    assert np.all(f.floor_m >= f.range_part_m - 1e-9)  # a rotation keeps |o|: the range part is a floor
+    p = _range_bias_only_fraction(z.range_bias_max, *t.hover_height_range_m)
+    se = np.sqrt(p * (1 - p) / n)
+    assert abs(np.mean(f.range_part_m < 1.0) - p) < 4 * se  # ~22 %
+    assert np.mean(f.floor_m < 1.0) < 0.25  # no policy reaches 99 % good hovers with these sensors
+    aim = Env("aim-point", **{"sim.dtype": "float64"})
+    g = navigation_floor(aim, n, seed=0)
+    d, z = aim.config.task.target_offset_m, aim.config.sensors
+    np.testing.assert_allclose(g.target_distance_m, d, rtol=1e-12)
+    bound = (2 * np.sin(np.radians(z.asteroid_attitude_error_deg) / 2) + z.range_bias_max) * d / (1 - z.range_bias_max)
+    assert np.all(g.floor_m <= bound) and bound < 1.0  # every aim-point landing is within reach
+    with pytest.raises(ValueError, match="virtual-seeker mode"):
+        navigation_floor(Env("paper"), 10, seed=0)

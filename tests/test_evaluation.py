@@ -202,7 +202,8 @@ def test_a_policy_is_flown_with_the_observation_it_was_trained_with(tmp_path):
     path = str(tmp_path / "fast.npz")
     ck.save_arrays(path, arrays, meta)
     assert observation_overrides(path) == {"reward.v0_ms": 1.5, "reward.tau_s": 300.0, "task.target": "site"}
-    assert observation_overrides("compact") == {"reward.v0_ms": 0.5, "reward.tau_s": 300.0, "task.target": "site"}
+    # the shipped compact was trained at its recipe's reference speed (0.8 m/s; the default is 0.5)
+    assert observation_overrides("compact") == {"reward.v0_ms": 0.8, "reward.tau_s": 300.0, "task.target": "site"}
     aim = observation_overrides("aim")  # a policy of another task mode brings its platform rule too
     assert aim["task.target"] == "aim_point" and aim["task.realign_deg"] == 30.0
     assert observation_overrides("drdv") == {}

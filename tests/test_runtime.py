@@ -10,6 +10,7 @@ import pytest
 
 from asteroid_gnc.env import Env
 from asteroid_gnc.evaluation import record_episode
+from asteroid_gnc.policies import observation_overrides
 from asteroid_gnc.policies.trained import TrainedPolicy, shipped_names
 from asteroid_gnc.runtime import PolicyRuntime
 
@@ -23,7 +24,7 @@ def test_importing_the_runtime_imports_no_jax():
 @pytest.mark.parametrize("name, preset", [("paper", "paper"), ("compact", "paper"), ("aim", "aim-point")])
 def test_runtime_matches_the_jax_policy_on_a_logged_episode(name, preset):
     assert name in shipped_names()
-    env = Env(preset, dtype="float32")
+    env = Env(preset, dtype="float32", **observation_overrides(name))  # the observation it was trained with
     pol = TrainedPolicy(name, env)
     rec = record_episode(env, pol, seed=3, episode=0)
     rt = PolicyRuntime.load(name)

@@ -19,6 +19,9 @@ aim_point and hover, whose target is the point itself). Along it:
   less ``realign_deg``);
 * the clearance of the centre of mass above the surface (radial estimate
   |r| (1 - 1/sqrt(level)), level = sum (r_i/a_i)^2; the hull needs > half its diagonal).
+
+:func:`navigation_floor` is the other half of feasibility: the miss that the per-episode sensor
+bias and knowledge error alone put under any policy of the virtual seeker, before it flies.
 """
 
 from __future__ import annotations
@@ -123,3 +126,47 @@ def parallel_approach(env: Env, episodes: int, seed: int, realign_deg: float = 3
         max_turn_deg=deg(c_turn),
         min_clearance_m=np.asarray(clr, np.float64),
     )
+
+
+class NavigationFloor(NamedTuple):
+    floor_m: np.ndarray  # (n,) |R(phi_0) o / (1 + b) - o|: range bias and upload attitude error [m]
+    range_part_m: np.ndarray  # (n,) |b| |o| / (1 + b): the range bias alone [m]
+    target_distance_m: np.ndarray  # (n,) |o|: the target's distance from the beacon [m]
+
+
+def navigation_floor(env: Env, episodes: int, seed: int) -> NavigationFloor:
+    """Per-episode miss [m] that the virtual seeker's own errors put under any policy (modes aim_point
+    and hover; the same draws as ``asteroid-gnc evaluate --seed S``).
+
+    The spacecraft knows its position relative to the beacon as p_est = (1 + b) p (the LIDAR range
+    bias b scales the measured range; seeker angles taken as exact) and the target as R(phi_0) o
+    (o = ``params.target_rel_A``, phi_0 the uploaded asteroid attitude error). A policy that brings
+    its estimate exactly onto the believed target stops at p = R(phi_0) o / (1 + b), so its miss is
+
+        floor = | R(phi_0) o / (1 + b) - o |,   range part = |b| |o| / (1 + b)  (phi_0 = 0).
+
+    Left out, so this is the floor's first-order size, not a strict bound: the angle bias and noise,
+    and the spin-rate error's growth of phi during the flight.
+    A miss under 1 m needs floor < 1 m (plus the policy's own terminal error).
+    """
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    if not env.virtual:
+        raise ValueError(
+            f"navigation_floor needs a virtual-seeker mode (aim_point or hover), got task.target={env.config.task.target!r}"
+        )
+    from .navigation import rotate
+
+    base = jax.random.PRNGKey(seed)
+
+    def one(i):
+        kp, _, _, _ = jax.random.split(jax.random.fold_in(base, i), 4)  # as evaluation.monte_carlo
+        p = env.sample_params(kp)
+        o = p.target_rel_A
+        stop = rotate(p.att_err_A, o) / (1.0 + p.r_bias)
+        dist = vec.norm(o)
+        return vec.norm(stop - o), jnp.abs(p.r_bias) * dist / (1.0 + p.r_bias), dist
+
+    floor, rng, dist = jax.jit(jax.vmap(one))(jnp.arange(episodes))
+    f64 = lambda a: np.asarray(a, np.float64)  # noqa: E731
+    return NavigationFloor(floor_m=f64(floor), range_part_m=f64(rng), target_distance_m=f64(dist))
