@@ -155,8 +155,8 @@ def exp_table8(r: Runner) -> str:
     for pol in ("paper", "compact"):
         s, _ = r.summary(pol, "increased-variation")
         parts.append(
-            f"### `{pol}` policy, sampled, preset `increased-variation` (its spin range, up to 6e-4 rad/s, "
-            "was in the final training stages; its failure, centre-of-mass and bias ranges were not)\n\n"
+            f"### `{pol}` policy, sampled, preset `increased-variation` (spins up to 6e-4 rad/s, failure "
+            "scale from 0.4, centre of mass +-0.2 m, sensor biases 0.1: each wider than the policy's training)\n\n"
             + beside_paper(s, "sampled")
         )
     return (
