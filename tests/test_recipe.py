@@ -86,6 +86,7 @@ def test_shipped_recipes_load_and_stay_within_their_budgets():
         ),
         ("name = [", "not valid TOML"),
         (TINY.replace('name = "tiny"', 'name = "../x"'), "letters, digits"),
+        (TINY.replace('preset = "paper"\nseed = 2', 'preset = "hover"\nseed = 2'), "no stage trains in"),
     ],
 )
 def test_bad_recipes_are_rejected_with_the_reason(tmp_path, bad, match):
@@ -95,6 +96,33 @@ def test_bad_recipes_are_rejected_with_the_reason(tmp_path, bad, match):
         R.load_recipe(str(p))
     with pytest.raises(R.RecipeError, match="unknown recipe"):
         R.load_recipe("no-such-recipe")
+
+
+def test_validation_flies_only_the_stages_of_its_task_mode(tmp_path):
+    """A recipe whose stages change task mode (aim-point stages, then hover) validates only the
+    candidates of the validation preset's mode: a policy flies in its own mode, so an aim-point
+    candidate would be judged on the aim point, not on the transfer."""
+    text = TINY.replace('[[stage]]\nname = "main"', '[[stage]]\nname = "main"\nenv = { "task.target" = "aim_point" }')
+    p = tmp_path / "mixed.toml"
+    p.write_text(
+        text.replace('preset = "paper"\nseed = 2', 'preset = "hover"\nseed = 2').replace(
+            'preset = "paper"\nseed = 3', 'preset = "hover"\nseed = 3'
+        )
+    )
+    rec = R.load_recipe(str(p))
+    assert [R.stage_task(rec, i) for i in range(2)] == ["aim_point", "hover"]
+    run = tmp_path / "run"
+    for i, st in enumerate(rec.stages):
+        d = R.stage_dir(str(run), i, st)
+        os.makedirs(d)
+        for f in ("best.npz", "policy.npz"):
+            open(os.path.join(d, f), "wb").close()
+    got = [os.path.relpath(c, run) for c in R.validation_candidates(rec, str(run))]
+    assert got == ["2-sharpen/best.npz", "2-sharpen/policy.npz"]
+    p.write_text(TINY)  # one mode throughout: every stage's best and the last stage's final policy
+    rec = R.load_recipe(str(p))
+    got = [os.path.relpath(c, run) for c in R.validation_candidates(rec, str(run))]
+    assert got == ["1-main/best.npz", "2-sharpen/best.npz", "2-sharpen/policy.npz"]
 
 
 def _arrays(path):

@@ -204,12 +204,41 @@ def load_recipe(name_or_path: str) -> Recipe:
                     f"{path}: stage 1 has init_sharpen = {cfg.init_sharpen}: sharpening needs a previous stage"
                 )
             with_overrides(make_config(cfg.preset), env)
-        with_overrides(make_config(val["preset"]), {})
+        mode = make_config(val["preset"]).task.target
     except RecipeError:
         raise
     except ValueError as e:
         raise RecipeError(f"{path}: {e}") from None
+    if not any(stage_task(rec, i) == mode for i in range(len(rec.stages))):
+        raise RecipeError(f"{path}: no stage trains in the validation preset's task mode {mode!r}: nothing to validate")
     return rec
+
+
+def stage_task(recipe: Recipe, i: int) -> str:
+    """The task mode (``task.target``) stage ``i`` trains in: its preset with the recipe's and the
+    stage's environment overrides."""
+    from .config import make_config, with_overrides
+
+    cfg, env = recipe.stage_config(i)
+    return with_overrides(make_config(cfg.preset), env).task.target
+
+
+def validation_candidates(recipe: Recipe, run_dir: str) -> list[str]:
+    """The policy files the validation flies: each stage's best periodic-test policy and the last
+    stage's final policy, of the stages that train in the validation preset's task mode (a policy flies
+    in its own mode, so one of another mode would be judged on another task), where they exist."""
+    from .config import make_config
+
+    mode = make_config(recipe.validation["preset"]).task.target
+    last = len(recipe.stages) - 1
+    out = []
+    for i, st in enumerate(recipe.stages):
+        if stage_task(recipe, i) != mode:
+            continue
+        out.append(os.path.join(stage_dir(run_dir, i, st), "best.npz"))
+        if i == last:
+            out.append(os.path.join(stage_dir(run_dir, i, st), "policy.npz"))
+    return [c for c in out if os.path.isfile(c)]
 
 
 def _commit() -> str:
@@ -351,10 +380,9 @@ def _run_recipe(recipe, run_dir, seed, progress, log, tensorboard) -> dict:
                     "run the same command to resume"
                 )
         prev_ckpt = os.path.join(sdir, "checkpoint.npz")
-    # validation: each stage's best periodic-test policy and the last stage's final policy
-    cands = [os.path.join(stage_dir(run_dir, i, st), "best.npz") for i, st in enumerate(recipe.stages)]
-    cands.append(os.path.join(stage_dir(run_dir, len(recipe.stages) - 1, recipe.stages[-1]), "policy.npz"))
-    cands = [c for c in cands if os.path.isfile(c)]
+    # validation: each stage's best periodic-test policy and the last stage's final policy, of the
+    # stages in the validation preset's task mode
+    cands = validation_candidates(recipe, run_dir)
     v = recipe.validation
     results = {}
     for c in cands:
