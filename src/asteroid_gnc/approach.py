@@ -33,6 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .env import Env
+from .navigation import rotate
 from .physics import dynamics, vec
 from .physics import quaternion as quat
 
@@ -155,8 +156,6 @@ def navigation_floor(env: Env, episodes: int, seed: int) -> NavigationFloor:
         raise ValueError(
             f"navigation_floor needs a virtual-seeker mode (aim_point or hover), got task.target={env.config.task.target!r}"
         )
-    from .navigation import rotate
-
     base = jax.random.PRNGKey(seed)
 
     def one(i):

@@ -196,6 +196,7 @@ def load_recipe(name_or_path: str) -> Recipe:
         raise RecipeError(
             f"{path}: {', '.join(sorted(owned))} belong to the recipe's top level or its stages, not to a [ppo] table"
         )
+    modes = []  # the task mode each stage trains in (stage_task)
     try:
         for i in range(len(rec.stages)):
             cfg, env = rec.stage_config(i)
@@ -203,13 +204,13 @@ def load_recipe(name_or_path: str) -> Recipe:
                 raise RecipeError(
                     f"{path}: stage 1 has init_sharpen = {cfg.init_sharpen}: sharpening needs a previous stage"
                 )
-            with_overrides(make_config(cfg.preset), env)
+            modes.append(with_overrides(make_config(cfg.preset), env).task.target)
         mode = make_config(val["preset"]).task.target
     except RecipeError:
         raise
     except ValueError as e:
         raise RecipeError(f"{path}: {e}") from None
-    if not any(stage_task(rec, i) == mode for i in range(len(rec.stages))):
+    if mode not in modes:
         raise RecipeError(f"{path}: no stage trains in the validation preset's task mode {mode!r}: nothing to validate")
     return rec
 
