@@ -141,7 +141,7 @@ def find_toml(name_or_path: str, folder: str, what: str, shipped: list[str], err
 def load_recipe(name_or_path: str) -> Recipe:
     """Read and check a recipe: a shipped name (:func:`recipe_names`) or a path to a TOML file.
     Every stage's PPO config and environment overrides are validated here, before any training."""
-    from .config import make_config, with_overrides
+    from .config import make_config
 
     path = find_toml(name_or_path, HERE, "recipe", recipe_names(), RecipeError)
     with open(path, "rb") as f:
@@ -196,7 +196,7 @@ def load_recipe(name_or_path: str) -> Recipe:
         raise RecipeError(
             f"{path}: {', '.join(sorted(owned))} belong to the recipe's top level or its stages, not to a [ppo] table"
         )
-    modes = []  # the task mode each stage trains in (stage_task)
+    modes = []  # the task mode each stage trains in
     try:
         for i in range(len(rec.stages)):
             cfg, env = rec.stage_config(i)
@@ -204,7 +204,7 @@ def load_recipe(name_or_path: str) -> Recipe:
                 raise RecipeError(
                     f"{path}: stage 1 has init_sharpen = {cfg.init_sharpen}: sharpening needs a previous stage"
                 )
-            modes.append(with_overrides(make_config(cfg.preset), env).task.target)
+            modes.append(stage_task(rec, i))  # also checks the stage's overrides
         mode = make_config(val["preset"]).task.target
     except RecipeError:
         raise
