@@ -85,3 +85,22 @@ def test_navigation_floor_rules_out_one_metre_hovers_but_not_the_aim_point():
     assert np.all(g.floor_m <= bound) and bound < 1.0  # every aim-point landing is within reach
     with pytest.raises(ValueError, match="virtual-seeker mode"):
         navigation_floor(Env("paper"), 10, seed=0)
+
+
+def test_asteroid_carried_seeker_frame_keeps_the_approach_elevation_the_inertial_one_loses(aim):
+    """Holding the line of sight still in the inertial frame (the paper's seeker), the asteroid turns
+    the aim point's horizontal plane under it: some approaches arrive low over the plane, or from below
+    it. Held still in the asteroid frame (task.seeker_frame = "asteroid"), the approach is a straight
+    line in A and arrives at the elevation it starts with (>= 20 deg in every episode here), with the
+    beacon kept in view by the same re-alignment."""
+    env, g = aim
+    carried = Env("aim-point", **{"sim.dtype": "float64", "task.seeker_frame": "asteroid"})
+    h = parallel_approach(carried, EPISODES, seed=0, realign_deg=carried.config.task.realign_deg)
+    elev_inertial, elev_carried = 90.0 - g.arrival_angle_deg, 90.0 - h.arrival_angle_deg
+    assert np.mean(elev_inertial < 20.0) > 0.01 and elev_inertial.min() < 0.0
+    assert elev_carried.min() > 20.0
+    half = 0.5 * env.config.sensors.field_of_regard_deg
+    assert np.all(h.beacon_off_realigned_deg < half)
+    assert np.all(h.max_turn_deg < half - carried.config.task.realign_deg)
+    assert np.all(h.min_clearance_m > np.sqrt(3) * 0.5 * env.config.spacecraft.side_m)
+    np.testing.assert_allclose(h.duration_s, g.duration_s)  # the same range law: the same durations

@@ -201,11 +201,13 @@ def test_a_policy_is_flown_with_the_observation_it_was_trained_with(tmp_path):
     meta.pop("format_version"), meta.pop("package_version", None)
     path = str(tmp_path / "fast.npz")
     ck.save_arrays(path, arrays, meta)
-    assert observation_overrides(path) == {"reward.v0_ms": 1.5, "reward.tau_s": 300.0, "task.target": "site"}
+    site = {"reward.tau_s": 300.0, "task.target": "site", "task.seeker_frame": "inertial"}
+    assert observation_overrides(path) == {"reward.v0_ms": 1.5, **site}
     # the shipped compact was trained at its recipe's reference speed (0.8 m/s; the default is 0.5)
-    assert observation_overrides("compact") == {"reward.v0_ms": 0.8, "reward.tau_s": 300.0, "task.target": "site"}
+    assert observation_overrides("compact") == {"reward.v0_ms": 0.8, **site}
     aim = observation_overrides("aim")  # a policy of another task mode brings its platform rule too
     assert aim["task.target"] == "aim_point" and aim["task.realign_deg"] == 30.0
+    assert aim["task.seeker_frame"] == "asteroid"  # its recipe carries the frame along with the asteroid
     assert observation_overrides("drdv") == {}
     with pytest.raises(ValueError, match="observation fields"):
         TrainedPolicy(path, Env("paper", dtype="float32"))

@@ -100,6 +100,71 @@ def test_virtual_seeker_is_the_true_geometry_without_errors(seed):
         assert abs(meas[0] - tu) < 1e-12 and abs(meas[1] - tv) < 1e-12 and abs(meas[2] - r) < 1e-9
 
 
+def test_asteroid_carried_frame_is_the_true_geometry_in_the_asteroid_without_errors():
+    """task.seeker_frame = "asteroid": the virtual seeker's angles are those of the line of sight in
+    S0 carried along by the asteroid (A = N at t = 0, so C_SA = C_S0N): with no errors they equal the
+    angles of the true line of sight in A taken in C_S0N, to rounding, along a powered flight."""
+    env = _env(**NO_ERRORS, **{"task.seeker_frame": "asteroid"})
+    seed = 3
+    rng = np.random.default_rng(seed)
+    act = (rng.uniform(size=12) < 0.2).astype(float)
+    for steps in (0, 5, 40):
+        p, s = _episode(env, seed, steps, act)
+        aim = np.asarray(p.site_A) + 10.0 * np.asarray(p.normal_A)
+        L_A = aim - np.asarray(s.phys.r_A)
+        L_S = np.asarray(quat.to_dcm(s.q_BN0)).T @ L_A
+        rho = np.linalg.norm(L_A)
+        meas = np.asarray(s.prev_meas)
+        assert abs(meas[0] - np.arcsin(L_S[0] / rho)) < 1e-12 and abs(meas[1] - np.arcsin(L_S[1] / rho)) < 1e-12
+        assert abs(meas[2] - rho) < 1e-9
+        if steps == 40:  # the asteroid has turned: the inertial frame gives other angles
+            tu, tv, _ = _true_virtual(p, s, env.range_offset_m)
+            assert abs(meas[0] - tu) + abs(meas[1] - tv) > 1e-4
+    # the attitude channels: the body relative to the carried S, C_SB = C_S0N C_AN C_NB (a coast: the
+    # body keeps its inertial attitude while the asteroid turns)
+    p, s = _episode(env, seed, 40)
+    s2, obs, *_ = _jits(env)[2](jax.random.PRNGKey(99), s, jnp.zeros(12), p)
+    assert not bool(s2.done)
+    C_SB = (
+        np.asarray(quat.to_dcm(s2.q_BN0)).T
+        @ np.asarray(quat.to_dcm(s2.phys.q_AN)).T
+        @ np.asarray(quat.to_dcm(s2.phys.q_BN))
+    )
+    dq = np.asarray(obs[6:10]) * E.OBS_SCALE[6:10] / (1.0 + np.asarray(p.q_bias))
+    assert dq[0] > 0
+    np.testing.assert_allclose(np.asarray(quat.to_dcm(jnp.asarray(dq))), C_SB, atol=1e-9)
+    assert np.abs(C_SB - np.asarray(quat.to_dcm(s2.q_BN0)).T @ np.asarray(quat.to_dcm(s2.phys.q_BN))).max() > 1e-3
+
+
+def test_asteroid_carried_frame_moves_with_the_believed_attitude():
+    """With an uploaded attitude error phi_0 and a spin-rate error, the frame is carried by the
+    believed rotation, C_SN = C_S0N R(phi_0) R(phi)^T C_AN (navigation.asteroid_carried_frame): at
+    t = 0 it is S0 whatever the error, and it differs from the true carried frame by R(phi_0) R(phi)^T,
+    a rotation by |phi - phi_0| = |epsilon| t |w| to first order."""
+    rng = np.random.default_rng(7)
+    q = rng.normal(size=4)
+    dcm_S0N = np.asarray(quat.to_dcm(jnp.asarray(q / np.linalg.norm(q)))).T
+    phi0 = np.radians(2.0) * np.array([0.6, -0.64, 0.48])
+    eye = np.eye(3)
+    np.testing.assert_allclose(np.asarray(nav.asteroid_carried_frame(dcm_S0N, eye, phi0, phi0)), dcm_S0N, atol=1e-15)
+    dphi = np.array([0.0, 0.0, 0.01])  # epsilon t w: 10 mrad about the spin axis
+    dcm_NA = _axis_angle_matrix(np.array([0.1, 0.2, 0.7]))
+    bel = np.asarray(nav.asteroid_carried_frame(dcm_S0N, dcm_NA, phi0, phi0 + dphi))
+    true = np.asarray(nav.asteroid_carried_frame(dcm_S0N, dcm_NA))
+    np.testing.assert_allclose(true, dcm_S0N @ dcm_NA.T, atol=1e-15)
+    expect = dcm_S0N @ _axis_angle_matrix(phi0) @ _axis_angle_matrix(phi0 + dphi).T @ dcm_NA.T
+    np.testing.assert_allclose(bel, expect, atol=1e-14)
+    turn = np.arccos(np.clip((np.trace(bel @ true.T) - 1) / 2, -1, 1))
+    assert abs(turn / np.linalg.norm(dphi) - 1) < 0.05  # first order in the error
+
+
+def test_the_asteroid_frame_needs_a_virtual_seeker_mode():
+    with pytest.raises(ValueError, match="seeker_frame"):
+        Env("paper", **{"task.seeker_frame": "asteroid"})
+    with pytest.raises(ValueError, match="seeker_frame"):
+        Env("aim-point", **{"task.seeker_frame": "body"})
+
+
 def _estimate_error(env_err, seed, steps=30):
     """|L_est - L_true| [m] at one state of an episode flown without thrust, for a configuration of
     errors (angle noise and seeker biases off), and the params and state."""

@@ -6,7 +6,9 @@ fixed in the inertial frame N. A kinematic model of that approach, for the Monte
 
     r_N(t) = T_N(t) + rho(t) u_N,   u_N = the line of sight at the start (from the target to the craft),
 
-with T the target (the site plus ``params.target_rel_A``: the aim point in mode aim_point) and the
+(with ``task.seeker_frame = "asteroid"`` the line of sight is held fixed in the asteroid instead:
+r_A(t) = T_A + rho(t) u_A, a straight line in A), with T the target (the site plus
+``params.target_rel_A``: the aim point in mode aim_point) and the
 range following the reference-speed law's braking, rho_{k+1} = rho_k - v(rho_k) P with
 v(rho) = min(v0, sqrt(v0 rho / tau)) (the large-t_go limit of v_ref = v0 (1 - exp(-t_go/tau)) at
 constant deceleration) over guidance periods P until rho reaches d (mode site) or 0.5 m (modes
@@ -68,7 +70,8 @@ def parallel_approach(env: Env, episodes: int, seed: int, realign_deg: float = 3
         target_A = p.site_A + p.target_rel_A
         rel0 = st.phys.r_A - target_A
         rho0 = vec.norm(rel0)
-        u_N = quat.to_dcm(st.phys.q_AN) @ (rel0 / rho0)
+        u_A0 = rel0 / rho0
+        u_N = quat.to_dcm(st.phys.q_AN) @ u_A0
         b_fixed = -quat.to_dcm(st.q_PN)[:, 2]  # start platform boresight in N
 
         def body(c, _):
@@ -78,7 +81,7 @@ def parallel_approach(env: Env, episodes: int, seed: int, realign_deg: float = 3
             v = jnp.minimum(v0, jnp.sqrt(v0 * jnp.maximum(rho, 0.0) / tau))
             rho2 = jnp.maximum(rho - v * period, stop)
             dcm_NA = quat.to_dcm(x2.q_AN)
-            pos_A = target_A + rho2 * (dcm_NA.T @ u_N)
+            pos_A = target_A + rho2 * (u_A0 if env.asteroid_frame else dcm_NA.T @ u_N)
             los = dcm_NA @ (p.site_A - pos_A)
             los = los / vec.norm(los)
             off_fixed = jnp.dot(los, b_fixed)
@@ -105,7 +108,7 @@ def parallel_approach(env: Env, episodes: int, seed: int, realign_deg: float = 3
         init = (st.t, st.phys, rho0, b_fixed, los0, jnp.zeros((), jnp.int32), jnp.asarray(True))
         (t, x, _, _, last_los, n_re, _), (c_fix, c_re, c_turn, clr, g) = jax.lax.scan(body, init, None, length=n_max)
         n_A = p.normal_A
-        arr = jnp.dot(quat.to_dcm(x.q_AN).T @ u_N, n_A)
+        arr = jnp.dot(u_A0 if env.asteroid_frame else quat.to_dcm(x.q_AN).T @ u_N, n_A)
         return (
             jnp.sum(g) * period,
             arr,

@@ -28,6 +28,7 @@ from .physics.spacecraft import PAPER_THRUSTER_POSITIONS_M
 
 #: task modes (``task.target``)
 TARGETS = ("site", "aim_point", "hover")
+SEEKER_FRAMES = ("inertial", "asteroid")
 
 
 def _err(section: str, name: str, value, allowed: str) -> ValueError:
@@ -278,6 +279,10 @@ class TaskConfig:
     capture_radius_m: float = 10.0  # aim_point, hover: arrival on the target's plane within this of it [m]
     realign_deg: float = 0.0  # re-align the seeker platform at this beacon angle off boresight [deg] (0: never)
     waypoint_height_m: float = 0.0  # aim_point: first to the point this high above the site, then down (0: none) [m]
+    seeker_frame: str = "inertial"  # aim_point, hover: the frame S of the virtual seeker's angles, one of
+    #                                 SEEKER_FRAMES: the body frame at the start ("inertial", as the paper's
+    #                                 stabilized seeker) or that frame carried along by the asteroid's
+    #                                 rotation as believed on board ("asteroid")
     hover_height_range_m: tuple = (10.0, 300.0)  # hover: each hovering point this far from the site [m]
     hover_cone_deg: float = 45.0  # hover: each hovering point within this angle of the site's normal [deg]
 
@@ -297,6 +302,15 @@ class TaskConfig:
                 f"must be 0 or > target_offset_m ({self.target_offset_m})",
             )
         _check_num(s, "hover_cone_deg", self.hover_cone_deg, lo=0.0, hi=80.0)
+        _check_choice(s, "seeker_frame", self.seeker_frame, SEEKER_FRAMES)
+        if self.seeker_frame != "inertial" and self.target == "site":
+            raise _err(
+                s,
+                "seeker_frame",
+                self.seeker_frame,
+                "mode site flies the real, inertially stabilized seeker: 'inertial' only "
+                "(the asteroid frame needs task.target = 'aim_point' or 'hover')",
+            )
         _check_num(s, "target_offset_m", self.target_offset_m, lo=0.0)
         _check_choice(s, "landing_mode", self.landing_mode, ("sphere", "plane"))
         for n in (

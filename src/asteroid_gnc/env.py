@@ -55,7 +55,7 @@ RUNNING, LANDED, RATE, FOR, DIVERGE, NUMERICAL, TIME, CONTACT = range(8)
 # with the values it was trained with (``policies.observation_overrides``).
 # The task mode and its on-board parameters change what the seeker channels mean (a virtual seeker on
 # the aim point), so they too are taken from the policy's training.
-OBSERVATION_FIELDS = ("reward.v0_ms", "reward.tau_s", "task.target")
+OBSERVATION_FIELDS = ("reward.v0_ms", "reward.tau_s", "task.target", "task.seeker_frame")
 # the terminal metrics of :meth:`Env.metrics`, in the order the packed transport and the CSV use
 METRICS = (
     "position_error_m",
@@ -85,7 +85,8 @@ class EnvState(NamedTuple):
     phys: PhysState
     t: jax.Array  # time since the start of the manoeuvre [s]
     steps: jax.Array  # guidance steps taken (int32)
-    q_BN0: jax.Array  # (4,) attitude at the start = frame S of the policy's seeker angles
+    q_BN0: jax.Array  # (4,) attitude at the start = frame S of the policy's seeker angles (at t = 0 with
+    #                   task.seeker_frame = "asteroid", which carries S along with the asteroid)
     q_PN: jax.Array  # (4,) the real seeker's platform attitude (q_BN0 until a re-alignment)
     leg: jax.Array  # int32: 0 on the way to the waypoint (aim_point with task.waypoint_height_m > 0), else 1
     prev_meas: jax.Array  # (3,) previous measured (theta_u, theta_v, adjusted range)
@@ -134,7 +135,11 @@ class Env:
     are drawn ``task.hover_height_range_m`` from the site within ``task.hover_cone_deg`` of its
     normal, so both see the beacon and clear the surface. The real seeker's platform is re-aligned on
     the measured line of sight whenever the beacon is ``task.realign_deg`` off boresight (0: never, as
-    in the paper; preset ``aim-point`` uses 30 deg, ``hover`` 20 deg).
+    in the paper; preset ``aim-point`` uses 30 deg, ``hover`` 20 deg). The frame S of the angles and of
+    dq is the body frame at the start, fixed in N (``task.seeker_frame = "inertial"``, the paper's), or
+    in modes ``aim_point`` and ``hover`` that frame carried along by the asteroid's rotation as
+    believed on board (``"asteroid"``, :func:`.navigation.asteroid_carried_frame`): holding the angles
+    still then flies a straight line in the asteroid frame.
 
     **Starting state.** Table 3 initial conditions (mode hover: at rest at the first hovering point,
     body -Z toward the second within the attitude error, the seeker platform on the beacon), then a
@@ -188,6 +193,8 @@ class Env:
         #: the policy flies a virtual seeker (modes aim_point and hover)
         self.virtual = t.target in ("aim_point", "hover")
         self.hover = t.target == "hover"
+        #: the virtual seeker's angles are taken in S carried along by the asteroid (task.seeker_frame)
+        self.asteroid_frame = t.seeker_frame == "asteroid"
         #: r of the observation is the range less this [m]: d (site) or 0 (the virtual range to the target)
         self.range_offset_m = 0.0 if self.virtual else t.target_offset_m
         # the landing bonus's criterion (in mode hover both criteria measure the miss from the target)
@@ -268,9 +275,13 @@ class Env:
         dcm_NA = quat.to_dcm(x.q_AN)
         phi = navigation.knowledge_error_A(params.att_err_A, params.spin_err, t, x.w_A)
         offset_N = navigation.believed_offset_N(dcm_NA, phi, rel)
+        dcm_SN_true = dcm_SN
+        if self.asteroid_frame:  # S turned along by the asteroid since t = 0 (where A = N), as believed
+            dcm_SN_true = navigation.asteroid_carried_frame(dcm_SN, dcm_NA)
+            dcm_SN = navigation.asteroid_carried_frame(dcm_SN, dcm_NA, params.att_err_A, phi)
         vs = navigation.virtual_seeker(tu, tv, rng, dcm_NP, offset_N, dcm_SN)
         meas = jnp.stack([vs.theta_u, vs.theta_v, vs.range_m - self.range_offset_m])
-        true_v = navigation.angles_of(vec.matvec(dcm_NA, params.site_A + rel - x.r_A), dcm_SN)
+        true_v = navigation.angles_of(vec.matvec(dcm_NA, params.site_A + rel - x.r_A), dcm_SN_true)
         height = -vec.dot(vs.los_N, navigation.believed_offset_N(dcm_NA, phi, params.arrive_axis_A))
         return truth, jnp.stack([tu, tv]), meas, true_v, height
 
@@ -282,11 +293,18 @@ class Env:
         t_go = jnp.where(v_c > _VC_MIN, jnp.minimum(r_adj / jnp.maximum(v_c, _VC_MIN), cap), cap)
         return t_go, R.v0_ms * (1.0 - jnp.exp(-t_go / R.tau_s))
 
-    def _obs(self, meas, prev_meas, period_s, x, q_BN0, params):
+    def _obs(self, meas, prev_meas, period_s, x, q_BN0, params, t):
         rates = (meas[:2] - prev_meas[:2]) / period_s
         v_c = -(meas[2] - prev_meas[2]) / period_s
         t_go, v_ref = self._t_go_v_ref(meas[2], v_c)
-        dq, w = sensors.measure_attitude(x.q_BN, q_BN0, x.w_B, params.q_bias, params.w_bias)
+        q_S = q_BN0
+        if self.asteroid_frame:  # the attitude too is taken from S carried along by the asteroid, as believed
+            phi = navigation.knowledge_error_A(params.att_err_A, params.spin_err, t, x.w_A)
+            dcm_SN = navigation.asteroid_carried_frame(quat.to_dcm(q_BN0).T, quat.to_dcm(x.q_AN), params.att_err_A, phi)
+            q_S = quat.from_dcm(dcm_SN.T)
+        dq, w = sensors.measure_attitude(x.q_BN, q_S, x.w_B, params.q_bias, params.w_bias)
+        if self.asteroid_frame:  # one sign for the attitude change (q and -q are one attitude)
+            dq = jnp.where(dq[..., :1] < 0, -dq, dq)
         raw = jnp.concatenate([meas[:2], rates, jnp.stack([v_ref - v_c, t_go]), dq, w])
         obs = raw / jnp.asarray(OBS_SCALE, dtype=self.dtype)
         obs = jnp.clip(jnp.nan_to_num(obs, nan=0.0, posinf=OBS_CLIP, neginf=-OBS_CLIP), -OBS_CLIP, OBS_CLIP)
@@ -389,7 +407,7 @@ class Env:
         t = jnp.where(finite, t, t0)
         _, _, meas, _, _ = self._measure(None, x, q_BN0, q_PN, params, t, (z[2], z[3]), rel0)
         period0 = I.open_loop_burn_s if I.open_loop_burn_s > 0 else self.config.sim.guidance_period_s
-        obs = self._obs(meas, meas0, period0, x, q_BN0, params)
+        obs = self._obs(meas, meas0, period0, x, q_BN0, params, t)
         tgt = params.site_A + rel0
         rng = vec.norm(tgt - x.r_A)
         state = EnvState(
@@ -427,13 +445,13 @@ class Env:
         if self.virtual:  # arrival decided on board: on or past the target's plane, near the target
             arrived = (height <= 0.0) & (meas[2] <= T.capture_radius_m)
             landed = arrived & (state.leg == 1)
-        obs = self._obs(meas, state.prev_meas, period, x, state.q_BN0, params)
+        obs = self._obs(meas, state.prev_meas, period, x, state.q_BN0, params, t)
         if self.virtual and T.waypoint_height_m > 0:
             # at the waypoint the virtual seeker is locked on the aim point: observed afresh (rates and
             # closing speed 0, as at the start of a manoeuvre), the running minimum range restarts
             switch = arrived & (state.leg == 0)
             _, _, meas_aim, _, _ = self._measure(key, x, state.q_BN0, state.q_PN, params, t, None, params.target_rel_A)
-            obs = jnp.where(switch, self._obs(meas_aim, meas_aim, period, x, state.q_BN0, params), obs)
+            obs = jnp.where(switch, self._obs(meas_aim, meas_aim, period, x, state.q_BN0, params, t), obs)
             meas = jnp.where(switch, meas_aim, meas)
             leg = jnp.where(switch, 1, state.leg).astype(jnp.int32)
         m = self.metrics(x, params)

@@ -61,6 +61,26 @@ def believed_offset_N(dcm_NA: jax.Array, phi_A: jax.Array, offset_A: jax.Array) 
     return vec.matvec(dcm_NA, rotate(phi_A, offset_A))
 
 
+def rotation_matrix(phi: jax.Array) -> jax.Array:
+    """The matrix R(phi) of :func:`rotate` (columns: the rotated unit vectors)."""
+    eye = jnp.eye(3, dtype=phi.dtype)
+    return jnp.stack([rotate(phi, eye[i]) for i in range(3)], axis=-1)
+
+
+def asteroid_carried_frame(
+    dcm_S0N: jax.Array, dcm_NA: jax.Array, phi0_A: jax.Array | None = None, phi_A: jax.Array | None = None
+) -> jax.Array:
+    """C_SN(t) of a frame S fixed in the asteroid: S0 (C_S0N, its attitude at t = 0, where A = N)
+    turned along by the asteroid's rotation since then. True: C_SN = C_S0N C_AN(t). As believed on
+    board (the uploaded attitude, wrong by the knowledge error phi(t), phi(0) = phi_0; A -> N believed
+    as C_NA R(phi)): C_SN = C_S0N R(phi_0) R(phi)^T C_AN(t). Holding the line of sight still in this
+    frame holds it still in the asteroid: the approach is a straight line in A."""
+    dcm_AN = jnp.swapaxes(dcm_NA, -1, -2)
+    if phi_A is None:
+        return dcm_S0N @ dcm_AN
+    return dcm_S0N @ rotation_matrix(phi0_A) @ jnp.swapaxes(rotation_matrix(phi_A), -1, -2) @ dcm_AN
+
+
 def los_from_angles(theta_u: jax.Array, theta_v: jax.Array) -> jax.Array:
     """Unit line of sight in the seeker's frame from its two angles (Eqs. seeker3-4 inverted),
     on the boresight side (-Z); the square root is clipped at 0 for angle pairs off the sphere."""

@@ -324,16 +324,22 @@ def exp_conops(r: Runner, out_dir: str | None = None) -> str:
     lines = [HEADER]
     lines.append(_row("mode site: `compact`, preset `paper`", r.summary("compact", "paper", mode="greedy")[0]))
     lines.append(_row("mode aim_point: `aim`, preset `aim-point`", r.summary("aim", "aim-point", mode="greedy")[0]))
-    hov = {"task.target": "hover", "task.realign_deg": 20.0}
     exact = {"sensors.asteroid_attitude_error_deg": 0.0, "sensors.asteroid_spin_error_max": 0.0}
     unbiased = {**exact, "sensors.range_bias_max": 0.0, "sensors.angle_bias_max": 0.0}
+    floors = [
+        "| case | navigation floor under 1 m % | floor m mean / max | range bias alone under 1 m % |",
+        "|---|---|---|---|",
+    ]
     for label, extra in (
         ("", {}),
         (", no knowledge errors", exact),
         (", no knowledge errors, no seeker biases", unbiased),
     ):
-        s = r.summary("aim", "hover", {**hov, **extra}, mode="greedy")[0]
-        lines.append(_row(f"mode hover: `aim` (not trained for it), preset `hover`{label}", s))
+        s = r.summary("hover", "hover", extra, mode="greedy")[0]
+        lines.append(_row(f"mode hover: `hover`, preset `hover`{label}", s))
+        floors.append(_floor_row(f"preset `hover`{label}", extra, r.episodes, r.seed))
+    s = r.summary("aim", "hover", {"task.target": "hover", "task.realign_deg": 20.0}, mode="greedy")[0]
+    lines.append(_row("mode hover: `aim` (not trained for transfers), preset `hover`", s))
     sweep = [HEADER]
     for k in (0.0, 1.0, 2.0, 5.0):
         over = {"sensors.asteroid_attitude_error_deg": k * att, "sensors.asteroid_spin_error_max": k * spin}
@@ -346,12 +352,12 @@ def exp_conops(r: Runner, out_dir: str | None = None) -> str:
     geo = [
         "| mode (preset) | approach s median | beacon out of view, platform aligned once % | beacon out of view, "
         "re-aligned at 30 deg % | largest beacon angle, re-aligned deg | largest turn in 6 s deg | "
-        "centre within the hull's half-diagonal of the surface % |",
-        "|---|---|---|---|---|---|---|",
+        "centre within the hull's half-diagonal of the surface % | arrival under 20 deg above the site's "
+        "horizontal % | lowest arrival deg |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
-    for preset in ("paper", "aim-point", "hover"):
-        g = _geometry(preset, r.episodes, r.seed)
-        geo.append(g)
+    for preset, over in (("paper", {}), ("aim-point", {}), ("aim-point", CARRIED), ("hover", {})):
+        geo.append(_geometry(preset, r.episodes, r.seed, over))
     fig = ""
     if out_dir:
         fig = "\n\n![Approach paths, site mode vs aim-point mode](conops-paths.png)\n\n" + _conops_paths(
@@ -362,12 +368,17 @@ def exp_conops(r: Runner, out_dir: str | None = None) -> str:
         "stop 10 m from it), aim_point (a virtual seeker on the point d above the site: the paper's stated "
         "goal) and hover (hover-to-hover transfers), each flown greedily by its policy on held-out "
         "episodes. Criterion aim is the target of mode aim_point; in mode hover both criteria are the "
-        "hover criterion (within 1 m of the target point). No hover policy ships: the on-board estimate "
-        "of where the spacecraft is relative to the beacon carries the LIDAR's range bias (U(+-5 %) in "
-        "Table 5), so a target |o| from the beacon is missed by about |b| |o| (5 m at 100 m) whatever the "
-        "policy; the hover rows fly the aim-point policy, which shares the virtual seeker, with the "
-        f"errors removed one group at a time.\n\n{CRITERIA_NOTE}\n\n"
+        "hover criterion (within 1 m of the target point). The on-board estimate of where the spacecraft "
+        "is relative to the beacon carries the LIDAR's range bias (U(+-5 %) in Table 5), so a target |o| "
+        "from the beacon is missed by about |b| |o| (5 m at 100 m) whatever the policy: the hover rows fly "
+        "the `hover` policy with the errors removed one group at a time, and the navigation floor "
+        "(``asteroid_gnc.approach.navigation_floor``: the miss these errors alone leave a policy that "
+        "brings its estimate exactly onto the believed target, no policy flown) says how many good hovers "
+        "the errors allow; the last row flies the aim-point policy, which shares the virtual seeker."
+        f"\n\n{CRITERIA_NOTE}\n\n"
         + "\n".join(lines)
+        + "\n\nNavigation floor of mode hover, the same episodes:\n\n"
+        + "\n".join(floors)
         + "\n\nGeometric feasibility, before any training (``asteroid_gnc.approach.parallel_approach``: "
         "the kinematic parallel-navigation approach of the same episodes with the reference-speed law's "
         "braking, no policy flown; field of regard +-45 deg):\n\n"
@@ -381,19 +392,38 @@ def exp_conops(r: Runner, out_dir: str | None = None) -> str:
     )
 
 
-def _geometry(preset: str, episodes: int, seed: int) -> str:
+def _floor_row(label: str, overrides: dict, episodes: int, seed: int) -> str:
+    """One row of the navigation-floor table (:func:`.approach.navigation_floor`, preset ``hover``)."""
+    from .approach import navigation_floor
+    from .env import Env
+
+    env = Env(with_overrides(make_config("hover"), {**overrides, "sim.dtype": "float64"}))
+    f = navigation_floor(env, episodes, seed)
+    return (
+        f"| {label} | {100 * np.mean(f.floor_m < 1.0):.2f} | {f.floor_m.mean():.2f} / {f.floor_m.max():.2f} | "
+        f"{100 * np.mean(f.range_part_m < 1.0):.2f} |"
+    )
+
+
+CARRIED = {"task.seeker_frame": "asteroid"}  # the virtual seeker's frame carried along by the asteroid
+
+
+def _geometry(preset: str, episodes: int, seed: int, overrides: dict | None = None) -> str:
     """One row of the geometric-feasibility table (:func:`.approach.parallel_approach`)."""
     from .approach import parallel_approach
     from .env import Env
 
-    env = Env(preset, **{"sim.dtype": "float64"})
+    env = Env(preset, **{"sim.dtype": "float64", **(overrides or {})})
     g = parallel_approach(env, episodes, seed, realign_deg=30.0)
     half = 0.5 * env.config.sensors.field_of_regard_deg
     hull = 0.5 * np.sqrt(3.0) * env.config.spacecraft.side_m
+    elev = 90.0 - g.arrival_angle_deg
+    frame = ", seeker frame carried by the asteroid" if env.asteroid_frame else ""
     return (
-        f"| {env.config.task.target} (`{preset}`) | {np.median(g.duration_s):.0f} | "
+        f"| {env.config.task.target} (`{preset}`{frame}) | {np.median(g.duration_s):.0f} | "
         f"{100 * np.mean(g.beacon_off_fixed_deg > half):.2f} | {100 * np.mean(g.beacon_off_realigned_deg > half):.2f} | "
-        f"{g.beacon_off_realigned_deg.max():.1f} | {g.max_turn_deg.max():.2f} | {100 * np.mean(g.min_clearance_m < hull):.2f} |"
+        f"{g.beacon_off_realigned_deg.max():.1f} | {g.max_turn_deg.max():.2f} | {100 * np.mean(g.min_clearance_m < hull):.2f} | "
+        + ("- | - |" if env.hover else f"{100 * np.mean(elev < 20.0):.2f} | {elev.min():.1f} |")
     )
 
 
