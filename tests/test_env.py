@@ -251,7 +251,7 @@ def test_observation_safe_when_receding_or_at_zero_range(env64):
     raw = np.asarray(obs) * E.OBS_SCALE
     assert np.all(np.isfinite(raw)) and raw[5] == env64.config.task.time_limit_s
     zero = s._replace(prev_meas=jnp.zeros(3))
-    obs0 = env64._obs(jnp.zeros(3), jnp.zeros(3), 6.0, zero.phys, zero.q_BN0, p)
+    obs0 = env64._obs(jnp.zeros(3), jnp.zeros(3), 6.0, zero.phys, zero.q_BN0, p, zero.t)
     assert np.all(np.isfinite(np.asarray(obs0)))
 
 
