@@ -158,6 +158,40 @@ def test_asteroid_carried_frame_moves_with_the_believed_attitude():
     assert abs(turn / np.linalg.norm(dphi) - 1) < 0.05  # first order in the error
 
 
+def test_asteroid_carried_frame_with_knowledge_errors_is_the_believed_geometry():
+    """With the uploaded attitude and spin-rate errors (seeker errors off), the policy's angles, range
+    and dq are those of the believed geometry, computed here in NumPy: L_N = C_NA (R(phi) o_A -
+    (r_A - r_site)) taken in C_SN = C_S0N R(phi_0) R(phi)^T C_AN, phi = phi_0 + epsilon t w_A, and
+    dq the body in that frame; they differ from the true carried frame's. dq keeps one sign: the
+    same attitude given as -q_BN gives the same observation."""
+    errs = {**NO_ERRORS, "sensors.asteroid_attitude_error_deg": 2.0, "sensors.asteroid_spin_error_max": 0.05}
+    env = _env(**errs, **{"task.seeker_frame": "asteroid"})
+    p, s = _episode(env, 8, 40)
+    s2, obs, *_ = _jits(env)[2](jax.random.PRNGKey(5), s, jnp.zeros(12), p)
+    assert not bool(s2.done)
+    x, t = s2.phys, float(s2.t)
+    phi0 = np.asarray(p.att_err_A)
+    phi = phi0 + float(p.spin_err) * t * np.asarray(x.w_A)
+    C_NA = np.asarray(quat.to_dcm(x.q_AN))
+    C_SN = np.asarray(quat.to_dcm(s2.q_BN0)).T @ _axis_angle_matrix(phi0) @ _axis_angle_matrix(phi).T @ C_NA.T
+    L_N = C_NA @ (_axis_angle_matrix(phi) @ np.asarray(p.target_rel_A) - (np.asarray(x.r_A) - np.asarray(p.site_A)))
+    L_S = C_SN @ L_N
+    rho = np.linalg.norm(L_N)
+    meas = np.asarray(s2.prev_meas)
+    np.testing.assert_allclose(meas, [np.arcsin(L_S[0] / rho), np.arcsin(L_S[1] / rho), rho], rtol=0, atol=1e-9)
+    C_SB = C_SN @ np.asarray(quat.to_dcm(x.q_BN))
+    dq = np.asarray(obs[6:10]) * E.OBS_SCALE[6:10] / (1.0 + np.asarray(p.q_bias))
+    np.testing.assert_allclose(np.asarray(quat.to_dcm(jnp.asarray(dq))), C_SB, atol=1e-9)
+    true_C_SN = np.asarray(quat.to_dcm(s2.q_BN0)).T @ C_NA.T
+    assert np.abs(true_C_SN @ np.asarray(quat.to_dcm(x.q_BN)) - C_SB).max() > 1e-4  # the errors show
+    np.testing.assert_allclose(
+        np.asarray(env.sensed(s2, p)["dq"]), np.asarray(obs[6:10]) * E.OBS_SCALE[6:10], atol=1e-12
+    )
+    flipped = s._replace(phys=s.phys._replace(q_BN=-s.phys.q_BN))
+    _, obs_f, *_ = _jits(env)[2](jax.random.PRNGKey(5), flipped, jnp.zeros(12), p)
+    np.testing.assert_allclose(np.asarray(obs_f), np.asarray(obs), atol=1e-9)
+
+
 def test_the_asteroid_frame_needs_a_virtual_seeker_mode():
     with pytest.raises(ValueError, match="seeker_frame"):
         Env("paper", **{"task.seeker_frame": "asteroid"})

@@ -293,18 +293,27 @@ class Env:
         t_go = jnp.where(v_c > _VC_MIN, jnp.minimum(r_adj / jnp.maximum(v_c, _VC_MIN), cap), cap)
         return t_go, R.v0_ms * (1.0 - jnp.exp(-t_go / R.tau_s))
 
-    def _obs(self, meas, prev_meas, period_s, x, q_BN0, params, t):
-        rates = (meas[:2] - prev_meas[:2]) / period_s
-        v_c = -(meas[2] - prev_meas[2]) / period_s
-        t_go, v_ref = self._t_go_v_ref(meas[2], v_c)
+    def _measure_attitude(self, x, q_BN0, params, t):
+        """Biased attitude change dq of the body relative to frame S, and biased body rate [rad/s]
+        (:func:`.sensors.measure_attitude`). S is the attitude at the start, or with
+        ``task.seeker_frame = "asteroid"`` that frame carried along by the asteroid as believed on
+        board (:func:`.navigation.asteroid_carried_frame`), dq then of one sign (scalar >= 0: q and
+        -q are one attitude). The rate stays the inertial body rate."""
         q_S = q_BN0
-        if self.asteroid_frame:  # the attitude too is taken from S carried along by the asteroid, as believed
+        if self.asteroid_frame:
             phi = navigation.knowledge_error_A(params.att_err_A, params.spin_err, t, x.w_A)
             dcm_SN = navigation.asteroid_carried_frame(quat.to_dcm(q_BN0).T, quat.to_dcm(x.q_AN), params.att_err_A, phi)
             q_S = quat.from_dcm(dcm_SN.T)
         dq, w = sensors.measure_attitude(x.q_BN, q_S, x.w_B, params.q_bias, params.w_bias)
-        if self.asteroid_frame:  # one sign for the attitude change (q and -q are one attitude)
+        if self.asteroid_frame:
             dq = jnp.where(dq[..., :1] < 0, -dq, dq)
+        return dq, w
+
+    def _obs(self, meas, prev_meas, period_s, x, q_BN0, params, t):
+        rates = (meas[:2] - prev_meas[:2]) / period_s
+        v_c = -(meas[2] - prev_meas[2]) / period_s
+        t_go, v_ref = self._t_go_v_ref(meas[2], v_c)
+        dq, w = self._measure_attitude(x, q_BN0, params, t)
         raw = jnp.concatenate([meas[:2], rates, jnp.stack([v_ref - v_c, t_go]), dq, w])
         obs = raw / jnp.asarray(OBS_SCALE, dtype=self.dtype)
         obs = jnp.clip(jnp.nan_to_num(obs, nan=0.0, posinf=OBS_CLIP, neginf=-OBS_CLIP), -OBS_CLIP, OBS_CLIP)
@@ -370,8 +379,9 @@ class Env:
     def sensed(self, state: EnvState, params: EpisodeParams) -> dict:
         """What the sensors read at this step (no ground truth): measured seeker angles [rad] and
         range [m] (bias and noise included), biased dq and body rate [rad/s]. For classical
-        guidance in seeker-navigation mode."""
-        dq, w = sensors.measure_attitude(state.phys.q_BN, state.q_BN0, state.phys.w_B, params.q_bias, params.w_bias)
+        guidance in seeker-navigation mode. The angles and dq are in the same frame S (carried along by
+        the asteroid with ``task.seeker_frame = "asteroid"``)."""
+        dq, w = self._measure_attitude(state.phys, state.q_BN0, params, state.t)
         return {
             "theta_u": state.prev_meas[0],
             "theta_v": state.prev_meas[1],
