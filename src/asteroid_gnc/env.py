@@ -278,7 +278,7 @@ class Env:
         dcm_SN_true = dcm_SN
         if self.asteroid_frame:  # S turned along by the asteroid since t = 0 (where A = N), as believed
             dcm_SN_true = navigation.asteroid_carried_frame(dcm_SN, dcm_NA)
-            dcm_SN = navigation.asteroid_carried_frame(dcm_SN, dcm_NA, params.att_err_A, phi)
+            dcm_SN = self._frame_SN(q_BN0, x, params, t)
         vs = navigation.virtual_seeker(tu, tv, rng, dcm_NP, offset_N, dcm_SN)
         meas = jnp.stack([vs.theta_u, vs.theta_v, vs.range_m - self.range_offset_m])
         true_v = navigation.angles_of(vec.matvec(dcm_NA, params.site_A + rel - x.r_A), dcm_SN_true)
@@ -293,17 +293,23 @@ class Env:
         t_go = jnp.where(v_c > _VC_MIN, jnp.minimum(r_adj / jnp.maximum(v_c, _VC_MIN), cap), cap)
         return t_go, R.v0_ms * (1.0 - jnp.exp(-t_go / R.tau_s))
 
+    def _frame_SN(self, q_BN0, x, params, t):
+        """C_SN of the policy's frame S as believed on board: the attitude at the start, or with
+        ``task.seeker_frame = "asteroid"`` that frame carried along by the asteroid
+        (:func:`.navigation.asteroid_carried_frame`, with the knowledge error phi(t))."""
+        dcm_S0N = quat.to_dcm(q_BN0).T
+        if not self.asteroid_frame:
+            return dcm_S0N
+        phi = navigation.knowledge_error_A(params.att_err_A, params.spin_err, t, x.w_A)
+        return navigation.asteroid_carried_frame(dcm_S0N, quat.to_dcm(x.q_AN), params.att_err_A, phi)
+
     def _measure_attitude(self, x, q_BN0, params, t):
         """Biased attitude change dq of the body relative to frame S, and biased body rate [rad/s]
         (:func:`.sensors.measure_attitude`). S is the attitude at the start, or with
         ``task.seeker_frame = "asteroid"`` that frame carried along by the asteroid as believed on
         board (:func:`.navigation.asteroid_carried_frame`), dq then of one sign (scalar >= 0: q and
         -q are one attitude). The rate stays the inertial body rate."""
-        q_S = q_BN0
-        if self.asteroid_frame:
-            phi = navigation.knowledge_error_A(params.att_err_A, params.spin_err, t, x.w_A)
-            dcm_SN = navigation.asteroid_carried_frame(quat.to_dcm(q_BN0).T, quat.to_dcm(x.q_AN), params.att_err_A, phi)
-            q_S = quat.from_dcm(dcm_SN.T)
+        q_S = quat.from_dcm(self._frame_SN(q_BN0, x, params, t).T) if self.asteroid_frame else q_BN0
         dq, w = sensors.measure_attitude(x.q_BN, q_S, x.w_B, params.q_bias, params.w_bias)
         if self.asteroid_frame:
             dq = jnp.where(dq[..., :1] < 0, -dq, dq)
