@@ -79,7 +79,10 @@ _LONG_FIRST = (
 LONG = {
     "tests/test_recipe.py::test_recipe_runs": "trains a two-stage recipe, then again with a stop and resume",
     "tests/test_sweep.py": "trains recipe runs in process and as Ray tasks",
-    "tests/test_sb3.py": "trains sb3-contrib's RecurrentPPO (PyTorch) and flies its model",
+    **{
+        f"tests/test_sb3.py::{t}": "trains sb3-contrib's RecurrentPPO (PyTorch) and flies its model"
+        for t in ("test_vec_env_is", "test_jax_policy_equals", "test_sb3_model_flies", "test_an_unsupported_activation")
+    },
     "tests/test_distributed.py::test_ray_backend": "starts a local Ray cluster and kills a worker",
     "tests/test_campaign.py::test_cells_are": "flies a campaign's cells, then resumes it",
     "tests/test_campaign.py::test_campaign_command": "flies a campaign from the command line",

@@ -170,3 +170,266 @@ def test_files_that_are_not_sb3_models_are_refused(tmp_path):
         read_sb3_model(str(tmp_path / "y.zip"))
     with pytest.raises(ValueError, match="does not exist"):
         read_sb3_model(str(tmp_path / "missing.zip"))
+
+
+# --- the reader against crafted files: refused with one ValueError naming the file, or loaded and equal
+# to PyTorch's own (weights-only) load; no view ever reaches past a storage
+
+
+def _torch_file(sd) -> bytes:
+    import io
+
+    import torch
+
+    buf = io.BytesIO()
+    torch.save(sd, buf)
+    return buf.getvalue()
+
+
+def _entries(pth: bytes) -> dict[str, bytes]:
+    import io
+
+    with zipfile.ZipFile(io.BytesIO(pth)) as z:
+        return {n: z.read(n) for n in z.namelist()}
+
+
+def _zip(entries: dict[str, bytes]) -> bytes:
+    import io
+
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as z:
+        for n, b in entries.items():
+            z.writestr(n, b)
+    return buf.getvalue()
+
+
+def _fuzz_base() -> dict:
+    import torch
+
+    g = torch.Generator().manual_seed(0)
+    base = torch.randn(6, 5, generator=g)
+    return {
+        "w": base[:4],  # a view: offset 0, a storage longer than the tensor
+        "t": torch.randn(4, 3, generator=g).t(),  # transposed strides
+        "v": base[1:, 2],  # an offset and a stride
+        "i": torch.arange(7),
+        "h": torch.randn(3, generator=g).half(),
+        "b": torch.tensor([True, False, True]),
+        "s": torch.tensor(2.5),
+        "e": torch.zeros(0, 3),
+    }
+
+
+def _encode_int(v: int) -> bytes:
+    """v as a pickle integer opcode (BININT1, BININT2, BININT or LONG1)."""
+    import struct
+
+    if 0 <= v < 256:
+        return b"K" + bytes([v])
+    if 0 <= v < 65536:
+        return b"M" + struct.pack("<H", v)
+    if -(2**31) <= v < 2**31:
+        return b"J" + struct.pack("<i", v)
+    raw = v.to_bytes(v.bit_length() // 8 + 1, "little", signed=True)
+    return b"\x8a" + bytes([len(raw)]) + raw
+
+
+_INSERTS = [b"(", b"}", b")", b"q\x05", b"h\x05", b"h\xfe", b"\x85", b"\x86", b"\x87", b"t", b"s", b"u", b".",
+            b"N", b"\x88", b"R", b"b", b"Q", b"0", b"ctorch\nFloatStorage\n", b"cos\nsystem\n",
+            b"X\x01\x00\x00\x00a", b"X\x01\x00\x00\x009", b"X\x07\x00\x00\x00storage"]  # fmt: skip
+_INTS = ("BININT1", "BININT2", "BININT", "LONG1")
+
+
+def _check_against_torch(pth: bytes, outcomes) -> None:
+    import io
+
+    import torch
+
+    try:
+        got = read_torch_state_dict(pth, "crafted.pth")
+    except ValueError as e:
+        assert str(e).startswith("crafted.pth") and "\n" not in str(e)
+        outcomes["refused"] += 1
+        return
+    # loaded: PyTorch's own reader must load it too, and give the same tensors
+    ref = torch.load(io.BytesIO(pth), weights_only=True, map_location="cpu")
+    assert set(got) == set(ref)
+    for k, t in ref.items():
+        want = t.numpy()
+        assert got[k].dtype == want.dtype and got[k].shape == want.shape, k
+        assert got[k].tobytes() == np.ascontiguousarray(want).tobytes(), k
+    outcomes["loaded"] += 1
+
+
+def test_crafted_pickle_streams_and_storages_are_refused_or_equal_torchs_load():
+    """Hypothesis over the opcode stream (ops deleted, repeated, inserted, integer arguments such as
+    offsets, sizes, strides and storage sizes replaced) and over the storage table (records cut,
+    grown, dropped): every file is refused with a ValueError, or loads equal to torch.load."""
+    import collections
+    from pickletools import genops
+
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    entries = _entries(_torch_file(_fuzz_base()))
+    pkl_name = next(n for n in entries if n.endswith("/data.pkl"))
+    data = entries[pkl_name]
+    ops = list(genops(data))
+    pieces = [data[p : (ops[i + 1][2] if i + 1 < len(ops) else len(data))] for i, (_, _, p) in enumerate(ops)]
+    int_at = [i for i, (op, _, _) in enumerate(ops) if op.name in _INTS]
+    storages = sorted(n for n in entries if "/data/" in n)
+    outcomes = collections.Counter()
+
+    edit = st.one_of(
+        st.tuples(st.just("int"), st.sampled_from(int_at),
+                  st.one_of(st.integers(-3, 70), st.sampled_from([2**31, 2**40, 2**62, 2**63, 2**64 + 1, -(2**63)]))),
+        st.tuples(st.just("del"), st.integers(0, len(ops) - 1), st.none()),
+        st.tuples(st.just("dup"), st.integers(0, len(ops) - 1), st.none()),
+        st.tuples(st.just("ins"), st.integers(0, len(ops) - 1), st.sampled_from(_INSERTS)),
+        st.tuples(st.just("cut"), st.sampled_from(storages), st.integers(0, 40)),
+        st.tuples(st.just("grow"), st.sampled_from(storages), st.binary(min_size=1, max_size=9)),
+        st.tuples(st.just("drop"), st.sampled_from(storages), st.none()),
+    )  # fmt: skip
+
+    @settings(max_examples=400, deadline=None)
+    @given(st.lists(edit, min_size=1, max_size=4))
+    def check(edits):
+        ps, es = list(pieces), dict(entries)
+        for kind, where, what in edits:
+            if kind == "int":
+                ps[where] = _encode_int(what)
+            elif kind in ("del", "dup", "ins"):
+                where = min(where, len(ps) - 1)
+                ps[where : where + 1] = {"del": [], "dup": [ps[where]] * 2, "ins": [what, ps[where]]}[kind]
+            elif kind == "cut" and where in es:
+                es[where] = es[where][:what]
+            elif kind == "grow" and where in es:
+                es[where] = es[where] + what
+            elif kind == "drop":
+                es.pop(where, None)
+        es[pkl_name] = b"".join(ps)
+        _check_against_torch(_zip(es), outcomes)
+
+    check()
+    assert outcomes["refused"] > 50 and outcomes["loaded"] > 20, outcomes  # both sides of the invariant ran
+
+
+def test_tensors_past_their_storage_and_malformed_streams_are_refused():
+    """The crafted cases by name: a size, a stride or an offset past the storage (once a segfault or
+    heap bytes loaded as weights), a negative stride, a memo read before it is set, opcodes on an
+    empty stack or without a mark, a missing storage record; each one ValueError naming the file."""
+    import torch
+
+    from asteroid_gnc.integrations.sb3 import MAX_MODEL_BYTES
+
+    sd = {"w": torch.arange(12, dtype=torch.float32)}
+    pth = _torch_file(sd)
+    entries = _entries(pth)
+    name = next(n for n in entries if n.endswith("/data.pkl"))
+    data = entries[name]
+    size = b"K\x0c\x85"  # the (12,) size tuple: BININT1 12, TUPLE1
+    stride = b"K\x01\x85"  # the (1,) stride
+    assert data.count(size) == 1 and data.count(stride) == 1
+    offset = b"K\x00" + size  # storage offset 0, then the size
+    assert data.count(offset) == 1
+    cases = {
+        "size past the storage": data.replace(size, b"M\x00\x10\x85"),  # 4096 elements of 12
+        "stride past the storage": data.replace(stride, b"M\x00\x01\x85"),  # stride 256
+        "offset past the storage": data.replace(offset, b"K\x05" + size),
+        "negative stride": data.replace(stride, b"J\xff\xff\xff\xff\x85"),
+        "huge size": data.replace(size, _encode_int(2**62) + b"\x85"),
+        "memo read before it is set": data.replace(b"\x80\x02}", b"\x80\x02h\x63}"),
+        "TUPLE2 on an empty stack": b"\x80\x02\x86.",
+        "SETITEMS without a mark": b"\x80\x02}u.",
+        "TUPLE without a mark": b"\x80\x02)t.",
+        "no STOP": data[:-1],
+        "a global that is not allowed": b"\x80\x02cos\nsystem\nX\x04\x00\x00\x00trueq\x00\x85R.",
+    }
+    for what, stream in cases.items():
+        assert stream != data, what
+        with pytest.raises(ValueError, match=r"^crafted\.pth: ") as e:
+            read_torch_state_dict(_zip({**entries, name: stream}), "crafted.pth")
+        assert "\n" not in str(e.value), what
+    storage = next(n for n in entries if "/data/" in n)
+    for _what, es in {
+        "missing storage record": {n: b for n, b in entries.items() if n != storage},
+        "short storage record": {**entries, storage: entries[storage][:-4]},
+    }.items():
+        with pytest.raises(ValueError, match=r"^crafted\.pth: .*(missing|bytes for)"):
+            read_torch_state_dict(_zip(es), "crafted.pth")
+    # a zip whose entries declare more than the cap is refused before anything is inflated
+    big = _zip({**entries, "archive/data/9": b"\0" * 1024})
+    z = zipfile.ZipFile(__import__("io").BytesIO(big))
+    assert z.getinfo("archive/data/9").file_size == 1024
+    header = big.replace((1024).to_bytes(4, "little") + (1024).to_bytes(4, "little"),
+                         (1024).to_bytes(4, "little") + (MAX_MODEL_BYTES + 1).to_bytes(4, "little"))  # fmt: skip
+    with pytest.raises(ValueError, match=r"declare .* more than the"):
+        read_torch_state_dict(header, "crafted.pth")
+
+
+def _model_file(path, change=None) -> str:
+    """A RecurrentPPO MlpLstmPolicy model file built without training (LSTM of 8 units, one policy
+    layer of 16, two-way action head); ``change(sd)`` edits the state dict first."""
+    import torch
+
+    g = torch.Generator().manual_seed(1)
+    h = 8
+    shapes = {"lstm_actor.weight_ih_l0": (4 * h, 13), "lstm_actor.weight_hh_l0": (4 * h, h),
+              "lstm_actor.bias_ih_l0": (4 * h,), "lstm_actor.bias_hh_l0": (4 * h,),
+              "mlp_extractor.policy_net.0.weight": (16, h), "mlp_extractor.policy_net.0.bias": (16,),
+              "action_net.weight": (24, 16), "action_net.bias": (24,)}  # fmt: skip
+    sd = {k: torch.randn(*s, generator=g) for k, s in shapes.items()}
+    if change:
+        change(sd)
+    with zipfile.ZipFile(path, "w") as z:
+        z.writestr("data", json.dumps({"policy_kwargs": {}, "num_timesteps": 0}))
+        z.writestr("policy.pth", _torch_file(sd))
+    return str(path)
+
+
+def test_actor_tensors_of_the_wrong_rank_or_shape_or_not_finite_are_refused(tmp_path):
+    import torch
+
+    info = read_sb3_model(_model_file(tmp_path / "ok.zip"))[1]
+    assert info["lstm_hidden"] == 8 and info["mlp_layers"] == [16] and info["action"] == "two-way"
+    edits = {
+        "rank": lambda sd: sd.update({"lstm_actor.weight_ih_l0": torch.zeros(32)}),
+        "inputs": lambda sd: sd.update({"lstm_actor.weight_ih_l0": torch.zeros(32, 12)}),
+        "bias": lambda sd: sd.update({"lstm_actor.bias_hh_l0": torch.zeros(32, 1)}),
+        "chain": lambda sd: sd.update({"action_net.weight": torch.zeros(24, 15)}),
+        "outputs": lambda sd: sd.update({"action_net.weight": torch.zeros(13, 16), "action_net.bias": torch.zeros(13)}),
+        "missing": lambda sd: sd.pop("lstm_actor.bias_ih_l0"),
+        "gap": lambda sd: sd.update({"lstm_actor.weight_ih_l2": torch.zeros(32, 8)}),
+        "nan": lambda sd: sd["action_net.bias"].__setitem__(3, float("nan")),
+        "integers": lambda sd: sd.update({"action_net.bias": torch.zeros(24, dtype=torch.int64)}),
+    }
+    for name, change in edits.items():
+        path = _model_file(tmp_path / f"{name}.zip", change)
+        with pytest.raises(ValueError, match=f"^{path}: ") as e:
+            read_sb3_model(path)
+        assert "\n" not in str(e.value), name
+
+
+def test_a_crafted_model_is_one_line_and_exit_2_from_the_command_line(tmp_path, capsys):
+    """A tensor whose size runs past its storage inside model.zip: one line naming the file, exit 2
+    (it was a segfault); so is a FIFO or a folder given as the model."""
+    import os
+
+    good = _model_file(tmp_path / "good.zip")
+    with zipfile.ZipFile(good) as z:
+        entries = {n: z.read(n) for n in z.namelist()}
+    inner = _entries(entries["policy.pth"])
+    name = next(n for n in inner if n.endswith("/data.pkl"))
+    size = b"K\x18\x85"  # the (24,) size of action_net.bias
+    assert inner[name].count(size) == 1
+    inner[name] = inner[name].replace(size, b"J\x00\x00\x00\x01\x85")  # 2^24 elements
+    crafted = tmp_path / "crafted.zip"
+    with zipfile.ZipFile(crafted, "w") as z:
+        z.writestr("data", entries["data"])
+        z.writestr("policy.pth", _zip(inner))
+    fifo = tmp_path / "fifo.zip"
+    os.mkfifo(fifo)
+    for path in (crafted, fifo, tmp_path):
+        code = cli.main(["evaluate", "--policy", f"sb3:{path}", "--episodes", "1", "--quiet"])
+        err = capsys.readouterr().err
+        assert code == 2 and err.count("\n") == 1 and str(path) in err, (path, err)

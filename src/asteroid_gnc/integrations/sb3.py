@@ -19,18 +19,25 @@ the Monte Carlo harness.
 
 The model file is read without unpickling anything and without PyTorch: ``policy.pth`` by
 :func:`read_torch_state_dict` (the pickle stream walked opcode by opcode, nothing executed, tensors
-only) and the ``data`` entry as plain JSON, whose pickled fields are not decoded. The architecture is read from the weights' shapes and checked (13 observations, 12 thrusters,
-no custom feature extractor); the activation is read from the JSON's readable ``policy_kwargs`` and
-must be ``Tanh`` (SB3's default) or ``ReLU``.
+only, each checked against its storage before any view of it is made) and the ``data`` entry as
+plain JSON, whose pickled fields are not decoded. Both zips are refused before anything is inflated
+when their entries declare more than :data:`MAX_MODEL_BYTES`. The architecture is read from the
+weights' shapes and checked tensor by tensor (13 observations, 12 thrusters, every rank and shape,
+finite floats, no custom feature extractor); the activation is read from the JSON's readable
+``policy_kwargs`` and must be ``Tanh`` (SB3's default) or ``ReLU``. Every defect is one ValueError
+naming the file (``asteroid-gnc evaluate``: one line, exit 2).
 """
 
 from __future__ import annotations
 
 import io
 import json
+import math
 import os
 import re
 import zipfile
+import zlib
+from collections import OrderedDict
 from pickletools import genops
 from typing import TYPE_CHECKING, Any
 
@@ -107,11 +114,109 @@ class SB3VecEnv(VecEnv):
         return [False] * len(self._get_indices(indices))
 
 
-_TORCH_GLOBALS = {("collections", "OrderedDict"), ("torch._utils", "_rebuild_tensor_v2")}
+MAX_MODEL_BYTES = 256 * 2**20  # a zip whose entries declare more (uncompressed, in all) is refused unread
+MAX_ZIP_ENTRIES = 10_000
+_MAX_DIMS = 32
+_INT64 = 2**63 - 1
+
 _STORAGE_DTYPES = {
     "FloatStorage": "<f4", "DoubleStorage": "<f8", "HalfStorage": "<f2", "LongStorage": "<i8",
     "IntStorage": "<i4", "ShortStorage": "<i2", "CharStorage": "i1", "ByteStorage": "u1", "BoolStorage": "?",
 }  # fmt: skip
+_GLOBALS = {("collections", "OrderedDict"), ("torch._utils", "_rebuild_tensor_v2")} | {
+    ("torch", name) for name in _STORAGE_DTYPES
+}
+# the opcodes torch.save writes (protocol 2) that a state dict needs, a subset of those PyTorch's own
+# weights-only reader takes: nothing this reader loads is refused by PyTorch's
+_PUSH = {"BINUNICODE", "BININT", "BININT1", "BININT2", "LONG1", "BINFLOAT"}
+_ZIP_ERRORS = (zipfile.BadZipFile, zipfile.LargeZipFile, NotImplementedError, RuntimeError, EOFError,
+               OSError, ValueError, zlib.error)  # fmt: skip
+
+
+class _Global:
+    """A global the pickle stream names (one of :data:`_GLOBALS`); only this reader makes them."""
+
+    __slots__ = ("mod", "name")
+
+    def __init__(self, mod: str, name: str):
+        self.mod, self.name = mod, name
+
+
+class _Storage:
+    """A storage record of the archive as a flat NumPy array of its dtype."""
+
+    __slots__ = ("array",)
+
+    def __init__(self, array: np.ndarray):
+        self.array = array
+
+
+def open_zip(data: bytes | str, where: str, what: str) -> zipfile.ZipFile:
+    """``data`` (bytes, or a path) as a ZipFile whose entries are checked before anything is inflated:
+    at most :data:`MAX_ZIP_ENTRIES` entries declaring at most :data:`MAX_MODEL_BYTES` uncompressed
+    bytes in all (a reader inflates an entry no further than its declared size). ValueError naming
+    ``where`` otherwise."""
+    try:
+        z = zipfile.ZipFile(io.BytesIO(data) if isinstance(data, bytes) else data)
+        infos = z.infolist()
+    except _ZIP_ERRORS as e:
+        raise ValueError(f"{where}: not {what} ({e})") from None
+    if len(infos) > MAX_ZIP_ENTRIES:
+        raise ValueError(f"{where}: {len(infos)} zip entries, more than the {MAX_ZIP_ENTRIES:,} allowed")
+    total = sum(i.file_size for i in infos)
+    if total > MAX_MODEL_BYTES:
+        raise ValueError(f"{where}: the zip entries declare {total:,} bytes, more than the {MAX_MODEL_BYTES:,} allowed")
+    return z
+
+
+def _read_entry(z: zipfile.ZipFile, name: str, where: str) -> bytes:
+    try:
+        return z.read(name)
+    except KeyError:
+        raise ValueError(f"{where}: entry {name} is missing") from None
+    except _ZIP_ERRORS as e:
+        raise ValueError(f"{where}: entry {name} is unreadable ({e})") from None
+
+
+def _is_int(x) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def _rebuild_tensor(args, bad, budget: list[int]) -> np.ndarray:
+    """``torch._utils._rebuild_tensor_v2(storage, offset, size, stride, requires_grad, hooks[, metadata])``
+    as a NumPy copy, after checking every number against the storage: no view reaches past it."""
+    if not (isinstance(args, tuple) and len(args) in (6, 7)):
+        raise bad("tensor arguments")
+    storage, offset, size, stride, grad, hooks = args[:6]
+    if not isinstance(storage, _Storage):
+        raise bad("tensor without storage")
+    flat = storage.array
+    if not (isinstance(size, tuple) and isinstance(stride, tuple) and len(size) == len(stride) <= _MAX_DIMS):
+        raise bad("tensor size and stride")
+    if not all(_is_int(v) and 0 <= v <= _INT64 for v in (offset, *size, *stride)):
+        raise bad("tensor offset, size or stride (non-negative 64-bit integers)")
+    meta = args[6] if len(args) == 7 else None
+    empty = lambda x: type(x) in (dict, OrderedDict) and not x  # noqa: E731
+    if (
+        not isinstance(grad, bool)
+        or (grad and flat.dtype.kind != "f")
+        or not empty(hooks)
+        or not (meta is None or empty(meta))
+    ):
+        raise bad("tensor flags")
+    numel = math.prod(size)
+    if numel == 0:
+        if offset > flat.size:
+            raise bad("tensor offset past its storage")
+        return np.zeros(size, flat.dtype)
+    last = offset + sum((n - 1) * s for n, s in zip(size, stride))
+    if last >= flat.size:
+        raise bad(f"tensor extent (element {last}) past its storage of {flat.size} elements")
+    budget[0] -= numel * flat.itemsize
+    if budget[0] < 0:
+        raise bad(f"tensors of more than {MAX_MODEL_BYTES:,} bytes in all")
+    strides = tuple(s * flat.itemsize if n > 1 else 0 for n, s in zip(size, stride))
+    return np.array(np.lib.stride_tricks.as_strided(flat[offset:], shape=size, strides=strides, writeable=False))
 
 
 def read_torch_state_dict(pth: bytes, where: str = "policy.pth") -> dict[str, np.ndarray]:
@@ -119,122 +224,164 @@ def read_torch_state_dict(pth: bytes, where: str = "policy.pth") -> dict[str, np
     without unpickling: the pickle stream is walked opcode by opcode (:func:`pickletools.genops`
     decodes, it executes nothing) through a small interpreter that builds only dicts, tuples, strings,
     numbers and tensors, and accepts no global but ``OrderedDict``, ``_rebuild_tensor_v2`` and the
-    storage types. Anything else (a class to construct, a function to call) is a ValueError."""
-    try:
-        z = zipfile.ZipFile(io.BytesIO(pth))
-        names = z.namelist()
-    except zipfile.BadZipFile as e:
-        raise ValueError(f"{where}: not a PyTorch zip file ({e})") from None
+    storage types. Every tensor is checked against its storage (dtype, size, non-negative strides,
+    offset and extent within the storage) before a view of it is made, and copied. Anything else (a
+    class to construct, a function to call, a malformed stream, a missing or short storage record) is
+    a ValueError naming ``where``; nothing it loads is refused by PyTorch's own reader."""
+    z = open_zip(pth, where, "a PyTorch zip file")
+    names = z.namelist()
     pkl = [n for n in names if n.endswith("/data.pkl")]
     if len(pkl) != 1:
         raise ValueError(f"{where}: not a PyTorch zip file (no data.pkl)")
     prefix = pkl[0][: -len("data.pkl")]
-    if prefix + "byteorder" in names and z.read(prefix + "byteorder").strip() != b"little":
+    if prefix + "byteorder" in names and _read_entry(z, prefix + "byteorder", where).strip() != b"little":
         raise ValueError(f"{where}: big-endian tensors are not supported")
-    stack: list = []
-    marks: list[int] = []
-    memo: dict = {}
     bad = lambda what: ValueError(f"{where}: {what}: not a plain state dict of tensors")  # noqa: E731
     try:
-        ops = list(genops(z.read(pkl[0])))
+        ops = list(genops(_read_entry(z, pkl[0], where)))
     except ValueError as e:
         raise ValueError(f"{where}: unreadable pickle stream ({e})") from None
+    stack: list = []
+    metastack: list[list] = []  # MARK starts a new stack (pickle's own semantics)
+    memo: dict = {}
+    storages: dict[str, _Storage] = {}
+    budget = [MAX_MODEL_BYTES]  # bytes of tensors still allowed
+
+    def pop(k: int = 1) -> list:
+        if len(stack) < k:
+            raise bad(f"{op.name} on a stack of {len(stack)}")
+        items = stack[len(stack) - k :]
+        del stack[len(stack) - k :]
+        return items
+
+    def pop_mark() -> list:
+        nonlocal stack
+        if not metastack:
+            raise bad(f"{op.name} without a mark")
+        items, stack = stack, metastack.pop()
+        return items
+
     for op, arg, _ in ops:
         n = op.name
-        if n == "PROTO":
-            continue
-        if n == "STOP":
-            break
-        if n == "GLOBAL":
-            mod, name = arg.split(" ", 1)
-            if (mod, name) not in _TORCH_GLOBALS and not (mod == "torch" and name in _STORAGE_DTYPES):
-                raise bad(f"global {mod}.{name}")
-            stack.append(("global", mod, name))
-        elif n in ("BINPUT", "LONG_BINPUT", "PUT", "MEMOIZE"):
-            memo[arg if n != "MEMOIZE" else len(memo)] = stack[-1]
-        elif n in ("BINGET", "LONG_BINGET", "GET"):
-            stack.append(memo[arg])
-        elif n == "MARK":
-            marks.append(len(stack))
-        elif n in ("BINUNICODE", "SHORT_BINUNICODE", "BINUNICODE8", "BININT", "BININT1", "BININT2", "LONG1",
-                   "BINFLOAT", "INT", "LONG"):  # fmt: skip
-            stack.append(arg)
-        elif n in ("NEWFALSE", "NEWTRUE", "NONE"):
-            stack.append({"NEWFALSE": False, "NEWTRUE": True, "NONE": None}[n])
-        elif n == "EMPTY_TUPLE":
-            stack.append(())
-        elif n in ("TUPLE1", "TUPLE2", "TUPLE3"):
-            k = int(n[-1])
-            stack[-k:] = [tuple(stack[-k:])]
-        elif n == "TUPLE":
-            k = marks.pop()
-            stack[k:] = [tuple(stack[k:])]
-        elif n == "EMPTY_DICT":
-            stack.append({})
-        elif n in ("SETITEM", "SETITEMS"):
-            k = len(stack) - 2 if n == "SETITEM" else marks.pop()
-            items, d = stack[k:], stack[k - 1]
-            del stack[k:]
-            if not isinstance(d, dict):
-                raise bad("item set on a non-dict")
-            d.update(zip(items[0::2], items[1::2]))
-        elif n == "BINPERSID":  # ('storage', storage type, key, location, numel)
-            pid = stack.pop()
-            if not (isinstance(pid, tuple) and len(pid) == 5 and pid[0] == "storage"):
-                raise bad("persistent id")
-            raw = z.read(f"{prefix}data/{pid[2]}")
-            stack.append(("storage", np.frombuffer(raw, dtype=_STORAGE_DTYPES[pid[1][2]])[: int(pid[4])]))
-        elif n == "REDUCE":
-            args, fn = stack.pop(), stack.pop()
-            if fn == ("global", "collections", "OrderedDict") and args == ():
+        try:
+            if n == "PROTO":
+                continue
+            if n == "STOP":
+                break
+            if n == "GLOBAL":
+                mod, name = arg.split(" ", 1)
+                if (mod, name) not in _GLOBALS:
+                    raise bad(f"global {mod}.{name}")
+                stack.append(_Global(mod, name))
+            elif n in ("BINPUT", "LONG_BINPUT"):
+                if not stack:
+                    raise bad(f"{n} on an empty stack")
+                memo[arg] = stack[-1]
+            elif n in ("BINGET", "LONG_BINGET"):
+                if arg not in memo:
+                    raise bad(f"memo entry {arg} read before it is set")
+                stack.append(memo[arg])
+            elif n == "MARK":
+                metastack.append(stack)
+                stack = []
+            elif n in _PUSH:
+                stack.append(arg)
+            elif n in ("NEWFALSE", "NEWTRUE", "NONE"):
+                stack.append({"NEWFALSE": False, "NEWTRUE": True, "NONE": None}[n])
+            elif n == "EMPTY_TUPLE":
+                stack.append(())
+            elif n in ("TUPLE1", "TUPLE2", "TUPLE3"):
+                stack.append(tuple(pop(int(n[-1]))))
+            elif n == "TUPLE":
+                items = pop_mark()  # rebinds stack: append after it
+                stack.append(tuple(items))
+            elif n == "EMPTY_DICT":
                 stack.append({})
-            elif fn == ("global", "torch._utils", "_rebuild_tensor_v2") and isinstance(args, tuple) and len(args) >= 4:
-                (kind, storage), offset, size, stride = args[0], args[1], args[2], args[3]
-                if kind != "storage":
-                    raise bad("tensor without storage")
-                item = storage.itemsize
-                view = np.lib.stride_tricks.as_strided(
-                    storage[offset:], shape=tuple(size), strides=tuple(st * item for st in stride)
-                )
-                stack.append(np.array(view))
+            elif n in ("SETITEM", "SETITEMS"):
+                items = pop(2) if n == "SETITEM" else pop_mark()
+                if not stack or type(stack[-1]) not in (dict, OrderedDict) or len(items) % 2:
+                    raise bad(f"{n} on a non-dict")
+                stack[-1].update(zip(items[0::2], items[1::2]))
+            elif n == "BINPERSID":  # ('storage', storage type, key, location, numel)
+                (pid,) = pop()
+                if not (isinstance(pid, tuple) and len(pid) == 5 and isinstance(pid[0], str) and pid[0] == "storage"):
+                    raise bad("persistent id")
+                _, typ, key, location, numel = pid
+                if not (isinstance(typ, _Global) and typ.mod == "torch" and typ.name in _STORAGE_DTYPES):
+                    raise bad("storage type")
+                if not (isinstance(key, str) and isinstance(location, str) and _is_int(numel) and numel >= 0):
+                    raise bad("storage key, location or size")
+                dtype = np.dtype(_STORAGE_DTYPES[typ.name])
+                if key not in storages:
+                    raw = _read_entry(z, f"{prefix}data/{key}", where)
+                    if len(raw) != numel * dtype.itemsize:
+                        raise bad(f"storage {key}: {len(raw)} bytes for {numel} elements of {dtype}")
+                    storages[key] = _Storage(np.frombuffer(raw, dtype=dtype))
+                s = storages[key]
+                if s.array.dtype != dtype or s.array.size != numel:
+                    raise bad(f"storage {key} named with two types or sizes")
+                stack.append(s)
+            elif n == "REDUCE":
+                fn, args = pop(2)
+                if not isinstance(fn, _Global):
+                    raise bad("call of a non-global")
+                if (fn.mod, fn.name) == ("collections", "OrderedDict") and args == ():
+                    stack.append(OrderedDict())
+                elif (fn.mod, fn.name) == ("torch._utils", "_rebuild_tensor_v2"):
+                    stack.append(_rebuild_tensor(args, bad, budget))
+                else:
+                    raise bad(f"call of {fn.mod}.{fn.name}")
+            elif n == "BUILD":  # the state dict's _metadata attribute: not needed
+                (state,) = pop()
+                if not stack or type(stack[-1]) is not OrderedDict or not isinstance(state, dict):
+                    raise bad("BUILD of a non-OrderedDict")
             else:
-                raise bad(f"call of {fn!r}")
-        elif n == "BUILD":  # the state dict's _metadata attribute: not needed
-            stack.pop()
-        else:
-            raise bad(f"pickle opcode {n}")
-    if len(stack) != 1 or not isinstance(stack[0], dict):
+                raise bad(f"pickle opcode {n}")
+        except TypeError as e:  # an unhashable key
+            raise bad(f"{n} ({e})") from None
+    else:
+        raise bad("no STOP")
+    if len(stack) != 1 or metastack or not isinstance(stack[0], dict):
         raise bad("top-level object")
-    return {k: v for k, v in stack[0].items() if isinstance(v, np.ndarray)}
+    sd = stack[0]
+    if not all(isinstance(k, str) and isinstance(v, np.ndarray) for k, v in sd.items()):
+        raise bad("a key that is not a name or a value that is not a tensor")
+    return dict(sd)
 
 
 def read_sb3_model(path: str) -> tuple[dict[str, np.ndarray], dict]:
     """(actor weights as NumPy arrays, info) of a saved RecurrentPPO ``MlpLstmPolicy`` model, read
-    without unpickling (see the module docstring); ValueError naming the file when it is not one."""
-    if not os.path.isfile(path):
+    without unpickling (see the module docstring); ValueError naming the file when it is not one:
+    a zip over the size caps (:func:`open_zip`), a malformed ``policy.pth`` (:func:`read_torch_state_dict`),
+    or actor weights that are missing, not finite floats, or of the wrong rank or shape."""
+    if not os.path.exists(path):
         raise ValueError(f"SB3 model {path!r} does not exist")
+    if not os.path.isfile(path):
+        raise ValueError(f"SB3 model {path!r} is not a regular file")
+    with open_zip(path, path, "an SB3 model file") as z:
+        names = set(z.namelist())
+        if "policy.pth" not in names or "data" not in names:
+            raise ValueError(f"{path}: not an SB3 model file (no policy.pth / data entries)")
+        raw, pth = _read_entry(z, "data", path), _read_entry(z, "policy.pth", path)
     try:
-        with zipfile.ZipFile(path) as z:
-            names = set(z.namelist())
-            if "policy.pth" not in names or "data" not in names:
-                raise ValueError(f"{path}: not an SB3 model file (no policy.pth / data entries)")
-            data = json.loads(z.read("data").decode())
-            pth = z.read("policy.pth")
-    except (zipfile.BadZipFile, json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise ValueError(f"{path}: not an SB3 model file ({e})") from None
+        data = json.loads(raw.decode())
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as e:
+        raise ValueError(f"{path}: not an SB3 model file (its data entry is not JSON: {e})") from None
     sd = read_torch_state_dict(pth, f"{path}: policy.pth")
-    try:
-        return _actor_layout(path, sd, data if isinstance(data, dict) else {})
-    except KeyError as e:
-        raise ValueError(f"{path}: policy.pth lacks {e}: not a RecurrentPPO MlpLstmPolicy model") from None
+    return _actor_layout(path, sd, data if isinstance(data, dict) else {})
 
 
 def _actor_layout(path: str, sd: dict, data: dict) -> tuple[dict[str, np.ndarray], dict]:
+    """Check the actor's tensors of a RecurrentPPO state dict against one architecture (LSTM layers
+    0 .. L-1 of one hidden size, the policy MLP, the action head) and read it."""
+    kind = "not a RecurrentPPO MlpLstmPolicy model"
     if any("features_extractor" in k for k in sd):
         raise ValueError(f"{path}: a custom feature extractor is not supported (SB3's FlattenExtractor only)")
     layers = sorted(int(m.group(1)) for k in sd if (m := re.fullmatch(r"lstm_actor\.weight_ih_l(\d+)", k)))
     if not layers:
-        raise ValueError(f"{path}: no lstm_actor weights: not a RecurrentPPO MlpLstmPolicy model")
+        raise ValueError(f"{path}: no lstm_actor weights: {kind}")
+    if layers != list(range(len(layers))):
+        raise ValueError(f"{path}: lstm_actor layers {layers}, expected 0 .. {len(layers) - 1}: {kind}")
     mlp = sorted(int(m.group(1)) for k in sd if (m := re.fullmatch(r"mlp_extractor\.policy_net\.(\d+)\.weight", k)))
     kwargs = data.get("policy_kwargs", {})
     act_repr = str(kwargs.get("activation_fn", "")) if isinstance(kwargs, dict) else ""
@@ -242,20 +389,46 @@ def _actor_layout(path: str, sd: dict, data: dict) -> tuple[dict[str, np.ndarray
     if act_repr and (m is None or m.group(1) not in ("Tanh", "ReLU")):
         raise ValueError(f"{path}: activation {act_repr!r} is not supported (Tanh or ReLU)")
     activation = "relu" if m is not None and m.group(1) == "ReLU" else "tanh"
-    w_in = sd["lstm_actor.weight_ih_l0"]
-    out = sd.get("action_net.weight")
-    if out is None or w_in.shape[1] != 13 or out.shape[0] not in (12, 24):
+
+    def tensor(key: str, shape: tuple) -> np.ndarray:  # None in shape: any size >= 1
+        t = sd.get(key)
+        if t is None:
+            raise ValueError(f"{path}: policy.pth lacks {key!r}: {kind}")
+        ok = t.ndim == len(shape) and all(n >= 1 if s is None else n == s for n, s in zip(t.shape, shape))
+        if not ok:
+            want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
+            raise ValueError(f"{path}: policy.pth {key} has shape {t.shape}, expected {want}: {kind}")
+        if t.dtype.kind != "f" or not np.all(np.isfinite(t)):
+            raise ValueError(f"{path}: policy.pth {key} is not finite floating point ({t.dtype})")
+        return t
+
+    hidden = tensor("lstm_actor.weight_hh_l0", (None, None)).shape[1]
+    width = 13  # the observation
+    for i in layers:
+        tensor(f"lstm_actor.weight_ih_l{i}", (4 * hidden, width))
+        tensor(f"lstm_actor.weight_hh_l{i}", (4 * hidden, hidden))
+        tensor(f"lstm_actor.bias_ih_l{i}", (4 * hidden,))
+        tensor(f"lstm_actor.bias_hh_l{i}", (4 * hidden,))
+        width = hidden
+    sizes = []
+    for i in mlp:
+        out = tensor(f"mlp_extractor.policy_net.{i}.weight", (None, width)).shape[0]
+        tensor(f"mlp_extractor.policy_net.{i}.bias", (out,))
+        sizes.append(out)
+        width = out
+    head = tensor("action_net.weight", (None, width)).shape[0]
+    if head not in (12, 24):
         raise ValueError(
-            f"{path}: expected 13 observations and 12 thrusters (12 Bernoulli logits or 12 two-way choices), "
-            f"got {w_in.shape[1]} inputs and {None if out is None else out.shape[0]} outputs"
+            f"{path}: expected 12 thrusters (12 Bernoulli logits or 12 two-way choices), got {head} outputs"
         )
+    tensor("action_net.bias", (head,))
     info = {
         "lstm_layers": len(layers),
-        "lstm_hidden": int(sd["lstm_actor.weight_hh_l0"].shape[1]),
-        "mlp_layers": [int(sd[f"mlp_extractor.policy_net.{i}.weight"].shape[0]) for i in mlp],
+        "lstm_hidden": int(hidden),
+        "mlp_layers": sizes,
         "mlp_index": mlp,
         "activation": activation,
-        "action": "bernoulli" if out.shape[0] == 12 else "two-way",  # MultiBinary or MultiDiscrete([2] * 12)
+        "action": "bernoulli" if head == 12 else "two-way",  # MultiBinary or MultiDiscrete([2] * 12)
         "num_timesteps": data.get("num_timesteps"),
     }
     return sd, info
