@@ -234,3 +234,43 @@ def test_the_aim_policy_flies_in_its_own_task_mode_whatever_the_preset(tmp_path,
     assert seen[-1].task.target == "hover"
     assert cli.main(["evaluate", "--policy", "aim", "--episodes", "4", "--set", "task.target=site"]) == 2
     assert "task mode" in _one_error_line(capsys)
+
+
+def test_user_errors_of_every_command_exit_2_with_one_line(tmp_path, capsys, monkeypatch):
+    """A seed given twice to a sweep, a malformed Ray --address (evaluate, campaign, sweep) and
+    --resume of a run stopped before its first checkpoint: exit 2 and one line, before any work."""
+    import asteroid_gnc.env
+    import asteroid_gnc.learning.train
+    import asteroid_gnc.sweep
+
+    def no_work(*a, **k):
+        raise AssertionError("an input error must be reported before any work")
+
+    monkeypatch.setattr(asteroid_gnc.env.Env, "__init__", no_work)
+    monkeypatch.setattr(asteroid_gnc.learning.train, "shared_learner", no_work)
+    monkeypatch.setattr(asteroid_gnc.sweep, "run_sweep", no_work)
+    out = str(tmp_path / "out")
+    cases = [(["sweep", "compact", "--seeds", "1", "2", "1", "--out", out], "seed given twice")]
+    for address in ("localhost", "host:port", "host:0", "host:99999", ":6379", "ray://a b:1", "a b:1", "::1:80"):
+        ray = ["--backend", "ray", "--address", address]
+        cases += [
+            (["evaluate", "--policy", "null", "--episodes", "2", "--quiet"] + ray, "--address"),
+            (["campaign", "spin-com", "--out", out, "--quiet"] + ray, "--address"),
+            (["sweep", "compact", "--seeds", "1", "--out", out] + ray[:2] + ray[2:], "--address"),
+        ]
+    fresh = tmp_path / "fresh"
+    fresh.mkdir()
+    stopped = tmp_path / "stopped"  # started, stopped before its first checkpoint
+    stopped.mkdir()
+    (stopped / "config.json").write_text(json.dumps({"ppo": {}, "env_overrides": {}}))
+    (stopped / "log.jsonl").write_text("")
+    cases += [(["train", "--run", str(d), "--resume", "--quiet"], "run without --resume") for d in (fresh, stopped)]
+    for argv, said in cases:
+        assert cli.main(argv) == 2, argv
+        assert said in _one_error_line(capsys), argv
+    assert not (tmp_path / "out").exists()
+    from asteroid_gnc.distributed import check_address
+
+    assert check_address("auto") is None and check_address("ray://head") is None
+    assert check_address("10.0.0.2:6379") == ("10.0.0.2", 6379) and check_address("ray://h:10001") == ("h", 10001)
+    assert check_address("[::1]:6379") == ("::1", 6379)

@@ -94,3 +94,40 @@ def test_flat_and_packed_step_equal_the_plain_step():
     s_back = packed_core.unflatten_state(sf2)
     for x, y in zip(jax.tree.leaves(s_back), jax.tree.leaves(s2)):
         assert x.dtype == y.dtype and np.array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_actions_seeds_and_num_envs_are_checked():
+    """Non-finite or non-binary thruster commands, seeds outside 0 .. 2^32 - 1 (2^40 and 2^40 + 2^32
+    would give one episode), bools and floats as seeds or num_envs: ValueError naming the argument."""
+    import pytest
+
+    from asteroid_gnc.gym import SEED_MAX, AsteroidLandingEnv
+
+    env = AsteroidLandingEnv(preset="paper")
+    env.reset(seed=SEED_MAX)
+    for bad in (np.nan, np.inf, 2, -1, 0.5):
+        a = np.zeros(12)
+        a[3] = bad
+        with pytest.raises(ValueError, match="0 or 1"):
+            env.step(a)
+    with pytest.raises(ValueError, match="0 or 1"):
+        env.step(np.array(["1"] * 12))
+    env.step(np.ones(12, bool))  # bools and 0.0 / 1.0 are commands
+    env.step(np.zeros(12, np.float64))
+    for seed in (2**40, 2**40 + 2**32, SEED_MAX + 1, -1, 2.5, True, "3"):
+        with pytest.raises(ValueError, match="seed must be"):
+            env.reset(seed=seed)
+    for n in (True, 2.0, 0, "2"):
+        with pytest.raises(ValueError, match="num_envs must be a positive integer"):
+            AsteroidLandingVectorEnv(num_envs=n)
+    venv = AsteroidLandingVectorEnv(num_envs=np.int64(2))
+    assert venv.num_envs == 2 and type(venv.num_envs) is int
+    top, _ = venv.reset(seed=SEED_MAX)
+    low, _ = venv.reset(seed=SEED_MAX - 2**31)
+    assert not np.array_equal(top, low)  # the high bit of the seed reaches the key
+    with pytest.raises(ValueError, match="seed must be"):
+        venv.reset(seed=2**40)
+    a = np.zeros((2, 12))
+    a[1, 0] = np.nan
+    with pytest.raises(ValueError, match="actions entries must be 0 or 1"):
+        venv.step(a)

@@ -73,6 +73,15 @@ def check_output_dir(path: str, opt: str) -> None:
     _writable_folder(q, opt, path)
 
 
+def _check_address(address: str | None) -> None:
+    """Before any work: a Ray ``--address`` is ``host:port``, ``ray://host[:port]`` or ``auto``
+    (ValueError otherwise); whether it answers is checked when Ray starts."""
+    if address is not None:
+        from .distributed import check_address
+
+        check_address(address)
+
+
 def _setup_jax(dtype: str):
     # Two host devices so the batch runs on both cores (must precede JAX's initialisation).
     if "--xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
@@ -115,6 +124,7 @@ def cmd_evaluate(args) -> int:
             raise ValueError("--address needs --backend ray")
         if args.workers and args.backend != "ray":
             raise ValueError("--workers needs --backend ray")
+        _check_address(args.address)
         for opt, path in (("--json", args.json), ("--csv", args.csv)):
             if path:
                 check_output_file(path, opt)
@@ -323,6 +333,7 @@ def cmd_train(args) -> int:
             if getattr(args, k) is not None:
                 explicit[k] = getattr(args, k)
         if args.resume:
+            T.check_resumable(args.run)
             cfg, restored, source = T.resume_settings(args.run, explicit)
             if restored:
                 print(
@@ -439,6 +450,7 @@ def cmd_campaign(args) -> int:
             raise ValueError("--address needs --backend ray")
         if args.workers and args.backend != "ray":
             raise ValueError("--workers needs --backend ray")
+        _check_address(args.address)
         out = args.out or os.path.join("campaigns", os.path.basename(c.path)[: -len(".toml")])
         check_output_dir(out, "--out")
     except (CampaignError, ValueError) as e:
@@ -460,14 +472,14 @@ def cmd_campaign(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from .recipe import RecipeError, load_recipe
-    from .sweep import run_sweep, write_sweep_tables
+    from .recipe import RecipeError
+    from .sweep import plan_sweep, run_sweep, write_sweep_tables
 
     try:
-        for r in args.recipes:
-            load_recipe(r)
+        plan_sweep(args.recipes, args.seeds, args.out)  # every recipe loaded; no seed given twice
         if args.address and args.backend != "ray":
             raise ValueError("--address needs --backend ray")
+        _check_address(args.address)
         if (args.cpus_per_run != 1 or args.gpus_per_run) and args.backend != "ray":
             raise ValueError("--cpus-per-run and --gpus-per-run need --backend ray")
         check_output_dir(args.out, "--out")

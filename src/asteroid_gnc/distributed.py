@@ -48,17 +48,34 @@ def require_ray():
     return ray
 
 
+def check_address(address: str) -> tuple[str, int] | None:
+    """The (host, port) of a Ray address, None for ``auto`` or a ``ray://host`` without a port;
+    ValueError for anything but ``host:port``, ``ray://host[:port]`` or ``auto`` (a port of 1 .. 65535,
+    a host without spaces or colons other than an IPv6 literal's brackets)."""
+    if address == "auto":
+        return None
+    rest = address[len("ray://") :] if address.startswith("ray://") else address
+    if address.startswith("ray://") and ":" not in rest.strip("[]") and rest and " " not in rest:
+        return None
+    host, sep, port = rest.rpartition(":")
+    bare = host[1:-1] if host.startswith("[") and host.endswith("]") else host
+    if not (sep and port.isascii() and port.isdigit() and 1 <= int(port) <= 65535 and bare.strip()):
+        raise ValueError(f"--address {address!r}: expected host:port, ray://host:port or auto")
+    if any(c.isspace() for c in bare) or "/" in bare or (":" in bare and bare == host):
+        raise ValueError(f"--address {address!r}: expected host:port, ray://host:port or auto")
+    return bare, int(port)
+
+
 def check_reachable(address: str, timeout_s: float = 5.0) -> None:
     """A clear error now, not a long hang in ``ray.init``, when ``host:port`` does not answer
-    (RuntimeError; ValueError for an address that is not ``host:port``, ``ray://host:port`` or ``auto``)."""
-    if address == "auto" or address.startswith("ray://") and address.count(":") < 2:
+    (RuntimeError; ValueError for an address that is not ``host:port``, ``ray://host:port`` or ``auto``,
+    :func:`check_address`)."""
+    hp = check_address(address)
+    if hp is None:
         return
-    hostport = address.split("://", 1)[-1]
-    host, sep, port = hostport.rpartition(":")
-    if not sep or not port.isdigit():
-        raise ValueError(f"--address {address!r}: expected host:port, ray://host:port or auto")
+    host, port = hp
     try:
-        with socket.create_connection((host, int(port)), timeout=timeout_s):
+        with socket.create_connection((host, port), timeout=timeout_s):
             pass
     except OSError as e:
         raise RuntimeError(f"cannot reach the Ray cluster at {address}: {e.strerror or e}") from None

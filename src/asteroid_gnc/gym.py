@@ -98,6 +98,34 @@ class PackedCore:
         return obs, reward, term, trunc, info
 
 
+#: Seeds the environments take: unsigned 32-bit integers (what a JAX key holds without x64, and the
+#: range Stable-Baselines3 draws from), so that no two seeds give the same episodes.
+SEED_MAX = 2**32 - 1
+
+
+def check_seed(seed) -> int | None:
+    """``seed`` (None or an integer in 0 .. :data:`SEED_MAX`) as an int; ValueError otherwise (a bool,
+    a float, a seed too large to give its own episodes)."""
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= int(seed) <= SEED_MAX:
+        raise ValueError(f"seed must be None or an integer in 0 .. {SEED_MAX:,}, got {seed!r}")
+    return int(seed)
+
+
+def check_actions(actions, shape: tuple[int, ...], name: str = "action") -> np.ndarray:
+    """``actions`` as an array of ``shape`` whose every entry is 0 or 1 (bools or numbers: the
+    ``MultiBinary`` thrusters); ValueError for another shape, a non-numeric dtype, NaN, inf or any
+    other value."""
+    a = np.asarray(actions)
+    if a.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
+    if a.dtype.kind not in "biuf" or not np.all((a == 0) | (a == 1)):
+        bad = a if a.dtype.kind not in "biuf" else a[~((a == 0) | (a == 1))]
+        raise ValueError(f"{name} entries must be 0 or 1 (each thruster off or on), got {bad.ravel()[:4]!r}")
+    return a
+
+
 def _core(preset, dtype, overrides) -> Env:
     return Env(preset, **{"dtype": dtype, **overrides})
 
@@ -142,7 +170,7 @@ class AsteroidLandingEnv(gymnasium.Env):
         self._state = None
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
-        super().reset(seed=seed)
+        super().reset(seed=check_seed(seed))
         self._key = jax.random.PRNGKey(int(self.np_random.integers(0, 2**31 - 1)))
         self._key, k = jax.random.split(self._key)
         self._state, self._params, obs = self._reset(k)
@@ -165,9 +193,7 @@ class AsteroidLandingEnv(gymnasium.Env):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         if self._state is None:
             raise RuntimeError("call reset() before step()")
-        a = np.asarray(action)
-        if a.shape != (self.core.n_thrusters,):
-            raise ValueError(f"action must have shape ({self.core.n_thrusters},), got {a.shape}")
+        a = check_actions(action, (self.core.n_thrusters,))
         self._key, k = jax.random.split(self._key)
         self._state, packed = self._step(k, self._state, jnp.asarray(a, self.core.dtype), self._params)
         obs, r, term, trunc, info = self._packed.unpack(packed)
@@ -182,8 +208,9 @@ class AsteroidLandingVectorEnv(gymnasium.vector.VectorEnv):
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.SAME_STEP}
 
     def __init__(self, num_envs: int = 1, preset: str = "paper", dtype: str = "float32", render_mode=None, **overrides):
-        if not (isinstance(num_envs, int) and num_envs >= 1):
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        num_envs = int(num_envs)
         if render_mode is not None:
             raise ValueError(f"render_mode {render_mode!r} is not supported (allowed: None)")
         self.core = _core(preset, dtype, overrides)
@@ -200,6 +227,7 @@ class AsteroidLandingVectorEnv(gymnasium.vector.VectorEnv):
         self._carry = None
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        seed = check_seed(seed)
         super().reset(seed=seed)
         if seed is not None or self._key is None:
             s = seed if seed is not None else int(np.random.SeedSequence().entropy % (2**31))
@@ -211,9 +239,7 @@ class AsteroidLandingVectorEnv(gymnasium.vector.VectorEnv):
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         if self._carry is None:
             raise RuntimeError("call reset() before step()")
-        a = np.asarray(actions)
-        if a.shape != (self.num_envs, self.core.n_thrusters):
-            raise ValueError(f"actions must have shape ({self.num_envs}, {self.core.n_thrusters}), got {a.shape}")
+        a = check_actions(actions, (self.num_envs, self.core.n_thrusters), "actions")
         self._key, k = jax.random.split(self._key)
         self._carry, obs, r, term, trunc, info = self._step(
             jax.random.split(k, self.num_envs), self._carry, jnp.asarray(a, self.core.dtype)

@@ -53,19 +53,10 @@ def train_one(recipe_path: str, seed: int, run_dir: str) -> dict:
     )
 
 
-def run_sweep(
-    recipes: list[str],
-    seeds: list[int],
-    out_dir: str,
-    backend: str = "inprocess",
-    address: str | None = None,
-    cpus_per_run: int = 1,
-    gpus_per_run: float = 0.0,
-    log=print,
-) -> list[dict]:
-    """Train every (recipe, seed) in ``out_dir/<recipe>-seed<N>`` and return the table's rows, in
-    order (recipes outer, seeds inner). Recipes are names or paths (:func:`.recipe.load_recipe`),
-    all checked before anything trains."""
+def plan_sweep(recipes: list[str], seeds: list[int], out_dir: str) -> list[tuple[str, int, str, str]]:
+    """The sweep's runs, (recipe path, seed, run folder, recipe name), every recipe loaded and checked;
+    ValueError (RecipeError for a bad recipe) when two runs would share a folder (a seed given twice,
+    or two recipes of one name). Nothing is written."""
     from .recipe import load_recipe
 
     runs = []
@@ -80,6 +71,23 @@ def run_sweep(
             f"two runs of the sweep share a folder ({', '.join(twice)}): a seed given twice, or two recipes "
             "with the same name"
         )
+    return runs
+
+
+def run_sweep(
+    recipes: list[str],
+    seeds: list[int],
+    out_dir: str,
+    backend: str = "inprocess",
+    address: str | None = None,
+    cpus_per_run: int = 1,
+    gpus_per_run: float = 0.0,
+    log=print,
+) -> list[dict]:
+    """Train every (recipe, seed) in ``out_dir/<recipe>-seed<N>`` and return the table's rows, in
+    order (recipes outer, seeds inner). Recipes are names or paths (:func:`.recipe.load_recipe`),
+    all checked before anything trains (:func:`plan_sweep`)."""
+    runs = plan_sweep(recipes, seeds, out_dir)
     os.makedirs(out_dir, exist_ok=True)
     if backend != "ray":
         rows = []

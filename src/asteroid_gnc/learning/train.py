@@ -114,6 +114,14 @@ def saved_run_config(run_dir: str) -> tuple[dict, str] | None:
     return None
 
 
+def check_resumable(run_dir: str) -> None:
+    """CheckpointError unless ``run_dir`` holds a checkpoint to resume from (a run stopped before its
+    first checkpoint has none: it starts again without ``--resume``)."""
+    c = os.path.join(run_dir, "checkpoint.npz")
+    if not os.path.isfile(c):
+        raise ck.CheckpointError(f"--resume: {c} does not exist (no checkpoint written yet): run without --resume")
+
+
 def resume_settings(run_dir: str, explicit: dict) -> tuple[PPOConfig, dict, str | None]:
     """(PPOConfig, restored, source) for ``--resume``: the run's saved settings with only those named
     in ``explicit`` (the command line's) replaced; ``restored``: the reported settings taken from the
@@ -205,8 +213,8 @@ class Trainer:
         self.run_dir, self.progress = run_dir, progress
         self.ckpt_path = os.path.join(run_dir, "checkpoint.npz")
         self.log_path = os.path.join(run_dir, "log.jsonl")
-        if resume and not os.path.isfile(self.ckpt_path):
-            raise ck.CheckpointError(f"--resume: {self.ckpt_path} does not exist")
+        if resume:
+            check_resumable(run_dir)
         # the folder's lock first: before any file in it is read or written, and before compiling
         os.makedirs(run_dir, exist_ok=True)
         self.lock = RunLock(run_dir)
