@@ -274,3 +274,63 @@ def test_user_errors_of_every_command_exit_2_with_one_line(tmp_path, capsys, mon
     assert check_address("auto") is None and check_address("ray://head") is None
     assert check_address("10.0.0.2:6379") == ("10.0.0.2", 6379) and check_address("ray://h:10001") == ("h", 10001)
     assert check_address("[::1]:6379") == ("::1", 6379)
+
+
+def test_outputs_that_are_not_regular_files_or_too_long_are_refused_before_any_work(tmp_path, capsys, monkeypatch):
+    """--json / --csv naming a FIFO, a socket, a device (directly or through a symlink) or a name too
+    long for the file system: exit 2 and one line, before any work; the path is left as it was."""
+    import os
+    import socket
+    import stat
+
+    import asteroid_gnc.env
+
+    def no_work(*a, **k):
+        raise AssertionError("the destination must be checked before any work")
+
+    monkeypatch.setattr(asteroid_gnc.env.Env, "__init__", no_work)
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    sock_path = tmp_path / "sock"
+    sock = socket.socket(socket.AF_UNIX)
+    sock.bind(str(sock_path))
+    link = tmp_path / "link.json"
+    link.symlink_to(fifo)
+    ev = ["evaluate", "--policy", "null", "--episodes", "2", "--quiet"]
+    try:
+        for opt in ("--json", "--csv"):
+            for path, said in ((fifo, "a FIFO"), (sock_path, "a socket"), ("/dev/full", "a character device"),
+                               (link, "a FIFO (through the link"), (tmp_path / ("n" * 300), "File name too long")):  # fmt: skip
+                assert cli.main(ev + [opt, str(path)]) == 2, (opt, path)
+                err = _one_error_line(capsys)
+                assert err.startswith(f"error: {opt} {path}") and said in err, err
+    finally:
+        sock.close()
+    assert stat.S_ISFIFO(os.stat(fifo).st_mode) and stat.S_ISCHR(os.stat("/dev/full").st_mode) and link.is_symlink()
+
+
+def test_a_write_that_fails_after_the_work_is_one_line(tmp_path, capsys, monkeypatch):
+    """A destination that fails at write time (disk full: ENOSPC) is exit 2 and one line naming it;
+    another OSError (an environment failure) is exit 1 and one line."""
+    import os
+
+    from asteroid_gnc.learning import checkpoint as ck
+
+    def full_disk(folder):
+        fd, tmp = ck.tempfile.mkstemp(prefix=".tmp-", dir=folder)
+        os.close(fd)
+        return os.open("/dev/full", os.O_WRONLY), tmp
+
+    monkeypatch.setattr(ck, "_temp_beside", full_disk)
+    out = tmp_path / "s.json"
+    monkeypatch.setattr(cli, "_dispatch", lambda args: ck.atomic_write_bytes(str(out), b"{}") or 0)
+    assert cli.main(["presets"]) == 2
+    assert "No space left on device" in _one_error_line(capsys) and not out.exists()
+    assert os.listdir(tmp_path) == []
+
+    def broken(args):
+        raise OSError(5, "Input/output error", "/some/file")
+
+    monkeypatch.setattr(cli, "_dispatch", broken)
+    assert cli.main(["presets"]) == 1
+    assert _one_error_line(capsys) == "error: /some/file: Input/output error"

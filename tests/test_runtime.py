@@ -125,6 +125,49 @@ def test_defective_policy_files_are_refused_naming_the_file(tmp_path, what):
     path = _tampered(tmp_path, what)
     with pytest.raises(CheckpointError, match=f"{what}.npz"):
         PolicyRuntime.load(path)
-    if what not in ("no_meta_sizes", "no_meta_recurrent"):  # the JAX loader derives those from arch
-        with pytest.raises(CheckpointError, match=f"{what}.npz"):
+    with pytest.raises(CheckpointError, match=f"{what}.npz"):  # the same check (checkpoint.check_policy)
+        read_policy(path)
+
+
+def test_both_loaders_share_one_check_of_metadata_against_arrays(tmp_path):
+    """Metadata that disagrees with its architecture or arrays (sizes, recurrent, obs_dim, act_dim,
+    dist, format version, an extra array) is refused by both loaders with the same message; a file
+    both accept (float64 weights) flies the same in both."""
+    from asteroid_gnc.learning import checkpoint as ck
+    from asteroid_gnc.policies.trained import read_policy, shipped_path
+
+    arrays, meta = ck.load_arrays(shipped_path("compact"), kind="policy")
+    edits = {
+        "sizes": ({}, {"sizes": [48, 41, 48]}),
+        "paper_sizes": ({}, {"arch": "paper"}),  # compact's arrays and sizes under another architecture
+        "recurrent": ({}, {"recurrent": False}),
+        "obs_dim": ({}, {"obs_dim": 12}),
+        "act_dim": ({}, {"act_dim": 11}),
+        "act_dim_bool": ({}, {"act_dim": True}),
+        "dist": ({}, {"dist": ["bernoulli"]}),
+        "version": ({}, {"format_version": 2}),
+        "extra": ({"policy.l2.weight": np.zeros((3, 3), np.float32)}, {}),
+        "big": ({"policy.l1.bias": np.full(48, 1e300)}, {}),  # finite in float64, inf in float32
+    }
+    for name, (more, changed) in edits.items():
+        path = str(tmp_path / f"{name}.npz")
+        ck.save_arrays(path, {**arrays, **more}, {**meta, **changed})
+        if "format_version" in changed:  # save_arrays stamps the current version: write the old one raw
+            _, m = ck.load_arrays(path)
+            with pytest.raises(ck.CheckpointError, match="format version") as a:
+                PolicyRuntime(arrays, {**m, **changed}, name=path)
+            with pytest.raises(ck.CheckpointError, match="format version") as b:
+                ck.check_policy(path, arrays, {**m, **changed})
+            continue
+        with pytest.raises(ck.CheckpointError, match=f"{name}.npz") as a:
+            PolicyRuntime.load(path)
+        with pytest.raises(ck.CheckpointError, match=f"{name}.npz") as b:
             read_policy(path)
+        assert str(a.value) == str(b.value), name
+    wide = str(tmp_path / "float64.npz")
+    ck.save_arrays(wide, {k: v.astype(np.float64) for k, v in arrays.items()}, meta)
+    rt, (net, _, _) = PolicyRuntime.load(wide), read_policy(wide)
+    ref = PolicyRuntime.load("compact")
+    obs = np.linspace(-1, 1, 13)
+    assert np.array_equal(rt.mean(obs), ref.mean(obs))
+    assert net.l1.weight.dtype == np.float32

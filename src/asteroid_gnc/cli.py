@@ -50,11 +50,18 @@ def _writable_folder(folder: str, opt: str, path: str) -> None:
 
 
 def check_output_file(path: str, opt: str) -> None:
-    """Before any work: ``path`` can be written as a file (its folder exists and is writable, and it
-    is not a folder). Raises ValueError naming the option."""
+    """Before any work: ``path`` can be written as a file (its folder exists and is writable; it is
+    not a folder, FIFO, socket or device; its name fits the file system). A symlink is checked at its
+    target, which the write replaces. Raises ValueError naming the option."""
+    from .learning.checkpoint import OutputError, output_target
+
     if os.path.isdir(path):
         raise ValueError(f"{opt} {path}: is a folder, expected a file name")
-    parent = os.path.dirname(os.path.abspath(path))
+    try:
+        target = output_target(path)
+    except OutputError as e:
+        raise ValueError(f"{opt} {e}") from None
+    parent = os.path.dirname(target)
     if not os.path.isdir(parent):
         raise ValueError(f"{opt} {path}: folder {parent} does not exist")
     _writable_folder(parent, opt, path)
@@ -159,7 +166,10 @@ def cmd_evaluate(args) -> int:
                 progress=not args.quiet,
                 num_cpus=args.workers,
             )
-        except (RuntimeError, ValueError) as e:
+        except ValueError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        except RuntimeError as e:  # Ray failed to start or lost the cluster: an environment failure
             print(f"error: {e}", file=sys.stderr)
             return 1
     else:
@@ -460,7 +470,10 @@ def cmd_campaign(args) -> int:
     print(f"campaign {c.title!r}: {len(c.cells)} cells of {c.episodes} episodes, backend {args.backend}, out {out}")
     try:
         records = run_campaign(c, out, args.backend, args.address, args.block, args.workers, progress=not args.quiet)
-    except (RuntimeError, ValueError) as e:
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except RuntimeError as e:  # Ray failed to start or lost the cluster: an environment failure
         print(f"error: {e}", file=sys.stderr)
         return 1
     csv_path, md_path = write_tables(c, records, out)
@@ -492,7 +505,10 @@ def cmd_sweep(args) -> int:
         rows = run_sweep(
             args.recipes, args.seeds, args.out, args.backend, args.address, args.cpus_per_run, args.gpus_per_run
         )
-    except (RuntimeError, ValueError) as e:
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except RuntimeError as e:  # Ray failed to start or lost the cluster: an environment failure
         print(f"error: {e}", file=sys.stderr)
         return 1
     csv_path, md_path = write_sweep_tables(rows, args.out)
@@ -628,6 +644,19 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     if args.cmd is None:
         args = p.parse_args(["demo"] + (argv or []))
+    from .learning.checkpoint import OutputError
+
+    try:
+        return _dispatch(args)
+    except OutputError as e:  # a destination that cannot be written (disk full, ...): nothing partial is left
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:  # an environment failure (an I/O error reading, ...): exit 1
+        print(f"error: {e.filename + ': ' if e.filename else ''}{e.strerror or e}", file=sys.stderr)
+        return 1
+
+
+def _dispatch(args) -> int:
     if args.cmd == "presets":
         from .config import PRESETS
 

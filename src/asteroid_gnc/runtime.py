@@ -28,7 +28,7 @@ import os
 import numpy as np
 
 # NumPy-only module (no JAX): the policy-file format and its error class
-from .learning.checkpoint import CheckpointError, check_normalizer, check_numeric, load_arrays, resolve_policy
+from .learning.checkpoint import CheckpointError, check_policy, load_arrays, resolve_policy
 
 
 def _load(path: str):
@@ -37,10 +37,6 @@ def _load(path: str):
         raise CheckpointError(f"{path}: no such policy file")
     arrays, meta = load_arrays(path, kind="policy")
     return path, arrays, meta
-
-
-def _pos_int(v) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool) and v >= 1
 
 
 def _sigmoid(x):
@@ -54,58 +50,9 @@ class PolicyRuntime:
         if mode not in ("greedy", "sample"):
             raise ValueError(f"mode must be 'greedy' or 'sample', got {mode!r}")
         self.meta, self.mode, self.name = meta, mode, name
-        if not isinstance(meta, dict):
-            raise CheckpointError(f"{name}: metadata is not a JSON object")
-        self.dist = meta.get("dist", "gaussian")
-        if self.dist not in ("gaussian", "bernoulli"):
-            raise CheckpointError(f"{name}: unknown action distribution {self.dist!r}")
-        missing = [k for k in ("recurrent", "sizes", "act_dim") if k not in meta]
-        if missing:
-            raise CheckpointError(f"{name}: policy metadata lacks {', '.join(map(repr, missing))}")
-        sizes, act, recurrent = meta["sizes"], meta["act_dim"], meta["recurrent"]
-        if not (isinstance(sizes, (list, tuple)) and len(sizes) == 3 and all(map(_pos_int, sizes))):
-            raise CheckpointError(f"{name}: metadata sizes = {sizes!r}, expected 3 positive integers")
-        if not _pos_int(act):
-            raise CheckpointError(f"{name}: metadata act_dim = {act!r}, expected a positive integer")
-        if not isinstance(recurrent, bool):
-            raise CheckpointError(f"{name}: metadata recurrent = {recurrent!r}, expected true or false")
-        if meta.get("obs_dim", 13) != 13:
-            raise CheckpointError(f"{name}: observation size {meta.get('obs_dim')!r}, this package's is 13")
-        normalize = meta.get("normalize_obs", True)
-        if not isinstance(normalize, bool):
-            raise CheckpointError(f"{name}: metadata normalize_obs = {normalize!r}, expected true or false")
-        n1, n2, n3 = sizes
-        # every array at exactly its shape (a bias of shape (1,) would broadcast), finite, as float32
-        want = {
-            "policy.l1.weight": (n1, 13),
-            "policy.l1.bias": (n1,),
-            "policy.l3.weight": (n3, n2),
-            "policy.l3.bias": (n3,),
-            "policy.out.weight": (act, n3),
-            "policy.out.bias": (act,),
-            "log_std": (act,),
-        }
-        if recurrent:
-            want.update(
-                {
-                    "policy.gru.weight_ih": (3 * n2, n1),
-                    "policy.gru.weight_hh": (3 * n2, n2),
-                    "policy.gru.bias": (3 * n2,),
-                    "policy.gru.bias_n": (n2,),
-                }
-            )
-        else:
-            want.update({"policy.gru.weight": (n2, n1), "policy.gru.bias": (n2,)})
-        w = {}
-        for k, shape in want.items():
-            if k not in arrays:
-                raise CheckpointError(f"{name}: policy file lacks array {k!r}")
-            if np.shape(arrays[k]) != shape:
-                raise CheckpointError(f"{name}: {k} has shape {np.shape(arrays[k])}, metadata says {shape}")
-            check_numeric(name, k, arrays[k])
-            w[k] = np.ascontiguousarray(arrays[k], np.float32)
-            check_numeric(name, k + " (as float32)", w[k])  # float64 beyond float32's range
-        check_normalizer(name, arrays, 13, used=normalize)
+        spec, w = check_policy(name, arrays, meta)  # the same check as the JAX loader's
+        self.dist, recurrent, normalize = spec["dist"], spec["recurrent"], spec["normalize_obs"]
+        n2 = spec["sizes"][1]
         self.recurrent = recurrent
         self.w1, self.b1 = w["policy.l1.weight"], w["policy.l1.bias"]
         self.w3, self.b3 = w["policy.l3.weight"], w["policy.l3.bias"]
@@ -116,9 +63,9 @@ class PolicyRuntime:
         else:
             self.w2, self.b2 = w["policy.gru.weight"], w["policy.gru.bias"]
         self.std = np.exp(w["log_std"])
-        count = float(arrays["obs_count"])
-        self.obs_mean = np.array(arrays["obs_mean"], np.float32)  # a copy: zeroed below without normalisation
-        m2 = np.ascontiguousarray(arrays["obs_m2"], np.float32)
+        count = float(w["obs_count"])
+        self.obs_mean = np.array(w["obs_mean"], np.float32)  # a copy: zeroed below without normalisation
+        m2 = w["obs_m2"]
         var = m2 / max(count, 1.0) if count > 0 else np.ones(13, np.float32)
         self.obs_inv_std = (1.0 / np.sqrt(var + 1e-8)).astype(np.float32)
         if not normalize:

@@ -411,6 +411,7 @@ def test_resume_restores_the_runs_own_settings(tmp_path, capsys, monkeypatch):
         lr_policy=1e-4,
     )
     (run / "config.json").write_text(json.dumps(T.run_config(saved, {"reward.zeta": 30.0})))
+    (run / "checkpoint.npz").write_bytes(b"")  # --resume needs one; the stand-in trainer never reads it
     got = []
 
     class FakeTrainer:  # records what the CLI would train with; nothing is built or compiled

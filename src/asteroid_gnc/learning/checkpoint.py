@@ -18,7 +18,9 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import os
+import stat
 import tempfile
 
 import numpy as np
@@ -63,22 +65,63 @@ def _package_version() -> str:
     return __version__
 
 
-def atomic_write_bytes(path: str, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file and ``os.replace`` (atomic on POSIX)."""
-    d = os.path.dirname(os.path.abspath(path))
-    os.makedirs(d, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=d)
+class OutputError(OSError):
+    """A file that cannot be written where asked (the path exists and is not a regular file, its name
+    is too long, the disk is full, ...): one line naming the path; the CLI's exit code 2."""
+
+
+_KINDS = ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"),
+          (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"))  # fmt: skip
+
+
+def output_target(path: str) -> str:
+    """The file a write to ``path`` replaces: the final target of a symlink (the link stays a link),
+    else ``path``. OutputError when that exists and is not a regular file (a folder, FIFO, socket or
+    device: never replaced), or cannot be looked up (a name too long for the file system, a symlink
+    loop, a folder that cannot be searched)."""
+    target = os.path.realpath(path)
     try:
+        st = os.stat(target)
+    except FileNotFoundError:
+        return target
+    except OSError as e:
+        raise OutputError(f"{path}: cannot be written ({e.strerror or e})") from None
+    if not stat.S_ISREG(st.st_mode):
+        kind = next((k for test, k in _KINDS if test(st.st_mode)), "not a regular file")
+        via = f" (through the link to {target})" if target != os.path.abspath(path) else ""
+        raise OutputError(f"{path}: exists and is {kind}{via}; only a regular file is replaced")
+    return target
+
+
+def _temp_beside(folder: str) -> tuple[int, str]:
+    return tempfile.mkstemp(prefix=".tmp-", dir=folder)
+
+
+def atomic_write_bytes(path: str, data: bytes) -> None:
+    """Write ``data`` to ``path`` via a temporary file beside it and ``os.replace`` (atomic on POSIX).
+    A symlink is written through: its target is replaced (atomically, beside the target) and the link
+    kept. A path that exists and is not a regular file is refused (:func:`output_target`). A failed
+    write (disk full, I/O error) removes the temporary file, leaves the previous file whole and raises
+    OutputError naming ``path``."""
+    target = output_target(path)
+    d = os.path.dirname(target)
+    tmp = None
+    try:
+        old = os.stat(target).st_mode if os.path.exists(target) else None
+        os.makedirs(d, exist_ok=True)
+        fd, tmp = _temp_beside(d)
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600; these files are meant to be shared
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
+        os.chmod(tmp, stat.S_IMODE(old) if old is not None else 0o644)  # mkstemp makes 0600
+        os.replace(tmp, target)
+        tmp = None
+    except OSError as e:
+        raise OutputError(f"{path}: cannot be written ({e.strerror or e})") from None
+    finally:
+        if tmp is not None and os.path.lexists(tmp):
             os.unlink(tmp)
-        raise
 
 
 def json_safe(obj):
@@ -167,6 +210,124 @@ def check_normalizer(path: str, arrays: dict, obs_dim: int, used: bool = True) -
             f"{path}: obs_count = {count:g}: the normaliser needs a positive sample count"
             + (" (this policy normalises its observations)" if used else "")
         )
+
+
+# ---------------------------------------------------------------- the policy format: architectures
+ARCHS = ("paper", "compact", "mlp")
+"""Policy architectures: ``paper`` (Table 6), ``compact`` (GRU, <= 16,000 parameters), ``mlp``."""
+DISTS = ("gaussian", "bernoulli")
+"""Action distributions of the 12 thrusters."""
+
+
+def value_sizes(n1: int) -> tuple[int, int, int]:
+    """(n1, n2, n3) of a value network with first width n1 by Table 6's rule: n3 = 5,
+    n2 = round(sqrt(n1 n3)); n1 = 130 (10 x obs_dim) is Table 6's own (130, 25, 5)."""
+    return n1, int(round(math.sqrt(n1 * 5))), 5
+
+
+def sizes(obs_dim: int, act_dim: int, value: bool = False) -> tuple[int, int, int]:
+    """(n1, n2, n3) of Table 6; n2 = round(sqrt(n1 n3))."""
+    n1 = 10 * obs_dim
+    if value:
+        return value_sizes(n1)
+    n3 = 10 * act_dim
+    return n1, int(round(math.sqrt(n1 * n3))), n3
+
+
+def policy_sizes(arch: str, obs_dim: int, act_dim: int) -> tuple[tuple[int, int, int], bool]:
+    """((n1, n2, n3), recurrent) of the policy network for an architecture name."""
+    if arch == "paper":
+        return sizes(obs_dim, act_dim), True
+    if arch == "compact":
+        return (48, 40, 48), True
+    if arch == "mlp":
+        return sizes(obs_dim, act_dim), False
+    raise ValueError(f"unknown architecture {arch!r}; allowed: {', '.join(ARCHS)}")
+
+
+def policy_array_shapes(n: tuple[int, int, int], recurrent: bool, act_dim: int, obs_dim: int = 13) -> dict:
+    """{array name: shape} of every array a policy file of these sizes holds (network, log-std and
+    the observation normaliser), nothing more."""
+    n1, n2, n3 = n
+    want = {
+        "policy.l1.weight": (n1, obs_dim), "policy.l1.bias": (n1,),
+        "policy.l3.weight": (n3, n2), "policy.l3.bias": (n3,),
+        "policy.out.weight": (act_dim, n3), "policy.out.bias": (act_dim,),
+        "log_std": (act_dim,), "obs_count": (), "obs_mean": (obs_dim,), "obs_m2": (obs_dim,),
+    }  # fmt: skip
+    if recurrent:
+        want.update({"policy.gru.weight_ih": (3 * n2, n1), "policy.gru.weight_hh": (3 * n2, n2),
+                     "policy.gru.bias": (3 * n2,), "policy.gru.bias_n": (n2,)})  # fmt: skip
+    else:
+        want.update({"policy.gru.weight": (n2, n1), "policy.gru.bias": (n2,)})
+    return want
+
+
+def _pos_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 1
+
+
+def check_policy(path: str, arrays: dict, meta) -> tuple[dict, dict]:
+    """The one check of a policy's metadata against its arrays, shared by both loaders
+    (:func:`asteroid_gnc.policies.trained.read_policy`, a policy file or a checkpoint's policy, and
+    :class:`asteroid_gnc.runtime.PolicyRuntime`), so a file one refuses the other refuses.
+
+    Metadata: a JSON object of ``format_version`` :data:`FORMAT_VERSION`, ``arch`` in :data:`ARCHS`,
+    ``dist`` in :data:`DISTS` (default gaussian), ``obs_dim`` 13, ``act_dim`` a positive integer,
+    ``sizes`` three positive integers and ``recurrent`` a bool, both those of ``arch``
+    (:func:`policy_sizes`), ``normalize_obs`` a bool (default true). Arrays: exactly those of
+    :func:`policy_array_shapes`, each at its shape, real and finite also as float32, the normaliser
+    consistent (:func:`check_normalizer`). Returns (spec, arrays as contiguous float32); spec holds
+    arch, dist, sizes, recurrent, obs_dim, act_dim, normalize_obs. CheckpointError naming ``path``."""
+    if not isinstance(meta, dict):
+        raise CheckpointError(f"{path}: metadata is not a JSON object")
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise CheckpointError(
+            f"{path}: format version {meta.get('format_version')!r}, this package reads {FORMAT_VERSION}"
+        )
+    missing = [k for k in ("arch", "obs_dim", "act_dim", "sizes", "recurrent") if k not in meta]
+    if missing:
+        raise CheckpointError(f"{path}: policy metadata lacks {', '.join(map(repr, missing))}")
+    arch, dist, obs, act = meta["arch"], meta.get("dist", "gaussian"), meta["obs_dim"], meta["act_dim"]
+    n, recurrent, normalize = meta["sizes"], meta["recurrent"], meta.get("normalize_obs", True)
+    if not isinstance(arch, str) or arch not in ARCHS:
+        raise CheckpointError(f"{path}: unknown architecture {arch!r}; allowed: {', '.join(ARCHS)}")
+    if not isinstance(dist, str) or dist not in DISTS:
+        raise CheckpointError(f"{path}: unknown action distribution {dist!r}; allowed: {', '.join(DISTS)}")
+    if not (_pos_int(obs) and obs == 13):
+        raise CheckpointError(f"{path}: observation size {obs!r}, this package's is 13")
+    if not _pos_int(act):
+        raise CheckpointError(f"{path}: metadata act_dim = {act!r}, expected a positive integer")
+    if not (isinstance(n, list) and len(n) == 3 and all(map(_pos_int, n))):
+        raise CheckpointError(f"{path}: metadata sizes = {n!r}, expected 3 positive integers")
+    if not isinstance(recurrent, bool):
+        raise CheckpointError(f"{path}: metadata recurrent = {recurrent!r}, expected true or false")
+    if not isinstance(normalize, bool):
+        raise CheckpointError(f"{path}: metadata normalize_obs = {normalize!r}, expected true or false")
+    arch_n, arch_rec = policy_sizes(arch, obs, act)
+    if tuple(n) != arch_n or recurrent != arch_rec:
+        raise CheckpointError(
+            f"{path}: metadata sizes {n} / recurrent {recurrent} disagree with architecture {arch!r} "
+            f"({list(arch_n)} / {arch_rec})"
+        )
+    want = policy_array_shapes(arch_n, recurrent, act, obs)
+    extra = sorted(set(arrays) - set(want))
+    if extra:
+        raise CheckpointError(f"{path}: unexpected arrays {extra[:5]} for architecture {arch!r}")
+    w = {}
+    for k, shape in want.items():
+        if k not in arrays:
+            raise CheckpointError(f"{path}: policy file lacks array {k!r}")
+        if np.shape(arrays[k]) != shape:
+            raise CheckpointError(f"{path}: {k} has shape {np.shape(arrays[k])}, metadata says {shape}")
+        check_numeric(path, k, arrays[k])
+        with np.errstate(over="ignore"):  # float64 beyond float32's range: refused just below
+            w[k] = np.array(arrays[k], np.float32, order="C")  # 0-d stays 0-d
+        check_numeric(path, k + " (as float32)", w[k])  # float64 beyond float32's range
+    check_normalizer(path, arrays, obs, used=normalize)
+    spec = {"arch": arch, "dist": dist, "sizes": arch_n, "recurrent": recurrent, "obs_dim": obs, "act_dim": act,
+            "normalize_obs": normalize}  # fmt: skip
+    return spec, w
 
 
 def tree_to_arrays(tree) -> dict:

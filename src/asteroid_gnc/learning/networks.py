@@ -30,14 +30,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-
-def sizes(obs_dim: int, act_dim: int, value: bool = False) -> tuple[int, int, int]:
-    """(n1, n2, n3) of Table 6; n2 = round(sqrt(n1 n3))."""
-    n1 = 10 * obs_dim
-    if value:
-        return value_sizes(n1)
-    n3 = 10 * act_dim
-    return n1, int(round(math.sqrt(n1 * n3))), n3
+from .checkpoint import ARCHS, DISTS, policy_sizes, sizes, value_sizes  # noqa: F401 (the format's, re-exported)
 
 
 def _xavier_linear(key, n_in, n_out, dtype):
@@ -189,26 +182,6 @@ def _gru_scan_bwd(res, d_hs):
 gru_scan.defvjp(_gru_scan_fwd, _gru_scan_bwd)
 
 
-ARCHS = ("paper", "compact", "mlp")
-
-
-def policy_sizes(arch: str, obs_dim: int, act_dim: int) -> tuple[tuple[int, int, int], bool]:
-    """((n1, n2, n3), recurrent) of the policy network for an architecture name."""
-    if arch == "paper":
-        return sizes(obs_dim, act_dim), True
-    if arch == "compact":
-        return (48, 40, 48), True
-    if arch == "mlp":
-        return sizes(obs_dim, act_dim), False
-    raise ValueError(f"unknown architecture {arch!r}; allowed: {', '.join(ARCHS)}")
-
-
-def value_sizes(n1: int) -> tuple[int, int, int]:
-    """(n1, n2, n3) of a value network with first width n1 by Table 6's rule: n3 = 5,
-    n2 = round(sqrt(n1 n3)); n1 = 130 (10 x obs_dim) is Table 6's own (130, 25, 5)."""
-    return n1, int(round(math.sqrt(n1 * 5))), 5
-
-
 class ActorCritic(eqx.Module):
     """Separate policy and recurrent value networks (Table 6) and the policy's log-std."""
 
@@ -253,9 +226,6 @@ def gaussian_log_prob(x, mean, log_std):
 def gaussian_entropy(log_std):
     """Entropy of the diagonal Gaussian: sum(log_std + 0.5 log(2 pi e))."""
     return jnp.sum(log_std + 0.5 * math.log(2 * math.pi * math.e), axis=-1)
-
-
-DISTS = ("gaussian", "bernoulli")
 
 
 def bernoulli_log_prob(fire, logits):

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..learning import checkpoint as ck
 from ..learning import normalizer as nz
-from ..learning.networks import ARCHS, DISTS, RecurrentMLP, policy_sizes, sample_action
+from ..learning.networks import RecurrentMLP, policy_sizes, sample_action
 
 shipped_path, shipped_names = ck.shipped_path, ck.shipped_names  # re-exported
 
@@ -42,9 +42,13 @@ def _policy_arrays_of_checkpoint(arrays: dict, meta: dict):
     out["obs_count"] = arrays[".obs_stats.count"][0]
     out["obs_mean"] = arrays[".obs_stats.mean"][0]
     out["obs_m2"] = arrays[".obs_stats.m2"][0]
+    n, recurrent = policy_sizes(arch, 13, int(out["log_std"].shape[0])) if arch in ck.ARCHS else (None, None)
     info = {
         "kind": "policy",
+        "format_version": meta.get("format_version"),
         "arch": arch,
+        "sizes": None if n is None else list(n),
+        "recurrent": recurrent,
         "dist": meta["run_config"]["ppo"].get("dist", "gaussian"),
         "obs_dim": 13,
         "act_dim": int(out["log_std"].shape[0]),
@@ -69,22 +73,8 @@ def read_policy(path: str) -> tuple[RecurrentMLP, nz.RunningStats, dict]:
         arrays, meta = _policy_from_checkpoint(path)
     else:
         arrays, meta = ck.load_arrays(path, kind="policy")
-    arch = meta.get("arch")
-    if arch not in ARCHS:
-        raise ck.CheckpointError(f"{path}: unknown architecture {arch!r}")
-    if meta.get("dist", "gaussian") not in DISTS:
-        raise ck.CheckpointError(
-            f"{path}: unknown action distribution {meta.get('dist')!r}; allowed: {', '.join(DISTS)}"
-        )
-    if meta.get("obs_dim") != 13:
-        raise ck.CheckpointError(f"{path}: observation size {meta.get('obs_dim')}, this package's is 13")
-    act_dim = meta.get("act_dim")
-    if not (isinstance(act_dim, int) and not isinstance(act_dim, bool) and act_dim >= 1):
-        raise ck.CheckpointError(f"{path}: metadata act_dim = {act_dim!r}, expected a positive integer")
-    normalize_obs = meta.get("normalize_obs", True)
-    if not isinstance(normalize_obs, bool):
-        raise ck.CheckpointError(f"{path}: metadata normalize_obs = {normalize_obs!r}, expected true or false")
-    (n1, n2, n3), recurrent = policy_sizes(arch, 13, act_dim)
+    spec, w = ck.check_policy(path, arrays, meta)  # the same check as the NumPy runtime's
+    (n1, n2, n3), recurrent, act_dim = spec["sizes"], spec["recurrent"], spec["act_dim"]
     import equinox as eqx
 
     # shapes only: no initialisation is computed (or compiled) for a network the file overwrites
@@ -92,14 +82,9 @@ def read_policy(path: str) -> tuple[RecurrentMLP, nz.RunningStats, dict]:
         RecurrentMLP, jax.random.PRNGKey(0), 13, n1, n2, n3, act_dim, jnp.float32, recurrent=recurrent
     )
     params_t, static = eqx.partition(template, lambda x: isinstance(x, jax.ShapeDtypeStruct))
-    pol = {k[len("policy") :]: v for k, v in arrays.items() if k.startswith("policy")}
+    pol = {k[len("policy") :]: v for k, v in w.items() if k.startswith("policy.")}
     params = ck.arrays_to_tree(pol, params_t, path)
-    for k, shape in (("log_std", (act_dim,)), ("obs_mean", (13,)), ("obs_m2", (13,)), ("obs_count", ())):
-        if k not in arrays or arrays[k].shape != shape:
-            raise ck.CheckpointError(f"{path}: {k} missing or not of shape {shape}")
-    for k, a in arrays.items():
-        ck.check_numeric(path, k, a)
-    ck.check_normalizer(path, arrays, 13, used=normalize_obs)
+    arrays = w
     stats = nz.RunningStats(
         jnp.asarray(arrays["obs_count"]), jnp.asarray(arrays["obs_mean"]), jnp.asarray(arrays["obs_m2"])
     )
