@@ -94,6 +94,11 @@ LONG = {
     "tests/test_fuzz.py::test_valid_numeric": "flies four simulators built from drawn overrides",
     "tests/test_reports.py": "reproduce and demo: Monte Carlo reports with figures",
     "tests/test_approach.py": "geometric feasibility over thousands of episodes",
+    "tests/test_basilisk.py::test_thrusters_off": "Basilisk: 600 s of drift in both simulators, and a point-mass control",
+    "tests/test_basilisk.py::test_one_pulse": "Basilisk: a thruster pulse against the rocket equation",
+    "tests/test_basilisk.py::test_observation_from": "Basilisk: our observation of its state, in two task modes",
+    "tests/test_basilisk.py::test_command_flies": "Basilisk: the basilisk command on two episodes, and evaluate's",
+    "tests/test_basilisk.py::test_gravity_difference": "Basilisk: its polyhedral field against ours",
     # matrices: the quick tier keeps preset paper (both dtypes), one seed, the shipped compact policy
     **{
         f"tests/test_env.py::test_reset_and_step_every_preset[{p}-": "the preset matrix beyond paper"

@@ -518,6 +518,101 @@ def cmd_sweep(args) -> int:
     return 0 if all(r.get("status") == "done" for r in rows) else 1
 
 
+def cmd_basilisk(args) -> int:
+    """``asteroid-gnc basilisk``: a trained policy's episodes flown in Basilisk and in our simulator."""
+    from .config import changed_fields, preset_label
+
+    try:
+        from .policies import flight_config
+        from .policies.trained import shipped_names
+
+        if not (args.policy.endswith(".npz") or args.policy in shipped_names()):
+            raise ValueError(
+                f"--policy {args.policy}: expected a shipped policy name ({', '.join(shipped_names())}) or a "
+                "policy .npz (Basilisk flies it through PolicyRuntime)"
+            )
+        cfg = flight_config(args.policy, args.preset, {"sim.dtype": "float64"})
+        k = round(cfg.sim.dt_s / args.bsk_dt)
+        if not (args.bsk_dt > 0 and k >= 1 and abs(k * args.bsk_dt - cfg.sim.dt_s) < 1e-9):
+            raise ValueError(f"--bsk-dt {args.bsk_dt}: must divide the integration step sim.dt_s = {cfg.sim.dt_s} s")
+        for opt, path in (("--json", args.json), ("--csv", args.csv)):
+            if path:
+                check_output_file(path, opt)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    try:
+        from .integrations import basilisk as bsk
+
+        basilisk = bsk.require_basilisk()
+    except ImportError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    _setup_jax(cfg.sim.dtype)
+    from .env import Env
+    from .evaluation import summarize
+
+    env = Env(cfg)
+
+    def progress(sim, i, n):
+        if not args.quiet:
+            sys.stderr.write(f"\r{sim}: episode {i} / {n} ")
+            sys.stderr.flush()
+            if i == n:
+                sys.stderr.write("\n")
+
+    res = bsk.compare(env, args.policy, args.episodes, args.seed, args.bsk_dt, args.mesh_level, progress)
+    summaries = {sim: summarize(res[sim]) for sim in bsk.SIMULATORS}
+    agree = bsk.agreement(res)
+    faces = 20 * 4**args.mesh_level
+    title = (
+        f"policy={args.policy} (greedy) preset={preset_label(cfg)} episodes={args.episodes} seed={args.seed}: "
+        f"Basilisk {getattr(basilisk, '__version__', bsk.BSK_VERSION)} (RK4 {args.bsk_dt} s, polyhedron of "
+        f"{faces} faces) beside asteroid_gnc (RK4 {cfg.sim.dt_s} s, exact ellipsoid); criterion of the policy's "
+        f"task mode: {env.criterion}; wall {res['wall_s']['basilisk']:.0f} s / {res['wall_s']['asteroid_gnc']:.0f} s"
+    )
+    print(bsk.format_comparison(res, summaries, agree, title))
+    if args.csv:
+        bsk.write_comparison_csv(res, args.csv)
+    if args.json:
+        from .learning.checkpoint import atomic_write_bytes, dumps_strict
+
+        def section(sim):
+            s = summaries[sim]
+            return {
+                "policy": args.policy,
+                "preset": cfg.preset,
+                "overrides": {k: v for k, v in changed_fields(cfg).items() if k != "sim.dtype"},
+                "dtype": cfg.sim.dtype,
+                "act": "greedy",
+                **{k: v for k, v in s.items() if k != "landed"},
+                "episodes": args.episodes,
+                "seed": args.seed,
+                "backend": sim,
+                "wall_s": res["wall_s"][sim],
+                "env_steps": int(res[sim]["steps"].sum()),
+            }
+
+        doc = {
+            "policy": args.policy,
+            "episodes": args.episodes,
+            "seed": args.seed,
+            "criterion": env.criterion,
+            "basilisk": section("basilisk"),
+            "asteroid_gnc": section("asteroid_gnc"),
+            "agreement": agree,
+            "settings": {
+                "bsk_version": bsk.BSK_VERSION,
+                "bsk_dt_s": args.bsk_dt,
+                "mesh_level": args.mesh_level,
+                "mesh_faces": faces,
+                "dt_s": cfg.sim.dt_s,
+            },
+        }
+        atomic_write_bytes(args.json, (dumps_strict(doc, indent=2) + "\n").encode())
+    return 0
+
+
 def _backend_args(e) -> None:
     e.add_argument(
         "--backend",
@@ -638,6 +733,18 @@ def main(argv=None) -> int:
     sw.add_argument("--address", default=None, metavar="HOST:PORT", help="Ray cluster to join (default: a local Ray)")
     sw.add_argument("--cpus-per-run", type=_int_arg(1, 1024), default=1, help="Ray: cores (XLA host devices) per run")
     sw.add_argument("--gpus-per-run", type=float, default=0.0, help="Ray: GPUs per run (0: train on the CPU)")
+    bk = sub.add_parser(
+        "basilisk", help="fly a trained policy's episodes in Basilisk and in our simulator, side by side"
+    )
+    bk.add_argument("--policy", default="compact", help="shipped policy name or policy .npz (default compact)")
+    bk.add_argument("--preset", default="paper")
+    bk.add_argument("--episodes", type=_int_arg(1, EPISODES_MAX), default=20)
+    bk.add_argument("--seed", type=_int_arg(0, SEED_MAX), default=0)
+    bk.add_argument("--bsk-dt", type=float, default=1.0, metavar="S", help="Basilisk's RK4 step [s] (default 1)")
+    bk.add_argument("--mesh-level", type=_int_arg(0, 5), default=3, help="icosphere subdivision of the asteroid (3)")
+    bk.add_argument("--json", metavar="PATH", help="write both summaries (evaluate's keys) and the agreement")
+    bk.add_argument("--csv", metavar="PATH", help="write one row per episode, both simulators side by side")
+    bk.add_argument("--quiet", action="store_true", help="no progress line")
     sub.add_parser("presets", help="list presets")
     fl = sub.add_parser("fields", help="list the config fields --set accepts, with their defaults and units")
     fl.add_argument("--preset", default="paper", help="show this preset's values (default: paper)")
@@ -677,6 +784,8 @@ def _dispatch(args) -> int:
         return cmd_campaign(args)
     if args.cmd == "plot-training":
         return cmd_plot_training(args)
+    if args.cmd == "basilisk":
+        return cmd_basilisk(args)
     if args.episodes < 1:
         print("error: --episodes must be >= 1", file=sys.stderr)
         return 2
