@@ -65,13 +65,94 @@ def test_shipped_campaigns_load_and_expand():
             "labels must be distinct",
         ),
         (GRID.replace('"time_limit_s"', '"sim.dtype"'), "sim.dtype is the campaign's own"),
-        (GRID.replace("seed = 5", "seed = 4294967296"), "at most 2**31 - 1"),
+        (
+            GRID.replace("seed = 5", "seed = 4294967296"),
+            "seed = 4294967296: expected an integer >= 0 and <= 2,147,483,647",
+        ),
+        # fields of the wrong type: one line naming the file, the key and what is allowed
+        ('policies = ["null"]\naxis = 5\n', "axis = 5: expected [[axis]] entries"),
+        ('policies = ["null"]\naxis = [1]\n', "axis = [1]: expected [[axis]] entries"),
+        ('policies = ["null"]\ncase = "x"\n', "case = 'x': expected [[case]] entries"),
+        (GRID.replace('field = "time_limit_s"', "field = 5"), "axis 1: field = 5: expected a config field name"),
+        (GRID.replace('title = "grid"', "title = 5"), "title = 5: expected a string"),
+        ("preset = 5\n" + GRID, "preset = 5: expected a preset name"),
+        ('policies = ["null"]\n[[case]]\nname = ["a"]\n', "case 1: name = ['a']: expected a string"),
+        ('policies = ["null"]\n[[case]]\nname = "a"\npreset = 3\n', "case 'a': preset = 3: expected a preset"),
+        ('policies = ["null"]\n[[case]]\nname = "a"\nset = 5\n', "case 'a': set = 5: expected a table"),
+        (
+            GRID.replace("values = [0.05]", "values = [0.05]\nlabels = [[1]]").replace('labels = ["small"]\n', ""),
+            "labels must be a list of strings",
+        ),  # fmt: skip
+        (GRID.replace('policies = ["scripted"]', "policies = 5"), "policies = 5: expected a non-empty list"),
+        # duplicates and the command line's caps
+        (GRID.replace('["scripted"]', '["scripted", "null", "scripted"]'), "policies: scripted given twice"),
+        (GRID.replace('"spacecraft.com_offset_max_m"', '"task.time_limit_s"'), "both axes vary task.time_limit_s"),
+        (
+            'policies = ["null"]\n[[case]]\nname = "a"\nset = { time_limit_s = 200.0, "task.time_limit_s" = 300.0 }\n',
+            "case 'a': set names one field twice",
+        ),  # fmt: skip
+        (
+            GRID.replace("episodes = 3", "episodes = 20000000"),
+            "episodes = 20000000: expected an integer >= 1 and <= 10,000,000",
+        ),
     ],
 )
 def test_bad_campaign_files_are_refused_when_loaded(tmp_path, text, said):
     with pytest.raises(CampaignError, match=None) as e:
         load_campaign(_write(tmp_path, text))
-    assert said in str(e.value) and "c.toml" in str(e.value)
+    assert said in str(e.value) and str(e.value).startswith(str(tmp_path / "c.toml")) and "\n" not in str(e.value)
+
+
+def test_a_corrupted_empty_or_non_file_cell_is_reported_and_flown_again(tmp_path, monkeypatch):
+    """A stored cell summary that is empty, not JSON, not a summary, or not a file at all (a folder,
+    a FIFO) is reported by its name and the cell flown again; a good one is kept. (The Monte Carlo
+    is a stand-in here: what is checked is which cells fly.)"""
+    import numpy as np
+
+    import asteroid_gnc.env
+    import asteroid_gnc.evaluation
+    import asteroid_gnc.policies
+
+    flown = []
+
+    def fake_monte_carlo(env, policy, episodes, seed, progress, label, block):
+        flown.append(label)
+        return {"wall_s": 0.0, "env_steps": 1, "return": np.zeros(episodes)}
+
+    monkeypatch.setattr(asteroid_gnc.env, "Env", lambda cfg: None)
+    monkeypatch.setattr(asteroid_gnc.policies, "make_policy", lambda *a, **k: None)
+    monkeypatch.setattr(asteroid_gnc.evaluation, "monte_carlo", fake_monte_carlo)
+    monkeypatch.setattr(asteroid_gnc.evaluation, "summarize", lambda res, **k: {"good_landing_pct": 50.0,
+                                                                                 "good_landing_aim_pct": 25.0})  # fmt: skip
+    text = 'episodes = 2\npolicies = ["null"]\n' + "".join(
+        f'[[case]]\nname = "c{i}"\nset = {{ time_limit_s = {200 + i}.0 }}\n' for i in range(6)
+    )
+    c = load_campaign(_write(tmp_path, text))
+    out = tmp_path / "out"
+    run_campaign(c, str(out), progress=False, log=lambda m: None)
+    assert len(flown) == 6
+    files = sorted((out / "cells").iterdir(), key=lambda p: p.stat().st_mtime_ns)
+    by_case = {json.loads(p.read_text())["cell"]["row"]: p for p in files}
+    damage = {
+        "c0": lambda p: p.write_text(""),
+        "c1": lambda p: p.write_text("{not json"),
+        "c2": lambda p: p.write_text('{"summary": 5}'),
+        "c3": lambda p: (p.unlink(), p.mkdir()),
+        "c4": lambda p: (p.unlink(), os.mkfifo(p)),
+    }
+    for case, hurt in damage.items():
+        hurt(by_case[case])
+    flown.clear()
+    logs = []
+    recs = run_campaign(c, str(out), progress=False, log=logs.append)
+    assert [r["flown"] for r in recs] == [True] * 5 + [False]
+    assert len(flown) == 5
+    for case in damage:
+        name = os.path.join("cells", by_case[case].name)
+        assert any(name in m and "flown again" in m for m in logs), (case, logs)
+    assert all(
+        p.is_file() and json.loads(p.read_text())["summary"]["good_landing_pct"] == 50.0 for p in by_case.values()
+    )
 
 
 def test_cells_are_their_monte_carlos_and_a_rerun_flies_only_what_is_missing(tmp_path):

@@ -47,6 +47,9 @@ episodes = 4
 """
 
 
+BARE = 'name = "x"\narch = "compact"\npreset = "paper"\n[[stage]]\nname = "a"\ntotal_env_steps = 960\n[validation]\n'
+
+
 @pytest.fixture()
 def tiny(tmp_path):
     p = tmp_path / "tiny.toml"
@@ -87,13 +90,41 @@ def test_shipped_recipes_load_and_stay_within_their_budgets():
         ("name = [", "not valid TOML"),
         (TINY.replace('name = "tiny"', 'name = "../x"'), "letters, digits"),
         (TINY.replace('preset = "paper"\nseed = 2', 'preset = "hover"\nseed = 2'), "no stage trains in"),
+        # fields of the wrong type: one line naming the key and what is allowed
+        ("stage = [1]\n" + BARE.split("[[stage]]")[0] + "[validation]\n", r"stage = \[1\]: expected \[\[stage\]\]"),
+        ("validation = 5\n" + BARE.split("[validation]")[0], "validation = 5: expected a table"),
+        ("ppo = 5\n" + BARE, "ppo = 5: expected a table"),
+        ("env = [1]\n" + BARE, r"env = \[1\]: expected a table"),
+        (TINY.replace('name = "main"', "name = 7"), "stage 1: name = 7: expected a string"),
+        (TINY.replace('name = "sharpen"', 'name = "main"'), "stage names main given twice"),
+        (TINY.replace('name = "tiny"', "name = ['tiny']"), r"name = \['tiny'\]: expected a string"),
+        (TINY.replace('arch = "compact"', "arch = 1"), "arch = 1: expected a string"),
+        (TINY.replace('name = "main"', 'name = "main"\nenv = 3'), "stage 1: env = 3: expected a table"),
+        (
+            TINY.replace("total_env_steps = 960", "total_env_steps = 1e3", 1),
+            "total_env_steps = 1000.0: expected an integer",
+        ),
+        (TINY.replace("total_env_steps = 960", "total_env_steps = 10000000000000", 1), r"1 \.\. 1,000,000,000,000"),
+        (
+            TINY.replace("episodes = 4", "episodes = 20000000"),
+            r"validation.episodes = 20000000: expected an integer in 1 \.\. 10,000,000",
+        ),
+        (
+            TINY.replace("seed = 3", "seed = 4294967296"),
+            r"seed = 4294967296: expected an integer in 0 \.\. 2,147,483,647",
+        ),
+        (
+            TINY.replace('preset = "paper"\nseed = 2', "preset = 2\nseed = 2"),
+            "validation.preset = 2: expected a preset",
+        ),
     ],
 )
 def test_bad_recipes_are_rejected_with_the_reason(tmp_path, bad, match):
     p = tmp_path / "bad.toml"
     p.write_text(bad)
-    with pytest.raises(R.RecipeError, match=match):
+    with pytest.raises(R.RecipeError, match=match) as e:
         R.load_recipe(str(p))
+    assert str(e.value).startswith(str(p)) and "\n" not in str(e.value)
     with pytest.raises(R.RecipeError, match="unknown recipe"):
         R.load_recipe("no-such-recipe")
 

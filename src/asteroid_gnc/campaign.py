@@ -101,9 +101,24 @@ def _freeze(v):
     return tuple(_freeze(x) for x in v) if isinstance(v, list) else v
 
 
-def _int(path, key, v, lo):
-    if not isinstance(v, int) or isinstance(v, bool) or v < lo:
-        raise CampaignError(f"{path}: {key} = {v!r}: expected an integer >= {lo}")
+def _int(path, key, v, lo, hi=None):
+    if not isinstance(v, int) or isinstance(v, bool) or v < lo or (hi is not None and v > hi):
+        raise CampaignError(f"{path}: {key} = {v!r}: expected an integer >= {lo}" + (f" and <= {hi:,}" if hi else ""))
+    return v
+
+
+def _typed(path: str, key: str, v, kind: type, what: str):
+    """``v`` when it is a ``kind`` (bools are not numbers); CampaignError naming the file, the key and
+    what is allowed otherwise."""
+    if not isinstance(v, kind) or (isinstance(v, bool) and kind is not bool):
+        raise CampaignError(f"{path}: {key} = {v!r}: expected {what}")
+    return v
+
+
+def _tables(path: str, key: str, v) -> list:
+    """An array of tables ([[key]] entries)."""
+    if not (isinstance(v, list) and v and all(isinstance(t, dict) for t in v)):
+        raise CampaignError(f"{path}: {key} = {v!r}: expected [[{key}]] entries (an array of tables)")
     return v
 
 
@@ -125,15 +140,18 @@ def load_campaign(name_or_path: str, episodes: int | None = None) -> Campaign:
         raise CampaignError(f"{path}: unknown keys {', '.join(sorted(unknown))}; allowed: {', '.join(sorted(_TOP))}")
     if ("axis" in d) == ("case" in d):
         raise CampaignError(f"{path}: give either [[axis]] entries (a grid) or [[case]] entries, not both or neither")
-    preset = str(d.get("preset", "paper"))
+    from .cli import EPISODES_MAX, SEED_MAX  # the command line's own caps
+
+    for k in ("title", "description"):
+        if k in d:
+            _typed(path, k, d[k], str, "a string")
+    preset = _typed(path, "preset", d.get("preset", "paper"), str, "a preset name (a string)")
     try:
         make_config(preset)
     except ValueError as e:
         raise CampaignError(f"{path}: {e}") from None
-    n = _int(path, "episodes", d.get("episodes", 1000) if episodes is None else episodes, 1)
-    seed = _int(path, "seed", d.get("seed", 0), 0)
-    if seed > 2**31 - 1:
-        raise CampaignError(f"{path}: seed = {seed}: at most 2**31 - 1")
+    n = _int(path, "episodes", d.get("episodes", 1000) if episodes is None else episodes, 1, EPISODES_MAX)
+    seed = _int(path, "seed", d.get("seed", 0), 0, SEED_MAX)
     dtype = d.get("dtype", "float64")
     if dtype not in ("float32", "float64"):
         raise CampaignError(f"{path}: dtype = {dtype!r}: allowed float32, float64")
@@ -142,7 +160,10 @@ def load_campaign(name_or_path: str, episodes: int | None = None) -> Campaign:
         raise CampaignError(f"{path}: act = {act!r}: allowed greedy, sample")
     policies = d.get("policies")
     if not (isinstance(policies, list) and policies and all(isinstance(p, str) for p in policies)):
-        raise CampaignError(f"{path}: policies must be a non-empty list of policy names")
+        raise CampaignError(f"{path}: policies = {policies!r}: expected a non-empty list of policy names")
+    twice = sorted({p for p in policies if policies.count(p) > 1})
+    if twice:
+        raise CampaignError(f"{path}: policies: {', '.join(twice)} given twice")
 
     def qualified(key, where):
         try:
@@ -152,8 +173,8 @@ def load_campaign(name_or_path: str, episodes: int | None = None) -> Campaign:
 
     groups = []  # (row label, column label or None, preset, overrides)
     if "axis" in d:
-        axes = d["axis"]
-        if not (isinstance(axes, list) and 1 <= len(axes) <= 2):
+        axes = _tables(path, "axis", d["axis"])
+        if not 1 <= len(axes) <= 2:
             raise CampaignError(f"{path}: a grid has one or two [[axis]] entries, got {len(axes)}")
         parsed = []
         for i, ax in enumerate(axes):
@@ -168,12 +189,17 @@ def load_campaign(name_or_path: str, episodes: int | None = None) -> Campaign:
             if not (isinstance(vals, list) and vals):
                 raise CampaignError(f"{path}: axis {i + 1}: values must be a non-empty list")
             labels = ax.get("labels", [_label(v) for v in vals])
-            if not (isinstance(labels, list) and len(labels) == len(vals)):
-                raise CampaignError(f"{path}: axis {i + 1}: labels must be a list as long as values")
+            if not (isinstance(labels, list) and len(labels) == len(vals)) or not all(
+                isinstance(x, (str, int, float)) for x in labels
+            ):
+                raise CampaignError(f"{path}: axis {i + 1}: labels must be a list of strings as long as values")
             labels = [str(x) for x in labels]
             if len(set(labels)) != len(labels):
                 raise CampaignError(f"{path}: axis {i + 1}: labels must be distinct, got {labels} (give 'labels')")
-            parsed.append((qualified(str(ax["field"]), f"axis {i + 1}"), vals, labels))
+            field = _typed(path, f"axis {i + 1}: field", ax["field"], str, "a config field name (a string)")
+            parsed.append((qualified(field, f"axis {i + 1}"), vals, labels))
+        if len(parsed) == 2 and parsed[0][0] == parsed[1][0]:
+            raise CampaignError(f"{path}: both axes vary {parsed[0][0]}: give each axis its own field")
         row_name = parsed[0][0]
         col_name = parsed[1][0] if len(parsed) == 2 else "policy"
         rows = tuple(parsed[0][2])
@@ -182,9 +208,7 @@ def load_campaign(name_or_path: str, episodes: int | None = None) -> Campaign:
             over = tuple((p[0], _freeze(v)) for p, (v, _) in zip(parsed, combo))
             groups.append((combo[0][1], combo[1][1] if len(combo) == 2 else None, preset, over))
     else:
-        cases = d["case"]
-        if not (isinstance(cases, list) and cases):
-            raise CampaignError(f"{path}: [[case]] must be a non-empty array of tables")
+        cases = _tables(path, "case", d["case"])
         for i, c in enumerate(cases):
             unknown = set(c) - _CASE
             if unknown:
@@ -193,11 +217,14 @@ def load_campaign(name_or_path: str, episodes: int | None = None) -> Campaign:
                 )
             if "name" not in c:
                 raise CampaignError(f"{path}: case {i + 1}: needs 'name' (optional 'preset', 'set')")
-            sets = c.get("set", {})
-            if not isinstance(sets, dict):
-                raise CampaignError(f"{path}: case {i + 1}: set must be a table of field = value")
-            over = tuple((qualified(k, f"case {c['name']!r}"), _freeze(v)) for k, v in sets.items())
-            groups.append((str(c["name"]), None, str(c.get("preset", preset)), over))
+            name = _typed(path, f"case {i + 1}: name", c["name"], str, "a string")
+            pre = _typed(path, f"case {name!r}: preset", c.get("preset", preset), str, "a preset name (a string)")
+            sets = _typed(path, f"case {name!r}: set", c.get("set", {}), dict, "a table of field = value")
+            over = tuple((qualified(k, f"case {name!r}"), _freeze(v)) for k, v in sets.items())
+            keys = [k for k, _ in over]
+            if len(set(keys)) != len(keys):
+                raise CampaignError(f"{path}: case {name!r}: set names one field twice ({', '.join(keys)})")
+            groups.append((name, None, pre, over))
         row_name, col_name = "case", "policy"
         rows, cols = tuple(g[0] for g in groups), tuple(policies)
         if len(set(rows)) != len(rows):
@@ -283,6 +310,36 @@ def run_campaign(
     return _run_cells(c, out_dir, backend, address, block, workers, progress, log)
 
 
+def _stored_cell(path: str, label: str, log) -> dict | None:
+    """The stored summary of a cell flown before, or None (to fly it): a missing file; or one that is
+    empty, not JSON, not a cell summary, or not a regular file, each reported by name (an entry that
+    is not a file is removed so that the new summary can take its place)."""
+    if not os.path.lexists(path):
+        return None
+    name = os.path.join("cells", os.path.basename(path))
+    if not os.path.isfile(path):
+        if os.path.isdir(path) and not os.path.islink(path):
+            try:
+                os.rmdir(path)
+            except OSError:
+                raise CampaignError(f"{path}: a folder where a cell summary goes; remove it") from None
+        else:
+            os.unlink(path)
+        log(f"{label}: {name} was not a file: removed, flown again")
+        return None
+    try:
+        with open(path, "rb") as f:
+            doc = json.loads(f.read().decode())
+        glp = doc["summary"]["good_landing_pct"]
+        if not isinstance(doc["summary"], dict) or not (glp is None or isinstance(glp, (int, float))):
+            raise TypeError("summary")
+    except (ValueError, KeyError, TypeError) as e:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+        log(f"{label}: {name} is corrupt ({type(e).__name__}: {e}): flown again")
+        return None
+    log(f"{label}: stored ({float('nan') if glp is None else glp:.2f} %)")
+    return doc
+
+
 def _run_cells(c, out_dir, backend, address, block, workers, progress, log) -> list[dict]:
     from .env import Env
     from .evaluation import monte_carlo, summarize
@@ -295,10 +352,8 @@ def _run_cells(c, out_dir, backend, address, block, workers, progress, log) -> l
     for i, cell in enumerate(c.cells):
         key = cell_key(c, cell, block)
         path = os.path.join(cells_dir, f"{key}.json")
-        if os.path.isfile(path):
-            with open(path) as f:
-                doc = json.load(f)
-            log(f"[{i + 1}/{len(c.cells)}] {cell.label()}: stored ({doc['summary']['good_landing_pct']:.2f} %)")
+        doc = _stored_cell(path, f"[{i + 1}/{len(c.cells)}] {cell.label()}", log)
+        if doc is not None:
             records.append({"cell": cell, "summary": doc["summary"], "flown": False, "doc": doc})
             continue
         cfg = flight_config(cell.policy, cell.preset, {**dict(cell.overrides), "sim.dtype": c.dtype})

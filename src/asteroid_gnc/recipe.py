@@ -138,6 +138,53 @@ def find_toml(name_or_path: str, folder: str, what: str, shipped: list[str], err
     return path
 
 
+def _check_types(path: str, d: dict) -> None:
+    """Every field of a recipe file of its type, within the command line's caps (seeds 0 .. 2^31 - 1,
+    episodes 1 .. 10,000,000, env-steps 1 .. 10^12), stage names distinct: RecipeError naming the
+    file, the key and what is allowed, before any field is used."""
+    from .cli import ENV_STEPS_MAX, EPISODES_MAX, SEED_MAX
+
+    def need(key, v, kind, what):
+        if not isinstance(v, kind) or (isinstance(v, bool) and kind is not bool):
+            raise RecipeError(f"{path}: {key} = {v!r}: expected {what}")
+
+    def count(key, v, lo, hi):
+        need(key, v, int, f"an integer in {lo} .. {hi:,}")
+        if not lo <= v <= hi:
+            raise RecipeError(f"{path}: {key} = {v!r}: expected an integer in {lo} .. {hi:,}")
+
+    for k in ("name", "description", "arch", "preset"):
+        if k in d:
+            need(k, d[k], str, "a string")
+    for k in ("ppo", "env", "validation"):
+        if k in d:
+            need(k, d[k], dict, f"a table ([{k}])")
+    if "seed" in d:
+        count("seed", d["seed"], 0, SEED_MAX)
+    stages = d.get("stage")
+    if not (isinstance(stages, list) and stages and all(isinstance(st, dict) for st in stages)):
+        raise RecipeError(f"{path}: stage = {stages!r}: expected [[stage]] entries (a non-empty array of tables)")
+    for i, st in enumerate(stages):
+        if "name" in st:
+            need(f"stage {i + 1}: name", st["name"], str, "a string of letters, digits, '-' and '_'")
+        if "total_env_steps" in st:
+            count(f"stage {i + 1}: total_env_steps", st["total_env_steps"], 1, ENV_STEPS_MAX)
+        for k in ("ppo", "env"):
+            if k in st:
+                need(f"stage {i + 1}: {k}", st[k], dict, "a table of field = value")
+    names = [st.get("name") for st in stages]
+    twice = sorted({n for n in names if n is not None and names.count(n) > 1})
+    if twice:
+        raise RecipeError(f"{path}: stage names {', '.join(twice)} given twice: each stage needs its own")
+    v = d.get("validation", {})
+    if "preset" in v:
+        need("validation.preset", v["preset"], str, "a preset name (a string)")
+    if "seed" in v:
+        count("validation.seed", v["seed"], 0, SEED_MAX)
+    if "episodes" in v:
+        count("validation.episodes", v["episodes"], 1, EPISODES_MAX)
+
+
 def load_recipe(name_or_path: str) -> Recipe:
     """Read and check a recipe: a shipped name (:func:`recipe_names`) or a path to a TOML file.
     Every stage's PPO config and environment overrides are validated here, before any training."""
@@ -154,6 +201,7 @@ def load_recipe(name_or_path: str) -> Recipe:
     for k in ("name", "arch", "preset", "stage", "validation"):
         if k not in d:
             raise RecipeError(f"{path}: missing {k!r}")
+    _check_types(path, d)
     stages = d["stage"]
     if not isinstance(stages, list) or not stages:
         raise RecipeError(f"{path}: 'stage' must be a non-empty array of tables ([[stage]])")
