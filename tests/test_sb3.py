@@ -433,3 +433,19 @@ def test_a_crafted_model_is_one_line_and_exit_2_from_the_command_line(tmp_path, 
         code = cli.main(["evaluate", "--policy", f"sb3:{path}", "--episodes", "1", "--quiet"])
         err = capsys.readouterr().err
         assert code == 2 and err.count("\n") == 1 and str(path) in err, (path, err)
+
+
+@pytest.mark.parametrize("method", [zipfile.ZIP_DEFLATED, zipfile.ZIP_BZIP2, zipfile.ZIP_LZMA])
+def test_a_model_whose_entries_do_not_inflate_is_refused(tmp_path, method):
+    """Corrupt compressed data in model.zip (deflate, bzip2, LZMA): one ValueError naming the file."""
+    good = _model_file(tmp_path / "good.zip")
+    bad = tmp_path / "bad.zip"
+    with zipfile.ZipFile(good) as z, zipfile.ZipFile(bad, "w", method) as w:
+        for n in z.namelist():
+            w.writestr(n, z.read(n))
+    b = bytearray(bad.read_bytes())
+    i = b.find(b"policy.pth") + 200
+    b[i : i + 40] = bytes(x ^ 0x5A for x in b[i : i + 40])
+    bad.write_bytes(bytes(b))
+    with pytest.raises(ValueError, match=f"^{bad}: entry policy.pth is unreadable"):
+        read_sb3_model(str(bad))

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import io
 import json
+import lzma
 import math
 import os
 import re
@@ -130,7 +131,7 @@ _GLOBALS = {("collections", "OrderedDict"), ("torch._utils", "_rebuild_tensor_v2
 # weights-only reader takes: nothing this reader loads is refused by PyTorch's
 _PUSH = {"BINUNICODE", "BININT", "BININT1", "BININT2", "LONG1", "BINFLOAT"}
 _ZIP_ERRORS = (zipfile.BadZipFile, zipfile.LargeZipFile, NotImplementedError, RuntimeError, EOFError,
-               OSError, ValueError, zlib.error)  # fmt: skip
+               OSError, ValueError, zlib.error, lzma.LZMAError)  # fmt: skip
 
 
 class _Global:
