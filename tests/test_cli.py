@@ -334,3 +334,38 @@ def test_a_write_that_fails_after_the_work_is_one_line(tmp_path, capsys, monkeyp
     monkeypatch.setattr(cli, "_dispatch", broken)
     assert cli.main(["presets"]) == 1
     assert _one_error_line(capsys) == "error: /some/file: Input/output error"
+
+
+def test_output_folders_with_names_too_long_or_a_file_for_cells_are_refused_before_any_work(
+    tmp_path, capsys, monkeypatch
+):
+    """A folder to create whose name (or a parent's) is too long for the file system, and a campaign
+    --out whose cells/ is a file: exit 2 and one line, before anything flies or trains."""
+    import asteroid_gnc.env
+    import asteroid_gnc.learning.train
+    import asteroid_gnc.reports
+
+    def no_work(*a, **k):
+        raise AssertionError("the destination must be checked before any work")
+
+    monkeypatch.setattr(asteroid_gnc.env.Env, "__init__", no_work)
+    monkeypatch.setattr(asteroid_gnc.learning.train, "shared_learner", no_work)
+    for name in ("demo", "reproduce"):
+        monkeypatch.setattr(asteroid_gnc.reports, name, no_work)
+    long = "d" * 300
+    cases = [
+        ["demo", "--out", str(tmp_path / long), "--quiet"],
+        ["reproduce", "--out", str(tmp_path / long / "r"), "--quiet"],
+        ["train", "--run", str(tmp_path / "new" / long), "--quiet"],
+        ["evaluate", "--policy", "null", "--episodes", "2", "--figures", str(tmp_path / long), "--quiet"],
+        ["campaign", "spin-com", "--out", str(tmp_path / ("x/" * 2100)), "--quiet"],  # a path past PATH_MAX
+    ]
+    for argv in cases:
+        assert cli.main(argv) == 2, argv[:2]
+        assert "File name too long" in _one_error_line(capsys), argv[:2]
+    out = tmp_path / "camp"
+    out.mkdir()
+    (out / "cells").write_text("not a folder")
+    assert cli.main(["campaign", "spin-com", "--out", str(out), "--quiet"]) == 2
+    assert "cells: exists and is not a folder" in _one_error_line(capsys)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["camp"] and (out / "cells").read_text() == "not a folder"

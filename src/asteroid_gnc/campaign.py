@@ -347,6 +347,8 @@ def _run_cells(c, out_dir, backend, address, block, workers, progress, log) -> l
     from .policies import flight_config, make_policy
 
     cells_dir = os.path.join(out_dir, "cells")
+    if os.path.lexists(cells_dir) and not os.path.isdir(cells_dir):
+        raise CampaignError(f"{cells_dir}: exists and is not a folder (the stored cells go there)")
     os.makedirs(cells_dir, exist_ok=True)
     records = []
     for i, cell in enumerate(c.cells):

@@ -68,15 +68,24 @@ def check_output_file(path: str, opt: str) -> None:
 
 
 def check_output_dir(path: str, opt: str) -> None:
-    """Before any work: ``path`` is a writable folder, or can be created in a writable one."""
+    """Before any work: ``path`` is a writable folder, or can be created in a writable one (every
+    folder name to create fits the file system, and so does the whole path)."""
     p = os.path.abspath(path)
     if os.path.exists(p) and not os.path.isdir(p):
         raise ValueError(f"{opt} {path}: exists and is not a folder")
-    q = p
+    q, missing = p, []
     while not os.path.exists(q):
-        q = os.path.dirname(q)
+        q, name = os.path.split(q)
+        missing.append(name)
     if not os.path.isdir(q):
         raise ValueError(f"{opt} {path}: {q} is a file, not a folder")
+    name_max, path_max = os.pathconf(q, "PC_NAME_MAX"), os.pathconf(q, "PC_PATH_MAX")
+    long = [n for n in missing if len(os.fsencode(n)) > name_max]
+    if long or len(os.fsencode(p)) >= path_max:
+        what = (
+            f"folder name {long[0][:40]}... is longer than {name_max} bytes" if long else f"path of {path_max}+ bytes"
+        )
+        raise ValueError(f"{opt} {path}: {what} (File name too long)")
     _writable_folder(q, opt, path)
 
 
