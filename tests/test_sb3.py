@@ -338,6 +338,9 @@ def test_tensors_past_their_storage_and_malformed_streams_are_refused():
         "offset past the storage": data.replace(offset, b"K\x05" + size),
         "negative stride": data.replace(stride, b"J\xff\xff\xff\xff\x85"),
         "huge size": data.replace(size, _encode_int(2**62) + b"\x85"),
+        "huge empty tensor": data.replace(size, b"K\x00" + _encode_int(2**63 - 1) + b"\x86").replace(
+            stride, b"K\x01K\x01\x86"
+        ),
         "memo read before it is set": data.replace(b"\x80\x02}", b"\x80\x02h\x63}"),
         "TUPLE2 on an empty stack": b"\x80\x02\x86.",
         "SETITEMS without a mark": b"\x80\x02}u.",

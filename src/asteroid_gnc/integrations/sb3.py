@@ -207,8 +207,8 @@ def _rebuild_tensor(args, bad, budget: list[int]) -> np.ndarray:
         raise bad("tensor flags")
     numel = math.prod(size)
     if numel == 0:
-        if offset > flat.size:
-            raise bad("tensor offset past its storage")
+        if offset > flat.size or max(size) * flat.itemsize > MAX_MODEL_BYTES:
+            raise bad("empty tensor with an offset past its storage or a dimension over the cap")
         return np.zeros(size, flat.dtype)
     last = offset + sum((n - 1) * s for n, s in zip(size, stride))
     if last >= flat.size:
