@@ -170,6 +170,14 @@ def test_files_that_are_not_sb3_models_are_refused(tmp_path):
         read_sb3_model(str(tmp_path / "y.zip"))
     with pytest.raises(ValueError, match="does not exist"):
         read_sb3_model(str(tmp_path / "missing.zip"))
+    for data in ("[" * 100_000, '{"num_timesteps": ' + "9" * 5000 + "}", "\udcff"):  # deep, long, not UTF-8
+        with zipfile.ZipFile(tmp_path / "z.zip", "w") as z:
+            z.writestr("data", data.encode("utf-8", "surrogateescape"))
+            z.writestr("policy.pth", b"")
+        with pytest.raises(
+            ValueError, match=f"^{tmp_path / 'z.zip'}: not an SB3 model file .its data entry is not JSON"
+        ):
+            read_sb3_model(str(tmp_path / "z.zip"))
 
 
 # --- the reader against crafted files: refused with one ValueError naming the file, or loaded and equal

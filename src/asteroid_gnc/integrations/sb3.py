@@ -366,7 +366,7 @@ def read_sb3_model(path: str) -> tuple[dict[str, np.ndarray], dict]:
         raw, pth = _read_entry(z, "data", path), _read_entry(z, "policy.pth", path)
     try:
         data = json.loads(raw.decode())
-    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as e:
+    except (ValueError, RecursionError) as e:  # JSON, UTF-8, an integer of too many digits, deep nesting
         raise ValueError(f"{path}: not an SB3 model file (its data entry is not JSON: {e})") from None
     sd = read_torch_state_dict(pth, f"{path}: policy.pth")
     return _actor_layout(path, sd, data if isinstance(data, dict) else {})
