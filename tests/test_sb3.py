@@ -460,3 +460,9 @@ def test_a_model_whose_entries_do_not_inflate_is_refused(tmp_path, method):
     bad.write_bytes(bytes(b))
     with pytest.raises(ValueError, match=f"^{bad}: entry policy.pth is unreadable"):
         read_sb3_model(str(bad))
+
+
+def test_the_vec_env_refuses_a_seed_that_is_not_an_integer_in_range():
+    for seed in (2.5, "3", True, -1, 2**40):
+        with pytest.raises(ValueError, match="seed must be"):
+            SB3VecEnv(2, seed=seed)

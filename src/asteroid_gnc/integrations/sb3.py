@@ -64,10 +64,10 @@ class SB3VecEnv(VecEnv):
     def __init__(self, num_envs: int = 16, preset: str = "paper-train", seed: int = 0, **overrides):
         from gymnasium import spaces
 
-        from ..gym import AsteroidLandingVectorEnv
+        from ..gym import AsteroidLandingVectorEnv, check_seed
 
+        self._first_seed = check_seed(seed)  # before any work
         self.venv = AsteroidLandingVectorEnv(num_envs, preset, **overrides)
-        self._first_seed = int(seed)
         self._actions = None
         # each thruster on/off as a 2-way choice: SB3 2.9's RecurrentPPO cannot take the gradient of
         # MultiBinary (int8) actions; MultiDiscrete([2] * 12) is the same policy (logit difference)
