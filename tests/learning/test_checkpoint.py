@@ -51,6 +51,7 @@ def test_a_path_that_is_not_a_regular_file_is_never_replaced(tmp_path):
         str(tmp_path): "a folder",
         str(loop): "cannot be written",
         str(tmp_path / ("x" * 300)): "cannot be written (File name too long)",
+        str(tmp_path / "new") + "/": "ends with a path separator",
     }
     try:
         for path, said in cases.items():
@@ -60,7 +61,7 @@ def test_a_path_that_is_not_a_regular_file_is_never_replaced(tmp_path):
         sock.close()
     assert stat.S_ISFIFO(os.stat(fifo).st_mode) and stat.S_ISSOCK(os.stat(sock_path).st_mode)
     assert stat.S_ISCHR(os.stat("/dev/full").st_mode) and link.is_symlink()
-    assert not _leftovers(tmp_path)
+    assert not _leftovers(tmp_path) and not (tmp_path / "new").exists()
 
 
 def test_a_full_disk_leaves_the_previous_file_and_no_temporary_file(tmp_path, monkeypatch):

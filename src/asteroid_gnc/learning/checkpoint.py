@@ -77,8 +77,10 @@ _KINDS = ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK,
 def output_target(path: str) -> str:
     """The file a write to ``path`` replaces: the final target of a symlink (the link stays a link),
     else ``path``. OutputError when that exists and is not a regular file (a folder, FIFO, socket or
-    device: never replaced), or cannot be looked up (a name too long for the file system, a symlink
+    device: never replaced), when ``path`` ends with a separator (a folder's name), or cannot be looked up (a name too long for the file system, a symlink
     loop, a folder that cannot be searched)."""
+    if path.endswith(os.sep) or (os.altsep and path.endswith(os.altsep)):
+        raise OutputError(f"{path}: ends with a path separator; expected a file name")
     target = os.path.realpath(path)
     try:
         st = os.stat(target)
