@@ -55,6 +55,16 @@ def test_ellipsoid_mesh_is_closed_outward_and_converges(axes):
     assert deficits[1] < 0.01  # the default level 3: within 1 % of the ellipsoid's volume
 
 
+def test_first_command_difference():
+    """The first step where two command sequences part, a step only one of them flew counting as one."""
+    a = np.zeros((5, 12), bool)
+    b = a.copy()
+    assert B.first_command_difference(a, b) == -1
+    b[3, 7] = True
+    assert B.first_command_difference(a, b) == 3
+    assert B.first_command_difference(a, a[:4]) == 4
+
+
 def test_basilisk_command_refuses_bad_input(tmp_path, capsys):
     """One-line errors and exit 2 before any work: a policy that is not a trained policy file, a Basilisk
     step that does not divide ours, an output path that is a folder."""
@@ -79,7 +89,7 @@ def bsk():
     return pytest.importorskip("Basilisk")
 
 
-def test_thrusters_off_trajectory_matches_within_the_gravity_model_difference(bsk):
+def test_thrusters_off_trajectory_matches_within_the_gravity_model_difference(bsk, record_property):
     """Episode 0's drawn initial state drifted 600 s with the thrusters off (gravity and SRP) in Basilisk
     (polyhedron of 1,280 faces, RK4 1 s) and in our simulator (exact ellipsoid, RK4 2 s). The tolerance is the
     gravity-model difference integrated twice along our trajectory, dr <= int_0^T (T - t) |g_poly - g_ell| dt
@@ -116,10 +126,17 @@ def test_thrusters_off_trajectory_matches_within_the_gravity_model_difference(bs
     pm = B.BasiliskEpisode(env, params, x0, bsk_dt_s=1.0, gravity="point_mass")
     pm.command(np.zeros(12, bool), T)
     pm.advance(T)
-    assert np.linalg.norm(np.asarray(pm.state()[0].r_A) - np.asarray(x.r_A)) > 10 * tol_r
+    err_pm = np.linalg.norm(np.asarray(pm.state()[0].r_A) - np.asarray(x.r_A))
+    assert err_pm > 10 * tol_r
+    record_property(
+        "summary",
+        f"basilisk, thrusters off {T:.0f} s ({moved:.1f} m of drift): |dr| {1e3 * err_r:.3f} mm (tolerance "
+        f"{1e3 * tol_r:.3f} mm), |dv| {1e6 * err_v:.3f} um/s (tolerance {1e6 * tol_v:.3f} um/s); with Basilisk's "
+        f"point-mass gravity |dr| {1e3 * err_pm:.1f} mm",
+    )
 
 
-def test_one_pulse_delta_v_is_the_impulse(bsk):
+def test_one_pulse_delta_v_is_the_impulse(bsk, record_property):
     """Thrusters 11 and 12 (no net torque about a centred centre of mass) fire for one 6 s guidance period
     between two periods off. Basilisk's change of the centre of mass's velocity, less the same run with the
     thrusters off, is the rocket equation's Isp g ln(m0 / m1) along C_NB d (the impulse F T / m0 to its
@@ -171,6 +188,12 @@ def test_one_pulse_delta_v_is_the_impulse(bsk):
 
     dv_ours = v_N(x1) - v_N(x0b)
     assert np.linalg.norm(dv_ours - want) <= 1e-5 * np.linalg.norm(want)
+    record_property(
+        "summary",
+        f"basilisk, one 6 s pulse of thrusters 11 + 12: |dv| {1e3 * np.linalg.norm(dv):.4f} mm/s, rocket equation "
+        f"{1e3 * np.linalg.norm(want):.4f} mm/s (relative difference Basilisk "
+        f"{np.linalg.norm(dv - want) / np.linalg.norm(want):.1e}, ours {np.linalg.norm(dv_ours - want) / np.linalg.norm(want):.1e})",
+    )
 
 
 @pytest.mark.parametrize("preset, sets", [("paper", {}), ("aim-point", {"task.seeker_frame": "asteroid"})])
@@ -229,6 +252,8 @@ def test_command_flies_both_simulators(bsk, tmp_path):
     assert doc["criterion"] == "paper"
     d = doc["agreement"]["terminal_position_difference_m"]
     assert 0 < d["max"] < 5.0
+    fc = doc["agreement"]["first_command_difference_step"]
+    assert doc["agreement"]["identical_commands"] + (0 if fc is None else fc["n"]) == 2
     rows = cs.read_text().splitlines()
     assert len(rows) == 3 and rows[0].startswith("episode,cause_bsk")
     # our side is the episode monte_carlo flies (the same draws; the JAX policy, greedy)

@@ -582,8 +582,9 @@ def fly_episode(env, runtime, seed: int, episode: int, simulator: str = "basilis
     draws) with ``runtime`` (a :class:`~asteroid_gnc.runtime.PolicyRuntime`) as the flight software, the
     spacecraft propagated by Basilisk (``simulator="basilisk"``) or by our simulator (``"asteroid_gnc"``).
     Everything but the propagation is ours (:class:`_Flight`). Returns ``{"state", "params", "return",
-    "r_A", "v_A", "t_s"}``: the final :class:`~asteroid_gnc.env.EnvState` and the episode's parameters
-    (JAX, unbatched), the summed reward, the terminal position and velocity in A [m, m/s] and time [s]."""
+    "r_A", "v_A", "t_s", "commands"}``: the final :class:`~asteroid_gnc.env.EnvState` and the episode's
+    parameters (JAX, unbatched), the summed reward, the terminal position and velocity in A [m, m/s], the end
+    time [s] and the thruster commands of every guidance step (steps, 12) bool."""
     import jax.numpy as jnp
 
     if simulator not in SIMULATORS:
@@ -603,10 +604,13 @@ def fly_episode(env, runtime, seed: int, episode: int, simulator: str = "basilis
         state, obs = F.reset(kr, params)
     ret = 0.0
     period = cfg.sim.guidance_period_s
+    commands = []
     for i in range(env.max_steps):
         if bool(state.done):
             break
-        action = jnp.asarray(runtime.step(np.asarray(obs)), env.dtype)
+        on = runtime.step(np.asarray(obs))
+        commands.append(np.asarray(on, bool))
+        action = jnp.asarray(on, env.dtype)
         key = F.fold(ks, i)
         if simulator == "basilisk":
             on = np.asarray(F.thrust(action, params, state.phys.m)) > 0
@@ -622,13 +626,15 @@ def fly_episode(env, runtime, seed: int, episode: int, simulator: str = "basilis
         "r_A": np.asarray(state.phys.r_A, float),
         "v_A": np.asarray(state.phys.v_A, float),
         "t_s": float(state.t),
+        "commands": np.asarray(commands, bool).reshape(-1, env.n_thrusters),
     }
 
 
 def episode_results(env, flown: list[dict]) -> dict:
     """Per-episode columns of flown episodes (:func:`fly_episode`), with the keys of
     :func:`.evaluation.monte_carlo` (so :func:`.evaluation.summarize` and :func:`.evaluation.write_csv` apply),
-    plus ``r_A`` (n, 3) [m] and ``v_A`` (n, 3) [m/s], the terminal state in the asteroid frame."""
+    plus ``r_A`` (n, 3) [m] and ``v_A`` (n, 3) [m/s], the terminal state in the asteroid frame, and
+    ``commands``, each episode's thruster commands (a list of (steps, 12) bool arrays)."""
     import jax
     import jax.numpy as jnp
 
@@ -640,6 +646,7 @@ def episode_results(env, flown: list[dict]) -> dict:
     cols = {k: np.asarray(v) for k, v in _episode_columns(env, state, params, ret).items()}
     cols["r_A"] = np.stack([f["r_A"] for f in flown])
     cols["v_A"] = np.stack([f["v_A"] for f in flown])
+    cols["commands"] = [f["commands"] for f in flown]
     return cols
 
 
@@ -674,8 +681,10 @@ def compare(env, policy: str, episodes: int, seed: int = 0, bsk_dt_s: float = 1.
 def agreement(res: dict) -> dict:
     """Per-episode agreement of the two simulators (:func:`compare`): the distribution of the distance between
     the terminal positions [m] (asteroid frame), of the terminal speed difference [m/s], of the fuel
-    difference (Basilisk - ours) [kg] and of the end time difference [s]; episodes with the same cause and
-    with the same verdict by each criterion."""
+    difference (Basilisk - ours) [kg], of the end time difference [s] and of the first guidance step whose
+    thruster command differs (:func:`first_command_difference`; over the episodes where one does, the others
+    counted as ``identical_commands``); episodes with the same cause and with the same verdict by each
+    criterion."""
     b, o = res["basilisk"], res["asteroid_gnc"]
     dr = np.linalg.norm(b["r_A"] - o["r_A"], axis=-1)
 
@@ -687,11 +696,16 @@ def agreement(res: dict) -> dict:
             "p90": float(np.percentile(x, 90)),
             "max": float(np.max(x)),
             "min": float(np.min(x)),
+            "n": int(x.size),
         }
 
+    first = np.asarray([first_command_difference(cb, co) for cb, co in zip(b["commands"], o["commands"])])
+    differ = first >= 0
     return {
         "episodes": int(dr.size),
         "terminal_position_difference_m": dist(dr),
+        "first_command_difference_step": dist(first[differ]) if differ.any() else None,
+        "identical_commands": int(np.sum(~differ)),
         "terminal_speed_difference_ms": dist(np.abs(b["speed_ms"] - o["speed_ms"])),
         "fuel_difference_kg": dist(b["fuel_kg"] - o["fuel_kg"]),
         "end_time_difference_s": dist(np.abs(b["t_s"] - o["t_s"])),
@@ -699,6 +713,17 @@ def agreement(res: dict) -> dict:
         "same_verdict_paper": int(np.sum(b["good_landing"] == o["good_landing"])),
         "same_verdict_aim": int(np.sum(b["good_landing_aim"] == o["good_landing_aim"])),
     }
+
+
+def first_command_difference(a, b) -> int:
+    """The first guidance step at which two command sequences ((steps, 12) bool) differ, counting a step one
+    of them did not fly as a difference; -1 where they are the same sequence."""
+    a, b = np.asarray(a, bool), np.asarray(b, bool)
+    n = min(len(a), len(b))
+    diff = np.flatnonzero(np.any(a[:n] != b[:n], axis=1))
+    if diff.size:
+        return int(diff[0])
+    return -1 if len(a) == len(b) else n
 
 
 def episode_rows(res: dict) -> list[dict]:
@@ -719,6 +744,7 @@ def episode_rows(res: dict) -> list[dict]:
             row[f"speed_ms_{tag}"] = float(r["speed_ms"][i])
             row[f"t_s_{tag}"] = float(r["t_s"][i])
         row["terminal_position_difference_m"] = float(np.linalg.norm(b["r_A"][i] - o["r_A"][i]))
+        row["first_command_difference_step"] = first_command_difference(b["commands"][i], o["commands"][i])
         rows.append(row)
     return rows
 
@@ -776,6 +802,13 @@ def format_comparison(res: dict, summaries: dict, agree: dict, title: str = "") 
         f"{agree['fuel_difference_kg']['mean']:+.4f}; same cause {agree['same_cause']}, same verdict "
         f"paper {agree['same_verdict_paper']}, aim {agree['same_verdict_aim']}"
     )
+    fc = agree["first_command_difference_step"]
+    if fc is not None:
+        lines.append(
+            f"First guidance step with a different thruster command: median {fc['median']:.0f}, min "
+            f"{fc['min']:.0f}, max {fc['max']:.0f} ({agree['episodes'] - agree['identical_commands']} episodes; "
+            f"identical commands throughout in {agree['identical_commands']})"
+        )
     lines.append(
         "Both simulators fly the same episodes (parameters, initial state, sensor noise) with the same flight "
         "software (PolicyRuntime, greedy); statistics over landed episodes, good landing over all."
