@@ -32,7 +32,7 @@ def _episode(env, seed=0, index=0):
 
 # ------------------------------------------------------------------------------------ no Basilisk needed
 @pytest.mark.parametrize("axes", [(300.0, 200.0, 200.0), (400.0, 250.0, 150.0)])
-def test_ellipsoid_mesh_is_closed_outward_and_converges(axes):
+def test_ellipsoid_mesh_is_closed_outward_and_converges(axes, record_property):
     """Every vertex on the ellipsoid, every edge shared by two faces of opposite sense (a closed, oriented
     surface: V - E + F = 2), faces outward (positive volume), and the inscribed volume's deficit shrinking
     ~4x per subdivision level toward (4/3) pi abc."""
@@ -53,6 +53,15 @@ def test_ellipsoid_mesh_is_closed_outward_and_converges(axes):
         deficits.append(1 - volume / exact)
     assert 3.0 < deficits[0] / deficits[1] < 5.0 and 3.0 < deficits[1] / deficits[2] < 5.0
     assert deficits[1] < 0.01  # the default level 3: within 1 % of the ellipsoid's volume
+    v, f = B.ellipsoid_mesh(axes, 3)
+    c = v[f].mean(axis=1)  # facet centroids: how far inside the ellipsoid, along the ray from its centre
+    sag = np.linalg.norm(c, axis=1) * (1.0 / np.sqrt(np.sum((c / np.asarray(axes)) ** 2, axis=1)) - 1.0)
+    assert np.all(sag > 0)
+    record_property(
+        "summary",
+        f"basilisk mesh, level 3 (1,280 faces) of {axes[0]:.0f} x {axes[1]:.0f} x {axes[2]:.0f} m: volume "
+        f"{100 * deficits[1]:.2f} % short, facet centroids up to {sag.max():.2f} m inside",
+    )
 
 
 def test_first_command_difference():
@@ -110,6 +119,7 @@ def test_thrusters_off_trajectory_matches_within_the_gravity_model_difference(bs
     poly = B.polyhedral_model(params.phys.axes_m, float(params.phys.mu), 3)
     dg = B.gravity_difference(poly, params.phys.axes_m, float(params.phys.mu), path)
     ts = np.linspace(0.0, T, len(path))
+    g_min = np.min(np.linalg.norm(np.asarray(dynamics.gravity_A(env.model, params.phys, jnp.asarray(path))), axis=-1))
     tol_r = 2.0 * np.trapezoid((T - ts) * dg, ts)
     tol_v = 2.0 * np.trapezoid(dg, ts)
     ep = B.BasiliskEpisode(env, params, x0, bsk_dt_s=1.0)
@@ -132,7 +142,8 @@ def test_thrusters_off_trajectory_matches_within_the_gravity_model_difference(bs
         "summary",
         f"basilisk, thrusters off {T:.0f} s ({moved:.1f} m of drift): |dr| {1e3 * err_r:.3f} mm (tolerance "
         f"{1e3 * tol_r:.3f} mm), |dv| {1e6 * err_v:.3f} um/s (tolerance {1e6 * tol_v:.3f} um/s); with Basilisk's "
-        f"point-mass gravity |dr| {1e3 * err_pm:.1f} mm",
+        f"point-mass gravity |dr| {1e3 * err_pm:.1f} mm; |g_poly - g_ell| along the path <= {dg.max():.2e} m/s^2 "
+        f"({dg.max() / g_min:.1e} of g)",
     )
 
 
