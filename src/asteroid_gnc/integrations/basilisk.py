@@ -1,7 +1,8 @@
 """Fly asteroid_gnc's episodes in Basilisk (AVSLab's astrodynamics simulator), the policy as flight software.
 
 Optional extra: ``pip install 'asteroid_gnc[basilisk]'`` (``bsk``, pinned to :data:`BSK_VERSION`). Nothing here
-uses Basilisk's support data (its downloads are not needed): the asteroid's shape is written by this module.
+uses Basilisk's support data (its downloads are not needed): the asteroid's shape is generated here
+(:func:`ellipsoid_mesh`; :func:`write_obj` writes it as a shape file for other tools).
 
 From one of our episodes (:class:`.scenario.EpisodeParams` and a :class:`.physics.dynamics.PhysState`) the
 class :class:`BasiliskEpisode` builds a Basilisk simulation in the inertial frame N of the episode (origin at
@@ -34,8 +35,10 @@ is flown by :class:`~asteroid_gnc.runtime.PolicyRuntime` (NumPy), greedy.
 Differences from our simulator, by design: the gravity field (polyhedron instead of the exact ellipsoid;
 :func:`gravity_difference` measures it), the integrator step, Basilisk's rocket-jet terms (the mass-depletion
 force 2 mdot w x r_thruster and torque; ours has only J_dot w), the first-order DCM extrapolation of the
-asteroid's attitude inside each ``dt_s`` and, with an almost empty tank, no throttling (ours scales the thrust
-so the tank runs dry exactly; Basilisk fires at full thrust until the tank is empty).
+asteroid's attitude inside each ``dt_s``, the first firing after the simulation starts (the open-loop burn),
+whose mass flow Basilisk's tank integrates for one sixth of a Basilisk step longer than the thrust (later pulses
+drain it exactly), and, with an almost empty tank, no throttling (ours scales the thrust so the tank runs dry
+exactly; Basilisk fires at full thrust until the tank is empty).
 """
 
 from __future__ import annotations
