@@ -104,3 +104,83 @@ def test_asteroid_carried_seeker_frame_keeps_the_approach_elevation_the_inertial
     assert np.all(h.max_turn_deg < half - carried.config.task.realign_deg)
     assert np.all(h.min_clearance_m > np.sqrt(3) * 0.5 * env.config.spacecraft.side_m)
     np.testing.assert_allclose(h.duration_s, g.duration_s)  # the same range law: the same durations
+
+
+def _episode_inputs(env, n, seed):
+    """The sampled parameters and the start state of ``n`` episodes, as the Monte Carlo draws them."""
+    import jax
+
+    from asteroid_gnc import scenario
+
+    def one(i):
+        kp, kr, _, _ = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(seed), i), 4)
+        p = env.sample_params(kp)
+        return p, scenario.sample_initial_state(None, env.config, p, scenario.UniformBlock(kr, 16, env.dtype))
+
+    p, st = jax.jit(jax.vmap(one))(np.arange(n))
+    return [jax.tree.map(lambda a, i=i: a[i], (p, st)) for i in range(n)]
+
+
+def _dcm_NB(q):
+    """B -> N rotation matrix of a scalar-first unit quaternion q_BN (independent of the package's)."""
+    w, x, y, z = np.asarray(q, float)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def _ratio(F_B, thrust_max, dirs):
+    pos = np.clip(dirs, 0, None).T @ thrust_max
+    neg = np.clip(-dirs, 0, None).T @ thrust_max
+    return np.max(np.abs(F_B) / np.where(F_B >= 0, pos, neg))
+
+
+def test_thrust_feasibility_against_closed_forms():
+    """Spin about the symmetry axis at a constant rate, point-mass gravity, no SRP: holding the aim
+    point needs m0 (w x (w x T) + mu T / |T|^3), constant in time (w along the x axis); with no spin, the approach needs
+    the range law's braking v0 / (2 tau) along the line plus the gravity along it. Both against NumPy
+    (quaternion to matrix, the thrust each body direction can give with the failure applied), 1e-9."""
+    from asteroid_gnc.approach import thrust_feasibility
+
+    base = {"sim.dtype": "float64", "asteroid.gravity_model": "point_mass", "asteroid.srp_max_ms2": 0.0,
+            "task.seeker_frame": "asteroid", "spacecraft.failure_probability": 1.0}  # fmt: skip
+    n = 6
+    spun = Env("aim-point", **base, **{"asteroid.nutation_range_deg": (0.0, 0.0),
+                                        "asteroid.spin_rate_range_rads": (1e-3, 2e-3)})  # fmt: skip
+    f = thrust_feasibility(spun, n, seed=4)
+    dirs = np.asarray(spun.model.directions)
+    for i, (p, st) in enumerate(_episode_inputs(spun, n, 4)):
+        T = np.asarray(p.site_A + p.target_rel_A)
+        w = np.array([float(p.phys.omega0), 0.0, 0.0])  # nutation 0: about the symmetry (x) axis
+        mu = float(p.phys.mu)
+        a_req = np.cross(w, np.cross(w, T)) + mu * T / np.linalg.norm(T) ** 3
+        F_B = float(p.phys.m0) * (_dcm_NB(st.q_BN).T @ a_req)
+        assert f.hold_ratio[i] == pytest.approx(_ratio(F_B, np.asarray(p.phys.thrust_max_N), dirs), rel=1e-9)
+    assert np.all(f.feasible == ((f.path_ratio <= 1) & (f.hold_ratio <= 1)))
+
+    still = Env("aim-point", **base, **{"asteroid.spin_rate_range_rads": (0.0, 0.0)})
+    g = thrust_feasibility(still, n, seed=4)
+    cfg = still.config
+    v0, tau, P = cfg.reward.v0_ms, cfg.reward.tau_s, cfg.sim.guidance_period_s
+    for i, (p, st) in enumerate(_episode_inputs(still, n, 4)):
+        T = np.asarray(p.site_A + p.target_rel_A)
+        rel = np.asarray(st.r_A) - T
+        rho, u = np.linalg.norm(rel), rel / np.linalg.norm(rel)
+        C_BA = _dcm_NB(st.q_BN).T  # the body held in A (A = N while the asteroid does not turn)
+        mu, m0 = float(p.phys.mu), float(p.phys.m0)
+        worst = 0.0
+        for _ in range(still.max_steps):
+            going = rho > 0.5
+            v = min(v0, np.sqrt(v0 * rho / tau)) if going else 0.0
+            brake = 0.5 * v0 / tau if going and v < v0 else 0.0
+            r = T + rho * u
+            a_req = brake * u + mu * r / np.linalg.norm(r) ** 3
+            worst = max(worst, _ratio(m0 * C_BA @ a_req, np.asarray(p.phys.thrust_max_N), dirs))
+            rho = max(rho - v * P, 0.5)
+        assert g.path_ratio[i] == pytest.approx(worst, rel=1e-9)
+    # spinning asks for more: the same episodes at 1e-3 to 2e-3 rad/s need more force than at rest
+    assert f.required_N.mean() > g.required_N.mean() and f.required_N.max() > g.required_N.max()

@@ -7,7 +7,15 @@ import pytest
 
 from asteroid_gnc import cli
 from asteroid_gnc.env import CAUSES, Env
-from asteroid_gnc.evaluation import BlockRunner, block_runner, format_table, monte_carlo, summarize, wilson_interval
+from asteroid_gnc.evaluation import (
+    BlockRunner,
+    block_runner,
+    failure_causes,
+    format_table,
+    monte_carlo,
+    summarize,
+    wilson_interval,
+)
 from asteroid_gnc.policies import make_policy
 
 
@@ -217,3 +225,70 @@ def test_a_policy_is_flown_with_the_observation_it_was_trained_with(tmp_path):
         ["evaluate", "--policy", path, "--episodes", "2", "--dtype", "float32", "--json", str(out), "--quiet"]
     )
     assert rc == 0 and json.loads(out.read_text())["episodes"] == 2
+
+
+def test_failures_are_named_once_each_by_criterion():
+    """Every episode that is not a good landing is counted under one failure: its termination cause,
+    or the first landing limit (rate, speed, position) it broke."""
+    res = {
+        "cause": np.array([1, 1, 1, 1, 1, 2, 7, 4]),
+        "good_landing": np.array([True, True, False, False, False, False, False, False]),
+        "good_landing_aim": np.array([True, False, False, False, False, False, False, False]),
+        # landed: good; aim miss 1.5 m (paper good); too fast; over the rate limit and too fast; rate
+        "position_error_m": np.array([0.1, 0.2, 0.1, 0.3, 0.2, 40.0, 9.0, 30.0]),
+        "miss_aim_point_m": np.array([0.5, 1.5, 0.4, 0.6, 0.7, 45.0, 12.0, 33.0]),
+        "speed_ms": np.array([0.02, 0.04, 0.12, 0.3, 0.05, 0.3, 0.05, 1.0]),
+        "worst_rate_rads": np.array([0.001, -0.003, 0.002, -0.03, 0.026, 0.2, 0.01, 0.0]),
+    }
+    aim = failure_causes(res, "aim")
+    assert aim == {"contact": 1, "rate_limit": 1, "range_divergence": 1, "landed_rate": 2, "landed_speed": 1,
+                   "position": 1}  # fmt: skip
+    assert sum(aim.values()) == int(np.sum(~res["good_landing_aim"]))
+    paper = failure_causes(res, "paper")
+    assert "position" not in paper and sum(paper.values()) == int(np.sum(~res["good_landing"]))
+    # the limits are the config's: a looser rate limit moves the two rate failures to what they break next
+    loose = failure_causes(res, "aim", limits=(1.0, 0.1, 0.05))
+    assert loose["landed_speed"] == 2 and "landed_rate" not in loose and loose["position"] == 1
+
+
+def test_floor_and_thrust_feasible_rates_count_only_feasible_episodes():
+    n = 10
+    res = {
+        "cause": np.ones(n, int),
+        "good_landing": np.ones(n, bool),
+        "good_landing_aim": np.array([1, 1, 1, 1, 1, 1, 0, 0, 0, 1], bool),
+        "position_error_m": np.zeros(n),
+        "miss_aim_point_m": np.zeros(n),
+        "speed_ms": np.zeros(n),
+        "worst_rate_rads": np.zeros(n),
+        "fuel_kg": np.ones(n),
+        "arrival_angle_rad": np.zeros(n),
+        "param/nav_floor_m": np.array([0.1, 0.2, 0.3, 0.1, 0.1, 0.1, 1.5, 1.2, 0.2, 0.99]),
+    }
+    s = summarize(res)
+    assert s["floor_feasible_pct"] == 80.0 and s["floor_feasible_episodes"] == 8
+    assert s["good_landing_aim_of_feasible_pct"] == pytest.approx(100.0 * 7 / 8)  # episode 8 fails
+    lo, hi = s["good_landing_aim_of_feasible_ci95"]
+    assert (lo, hi) == pytest.approx(tuple(100 * x for x in wilson_interval(7, 8)))
+    thrust = np.array([1, 1, 1, 1, 1, 1, 1, 1, 0, 0], bool)  # the floor-feasible failure is thrust-infeasible
+    t = summarize(res, thrust_feasible=thrust)
+    assert t["thrust_feasible_pct"] == 80.0 and t["feasible_episodes"] == 6
+    assert t["good_landing_aim_of_thrust_feasible_pct"] == 100.0
+    with pytest.raises(ValueError, match="shape"):
+        summarize(res, thrust_feasible=thrust[:3])
+    site = {k: v for k, v in res.items() if k != "param/nav_floor_m"}
+    assert "floor_feasible_pct" not in summarize(site)  # mode site: no navigation floor
+
+
+def test_monte_carlo_columns_carry_the_navigation_floor_of_each_episode():
+    """In a virtual-seeker mode each episode's floor is approach.navigation_floor's for the same draws."""
+    from asteroid_gnc.approach import navigation_floor
+    from asteroid_gnc.policies.scripted import NullPolicy
+
+    env = Env("aim-point", **{"sim.dtype": "float64", "task.time_limit_s": 60.0})
+    res = monte_carlo(env, NullPolicy(env), 8, seed=3, progress=False)
+    want = navigation_floor(env, 8, seed=3).floor_m
+    np.testing.assert_allclose(res["param/nav_floor_m"], want, rtol=1e-12, atol=1e-12)
+    assert res["landing_limits"] == (1.0, 0.1, 0.025)
+    site = Env("paper", **{"sim.dtype": "float32", "task.time_limit_s": 60.0})
+    assert "param/nav_floor_m" not in monte_carlo(site, NullPolicy(site), 4, seed=3, progress=False)

@@ -57,13 +57,33 @@ def tiny(tmp_path):
     return R.load_recipe(str(p))
 
 
+def test_validation_flies_its_preset_with_its_overrides(tmp_path):
+    """``validation.set`` widens the validation episodes (the robust ``aim`` recipe validates on the
+    ranges it trains on): the validation config carries them, and a set that is not a table is refused."""
+    rec = R.load_recipe("aim")
+    cfg = R.validation_config(rec)
+    assert cfg.asteroid.spin_rate_range_rads == tuple(rec.validation["set"]["asteroid.spin_rate_range_rads"])
+    assert cfg.spacecraft.com_offset_max_m == rec.validation["set"]["spacecraft.com_offset_max_m"] != 0.1
+    assert cfg.task.target == "aim_point"
+    # the widened validation is what the last stages train on
+    assert rec.stage_config(2)[1]["asteroid.spin_rate_range_rads"] == [1e-6, 2e-3]
+    bad = tmp_path / "bad.toml"
+    bad.write_text(TINY.replace("[validation]", '[validation]\nset = 5'))
+    with pytest.raises(R.RecipeError, match="validation.set"):
+        R.load_recipe(str(bad))
+    wrong = tmp_path / "wrong.toml"
+    wrong.write_text(TINY.replace("[validation]", '[validation]\nset = { "asteroid.spin_rate_range_rads" = [1, 0] }'))
+    with pytest.raises(R.RecipeError, match="spin_rate_range_rads"):
+        R.load_recipe(str(wrong))
+
+
 def test_shipped_recipes_load_and_stay_within_their_budgets():
     names = R.recipe_names()
     assert {"compact", "paper", "small-lander", "aim"} <= set(names)
     for n in names:
         rec = R.load_recipe(n)
         total = sum(s.total_env_steps for s in rec.stages)
-        assert rec.name == n and total <= 40_000_000
+        assert rec.name == n and total <= 50_000_000  # ~25 min on 2 CPU cores at most
         assert rec.validation["seed"] not in (0, 1)  # the reported Monte Carlo seeds stay unseen
         for i in range(len(rec.stages)):
             cfg, _ = rec.stage_config(i)

@@ -45,7 +45,13 @@ import os
 import tomllib
 
 HERE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "campaigns")
-_TOP = {"title", "description", "preset", "episodes", "seed", "dtype", "act", "policies", "axis", "case"}
+_TOP = {
+    "title", "description", "preset", "episodes", "seed", "dtype", "act", "policies", "axis", "case", "metric",
+    "thrust_feasibility",
+}  # fmt: skip
+#: what a heat map may show (a key of :func:`.evaluation.summarize`)
+METRICS = ("good_landing_pct", "good_landing_aim_pct", "good_landing_aim_of_feasible_pct",
+           "good_landing_aim_of_thrust_feasible_pct")  # fmt: skip
 _AXIS = {"field", "values", "labels"}
 _CASE = {"name", "preset", "set"}
 
@@ -83,6 +89,8 @@ class Campaign:
     rows: tuple
     cols: tuple
     path: str
+    metric: str = "good_landing_pct"  # the heat map's metric (:data:`METRICS`)
+    thrust_feasibility: bool = False  # also run :func:`.approach.thrust_feasibility` on every cell
 
 
 def campaign_names() -> list[str]:
@@ -243,7 +251,17 @@ def load_campaign(name_or_path: str, episodes: int | None = None) -> Campaign:
                 raise CampaignError(f"{path}: cell {cell.label()}: {e}") from None
             cells.append(cell)
     title = str(d.get("title", os.path.basename(path)[:-5]))
-    return Campaign(title, n, seed, dtype, act, tuple(policies), tuple(cells), row_name, col_name, rows, cols, path)
+    metric = d.get("metric", "good_landing_pct")
+    if metric not in METRICS:
+        raise CampaignError(f"{path}: metric = {metric!r}: allowed {', '.join(METRICS)}")
+    thrust = d.get("thrust_feasibility", False)
+    if not isinstance(thrust, bool):
+        raise CampaignError(f"{path}: thrust_feasibility = {thrust!r}: expected true or false")
+    if metric == "good_landing_aim_of_thrust_feasible_pct" and not thrust:
+        raise CampaignError(f"{path}: metric = {metric!r} needs thrust_feasibility = true")
+    return Campaign(
+        title, n, seed, dtype, act, tuple(policies), tuple(cells), row_name, col_name, rows, cols, path, metric, thrust
+    )
 
 
 def _check_policy(name: str) -> None:
@@ -285,6 +303,7 @@ def cell_key(c: Campaign, cell: Cell, block: int | None) -> str:
         "seed": c.seed,
         "dtype": c.dtype,
         "block": block,
+        **({"thrust_feasibility": True} if c.thrust_feasibility else {}),
     }
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16]
 
@@ -371,7 +390,12 @@ def _run_cells(c, out_dir, backend, address, block, workers, progress, log) -> l
             env = Env(cfg)
             res = monte_carlo(env, make_policy(cell.policy, env, mode=c.act), c.episodes, c.seed, progress=progress,
                               label=label, block=block)  # fmt: skip
-        s = summarize(res)
+        tf = None
+        if c.thrust_feasibility:
+            from .approach import thrust_feasibility
+
+            tf = thrust_feasibility(Env(cfg), c.episodes, c.seed).feasible
+        s = summarize(res, thrust_feasible=tf)
         doc = {
             "cell": dataclasses.asdict(cell),
             "act": c.act,
@@ -395,7 +419,8 @@ def _run_cells(c, out_dir, backend, address, block, workers, progress, log) -> l
 COLUMNS = (
     "row", "col", "policy", "preset", "overrides", "episodes", "good_landing_pct", "ci95_lo", "ci95_hi",
     "good_landing_aim_pct", "aim_ci95_lo", "aim_ci95_hi", "position_cm_mean", "position_cm_max", "speed_cms_mean",
-    "speed_cms_max", "fuel_kg_mean", "failures",
+    "speed_cms_max", "fuel_kg_mean", "floor_feasible_pct", "good_landing_aim_of_feasible_pct", "feasible_ci95_lo",
+    "feasible_ci95_hi", "thrust_feasible_pct", "good_landing_aim_of_thrust_feasible_pct", "failures",
 )  # fmt: skip
 
 
@@ -408,7 +433,11 @@ def _table_rows(c: Campaign, records: list[dict]) -> list[dict]:
     rows = []
     for r in records:
         s, cell = r["summary"], r["cell"]
-        fails = {k: v for k, v in s["causes"].items() if k != "landed"}
+        virtual = "floor_feasible_pct" in s
+        fails = s.get("failures_aim" if virtual else "failures_paper")
+        if fails is None:  # a cell stored before failures were named: the termination causes
+            fails = {k: v for k, v in s["causes"].items() if k != "landed"}
+        ci = s.get("good_landing_aim_of_feasible_ci95", [None, None])
         rows.append(
             {
                 "row": cell.row,
@@ -428,6 +457,12 @@ def _table_rows(c: Campaign, records: list[dict]) -> list[dict]:
                 "speed_cms_mean": _num(s["terminal_velocity_cms"]["mean"]),
                 "speed_cms_max": _num(s["terminal_velocity_cms"]["max"]),
                 "fuel_kg_mean": _num(s["fuel_kg"]["mean"]),
+                "floor_feasible_pct": _num(s.get("floor_feasible_pct")),
+                "good_landing_aim_of_feasible_pct": _num(s.get("good_landing_aim_of_feasible_pct")),
+                "feasible_ci95_lo": _num(ci[0]),
+                "feasible_ci95_hi": _num(ci[1]),
+                "thrust_feasible_pct": _num(s.get("thrust_feasible_pct")),
+                "good_landing_aim_of_thrust_feasible_pct": _num(s.get("good_landing_aim_of_thrust_feasible_pct")),
                 "failures": ", ".join(f"{k} {v}" for k, v in fails.items()) or "none",
             }
         )
@@ -458,22 +493,38 @@ def write_tables(c: Campaign, records: list[dict], out_dir: str) -> tuple[str, s
     f = lambda x: "n/a" if x is None or x != x else f"{x:.1f}"  # noqa: E731
     f2 = lambda x: "n/a" if x is None or x != x else f"{x:.2f}"  # noqa: E731
     head = [c.row_name] + ([c.col_name] if c.col_name != "policy" else []) + ["policy"]
+    floor = any(r["floor_feasible_pct"] == r["floor_feasible_pct"] for r in rows)  # a virtual-seeker cell
+    extra = (["navigation floor < 1 m %", "good landing % (aim) of feasible [95 % CI]"] if floor else []) + (
+        ["thrust-feasible %", "good landing % (aim) of floor- and thrust-feasible"] if c.thrust_feasibility else []
+    )
     lines = [
         f"# {c.title}",
         "",
         f"{c.episodes} episodes per cell, seed {c.seed}, {c.dtype}, act={c.act}; campaign file `{_shown(c.path)}`.",
         "",
-        "| " + " | ".join(head) + " | good landing % (paper) [95 % CI] | good landing % (aim) [95 % CI] | "
-        "position cm mean / max | speed cm/s mean / max | fuel kg | failures |",
-        "|" + "---|" * (len(head) + 6),
+        "| "
+        + " | ".join(head)
+        + " | good landing % (paper) [95 % CI] | good landing % (aim) [95 % CI] | "
+        + "".join(f"{e} | " for e in extra)
+        + "position cm mean / max | speed cm/s mean / max | fuel kg | failures |",
+        "|" + "---|" * (len(head) + 6 + len(extra)),
     ]
     for r in rows:
         keys = [r["row"]] + ([r["col"]] if c.col_name != "policy" else []) + [r["policy"]]
+        cols = []
+        if floor:
+            cols += [
+                f2(r["floor_feasible_pct"]),
+                f"{f2(r['good_landing_aim_of_feasible_pct'])} [{f2(r['feasible_ci95_lo'])}, {f2(r['feasible_ci95_hi'])}]",
+            ]
+        if c.thrust_feasibility:
+            cols += [f2(r["thrust_feasible_pct"]), f2(r["good_landing_aim_of_thrust_feasible_pct"])]
         lines.append(
             "| " + " | ".join(f"`{k}`" if k == r["policy"] else k for k in keys) + " | "
             f"{r['good_landing_pct']:.2f} [{r['ci95_lo']:.2f}, {r['ci95_hi']:.2f}] | "
             f"{r['good_landing_aim_pct']:.2f} [{r['aim_ci95_lo']:.2f}, {r['aim_ci95_hi']:.2f}] | "
-            f"{f(r['position_cm_mean'])} / {f(r['position_cm_max'])} | {f(r['speed_cms_mean'])} / "
+            + "".join(f"{x} | " for x in cols)
+            + f"{f(r['position_cm_mean'])} / {f(r['position_cm_max'])} | {f(r['speed_cms_mean'])} / "
             f"{f(r['speed_cms_max'])} | {f2(r['fuel_kg_mean'])} | "
             f"{r['failures']} |"
         )
@@ -482,13 +533,29 @@ def write_tables(c: Campaign, records: list[dict], out_dir: str) -> tuple[str, s
         "Good landing: paper = | |r - r_site| - d | < 1 m (Table 8), aim = within 1 m of the point d above "
         "the site; both: landed without surface contact, speed < 10 cm/s, every rate < 25 mrad/s.",
     ]
+    if floor:
+        lines.append(
+            "Feasible: the episode's navigation floor (the miss its LIDAR range bias and uploaded attitude error "
+            "put under any policy, `approach.navigation_floor`) is under the 1 m position limit."
+        )
+    if c.thrust_feasibility:
+        lines.append(
+            "Thrust-feasible: the failed thruster set can fly the kinematic approach and hold on the target "
+            "as the asteroid turns (`approach.thrust_feasibility`)."
+        )
+    lines.append(
+        "Failures (by the criterion of the policy's task mode, each episode once): its termination cause "
+        "when it did not land (contact, rate_limit = a body rate over 0.1 rad/s, field_of_regard, "
+        "range_divergence, numerical, time_limit), else the first landing limit it broke (landed_rate, "
+        "landed_speed, position)."
+    )
     md_path = os.path.join(out_dir, "table.md")
     atomic_write_bytes(md_path, ("\n".join(lines) + "\n").encode())
     return csv_path, md_path
 
 
 def plot_heatmap(c: Campaign, records: list[dict], path: str) -> str:
-    """Good landing (criterion paper) over the grid, one panel per policy for a two-axis grid (rows:
+    """Good landing (the campaign's ``metric``, default criterion paper) over the grid, one panel per policy for a two-axis grid (rows:
     first axis, columns: second), else one panel (rows: cases or axis values, columns: policies)."""
     import numpy as np
 
@@ -500,14 +567,15 @@ def plot_heatmap(c: Campaign, records: list[dict], path: str) -> str:
     fig, axs = plt.subplots(
         1, len(panels), figsize=(width, 2.0 + 0.5 * len(c.rows)), squeeze=False, layout="constrained"
     )
-    lowest = min((r["summary"]["good_landing_pct"] for r in records), default=100.0)
+    val = lambda r: _num(r["summary"].get(c.metric))  # noqa: E731
+    lowest = min((val(r) for r in records if val(r) == val(r)), default=100.0)
     vmin = min(90.0, lowest)  # one colour scale for every panel (the colorbar's)
     for ax, pol in zip(axs[0], panels):
         grid = np.full((len(c.rows), len(c.cols)), np.nan)
         for r in records:
             cell = r["cell"]
             if pol is None or cell.policy == pol:
-                grid[c.rows.index(cell.row), c.cols.index(cell.col)] = r["summary"]["good_landing_pct"]
+                grid[c.rows.index(cell.row), c.cols.index(cell.col)] = val(r)
         im = ax.imshow(grid, cmap="viridis", vmin=vmin, vmax=100.0, aspect="auto")
         for (i, j), v in np.ndenumerate(grid):
             if v == v:
@@ -518,7 +586,13 @@ def plot_heatmap(c: Campaign, records: list[dict], path: str) -> str:
         ax.set_ylabel(c.row_name)
         if pol is not None:
             ax.set_title(pol, fontsize=9)
-    fig.colorbar(im, ax=axs[0].tolist(), label="good landing % (paper)", shrink=0.8)
+    label = {
+        "good_landing_pct": "good landing % (paper)",
+        "good_landing_aim_pct": "good landing % (aim)",
+        "good_landing_aim_of_feasible_pct": "good landing % (aim) of feasible",
+        "good_landing_aim_of_thrust_feasible_pct": "good landing % (aim) of feasible",
+    }[c.metric]
+    fig.colorbar(im, ax=axs[0].tolist(), label=label, shrink=0.8)
     fig.suptitle(c.title, fontsize=10)
     try:
         write_png(fig, path, 90)

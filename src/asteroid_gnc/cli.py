@@ -236,7 +236,14 @@ def cmd_evaluate(args) -> int:
                     "miss_aim_point_cm",
                     "arrival_angle_deg",
                     "causes",
+                    "failures_aim",
+                    "failures_paper",
+                    "floor_feasible_pct",
+                    "floor_feasible_episodes",
+                    "good_landing_aim_of_feasible_pct",
+                    "good_landing_aim_of_feasible_ci95",
                 )
+                if k in s  # the floor keys: virtual-seeker modes only
             },
             "backend": args.backend,
             "wall_s": res["wall_s"],

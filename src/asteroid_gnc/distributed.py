@@ -189,7 +189,7 @@ def monte_carlo_ray(
 
     ``address``: None starts a local Ray (``num_cpus`` workers, default every core) and stops it at
     the end; otherwise the cluster to join (checked first: a clear error if it does not answer)."""
-    from .evaluation import Progress, block_plan, finish_results
+    from .evaluation import Progress, block_plan, finish_results, landing_limits
 
     size, nblocks = block_plan(episodes, block)
     t0 = time.perf_counter()
@@ -222,6 +222,7 @@ def monte_carlo_ray(
     cols = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     out = finish_results(cols, episodes, time.perf_counter() - t0)
     out["shards"] = nblocks
+    out["landing_limits"] = landing_limits(cfg)
     out["workers"] = len({results[b][2] for b in range(nblocks)})
     out["shard_wall_s"] = np.asarray([results[b][1] for b in range(nblocks)])
     return out

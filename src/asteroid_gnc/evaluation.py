@@ -20,6 +20,7 @@ import numpy as np
 
 from . import rollout
 from .env import CAUSES, LANDED, METRICS, Env
+from .navigation import navigation_floor_m
 
 if TYPE_CHECKING:
     import os
@@ -245,7 +246,11 @@ def _episode_columns(env: Env, state: EnvState, params: EpisodeParams, ret: jax.
     """Per-episode outcome, terminal metrics and sampled parameters of a finished batch."""
     m = jax.vmap(env.metrics)(state.phys, params)
     p = params
+    floor = (
+        {"param/nav_floor_m": navigation_floor_m(p.att_err_A, p.target_rel_A, p.r_bias)} if env.virtual else {}
+    )  # the virtual seeker's navigation floor (modes aim_point and hover)
     return {
+        **floor,
         **m,
         "cause": state.cause,
         "good_landing": jax.vmap(env.good_landing)(state, params),
@@ -308,7 +313,13 @@ def monte_carlo(
     bar = Progress(math.ceil(nblocks / runner.devices) * env.max_steps, label, progress)
     cols = runner.run(seed, range(nblocks), bar)
     bar.close()
-    return finish_results(cols, episodes, time.perf_counter() - t0)
+    return dict(finish_results(cols, episodes, time.perf_counter() - t0), landing_limits=landing_limits(env.config))
+
+
+def landing_limits(cfg) -> tuple:
+    """(position [m], speed [m/s], rate [rad/s]) landing limits of a config (``task.good_*``)."""
+    T = cfg.task
+    return (float(T.good_position_m), float(T.good_speed_ms), float(T.good_rate_rads))
 
 
 def numerics_campaign(
@@ -438,8 +449,50 @@ def _stats(x):
     return {"mean": float(np.mean(x)), "std": float(np.std(x)), "max": float(np.max(x)), "n": int(x.size)}
 
 
-def summarize(results: dict) -> dict:
-    """The paper's Table 8 statistics (over landed episodes), honest metrics, causes, Wilson CI."""
+#: why an episode failed a criterion, each failure counted once, in this order: the termination
+#: cause when it did not land, else the first landing limit it broke (rate, speed, position)
+FAILURES = ("contact", "rate_limit", "field_of_regard", "range_divergence", "numerical", "time_limit",
+            "landed_rate", "landed_speed", "position")  # fmt: skip
+
+
+def failure_causes(results: dict, criterion: str = "aim", limits: tuple = (1.0, 0.1, 0.025)) -> dict:
+    """{failure: episodes} of the episodes that are not good landings by ``criterion`` ("aim" or
+    "paper"), each named once (:data:`FAILURES`): an episode that did not land by its termination
+    cause; a landed one by the first limit it broke of rate (every |w_i| < ``limits[2]`` rad/s), speed
+    (< ``limits[1]`` m/s) and position (< ``limits[0]`` m by the criterion's metric)."""
+    cause = np.asarray(results["cause"])
+    good = np.asarray(results["good_landing_aim" if criterion == "aim" else "good_landing"], bool)
+    pos = np.asarray(results["miss_aim_point_m" if criterion == "aim" else "position_error_m"])
+    landed = cause == LANDED
+    out = {}
+    for c in FAILURES[:6]:
+        k = int(np.sum(~good & (cause == CAUSES.index(c))))
+        if k:
+            out[c] = k
+    rate = landed & ~good & (np.abs(np.asarray(results["worst_rate_rads"])) >= limits[2])
+    speed = landed & ~good & ~rate & (np.asarray(results["speed_ms"]) >= limits[1])
+    position = landed & ~good & ~rate & ~speed & (pos >= limits[0])
+    for c, m in (("landed_rate", rate), ("landed_speed", speed), ("position", position)):
+        if m.any():
+            out[c] = int(m.sum())
+    return out
+
+
+def summarize(results: dict, limits: tuple | None = None, thrust_feasible=None) -> dict:
+    """The paper's Table 8 statistics (over landed episodes), honest metrics, causes, Wilson CI.
+
+    ``failures_aim`` / ``failures_paper``: why the episodes that are not good landings failed
+    (:func:`failure_causes`; ``limits`` = the landing limits position [m], speed [m/s], rate [rad/s],
+    default the results' ``landing_limits`` from :func:`monte_carlo`, else the paper's 1 m, 0.1 m/s,
+    0.025 rad/s). In the virtual-seeker modes (the results carry ``param/nav_floor_m``) also
+    ``floor_feasible_pct``, the share of episodes whose navigation floor is under the position limit,
+    and ``good_landing_aim_of_feasible_pct`` (with ``..._ci95``), the good-landing rate by criterion
+    aim among those episodes. ``thrust_feasible``: a per-episode bool array from
+    :func:`.approach.thrust_feasibility` (same episodes); with it, also ``thrust_feasible_pct`` and
+    ``good_landing_aim_of_thrust_feasible_pct`` (+ ``_ci95``), among the episodes feasible by both the
+    navigation floor and the thrust (mode site: by the thrust alone, criterion paper)."""
+    if limits is None:
+        limits = tuple(results.get("landing_limits", (1.0, 0.1, 0.025)))
     cause = np.asarray(results["cause"])
     n = int(cause.size)
     landed = cause == LANDED
@@ -466,6 +519,44 @@ def summarize(results: dict) -> dict:
         "miss_aim_point_cm": L("miss_aim_point_m", 100.0),
         "arrival_angle_deg": L("arrival_angle_rad", 180.0 / math.pi),
         "causes": {c: int(np.sum(cause == i)) for i, c in enumerate(CAUSES) if np.any(cause == i)},
+        "failures_aim": failure_causes(results, "aim", limits),
+        "failures_paper": failure_causes(results, "paper", limits),
+        **_floor_summary(results, limits[0]),
+        **_thrust_summary(results, limits[0], thrust_feasible),
+    }
+
+
+def _thrust_summary(results: dict, position_limit_m: float, thrust_feasible) -> dict:
+    if thrust_feasible is None:
+        return {}
+    ok = np.asarray(thrust_feasible, bool)
+    if ok.shape != np.asarray(results["cause"]).shape:
+        raise ValueError(f"thrust_feasible has shape {ok.shape}, the results {np.asarray(results['cause']).shape}")
+    virtual = "param/nav_floor_m" in results
+    both = ok & (np.asarray(results["param/nav_floor_m"]) < position_limit_m) if virtual else ok
+    good = np.asarray(results["good_landing_aim" if virtual else "good_landing"], bool)
+    n, k = int(both.sum()), int(np.sum(good & both))
+    lo, hi = wilson_interval(k, n)
+    return {
+        "thrust_feasible_pct": 100.0 * ok.mean(),
+        "feasible_episodes": n,
+        "good_landing_aim_of_thrust_feasible_pct": 100.0 * k / n if n else float("nan"),
+        "good_landing_aim_of_thrust_feasible_ci95": [100.0 * lo, 100.0 * hi],
+    }
+
+
+def _floor_summary(results: dict, position_limit_m: float) -> dict:
+    if "param/nav_floor_m" not in results:
+        return {}
+    feasible = np.asarray(results["param/nav_floor_m"]) < position_limit_m
+    nf = int(feasible.sum())
+    k = int(np.sum(np.asarray(results["good_landing_aim"], bool) & feasible))
+    lo, hi = wilson_interval(k, nf)
+    return {
+        "floor_feasible_pct": 100.0 * nf / feasible.size,
+        "floor_feasible_episodes": nf,
+        "good_landing_aim_of_feasible_pct": 100.0 * k / nf if nf else float("nan"),
+        "good_landing_aim_of_feasible_ci95": [100.0 * lo, 100.0 * hi],
     }
 
 
@@ -498,7 +589,15 @@ def format_table(s: dict, title: str = "") -> str:
         f"(statistics over the {s['landed']} of {s['episodes']} episodes that landed; "
         f"good landing over all {s['episodes']})"
     )
+    if "floor_feasible_pct" in s:
+        lo, hi = s["good_landing_aim_of_feasible_ci95"]
+        lines.append(
+            f"{'Good Landing, aim, of feasible (%)':34s} {s['good_landing_aim_of_feasible_pct']:10.2f}   "
+            f"95% CI [{lo:.2f}, {hi:.2f}]   (navigation floor < 1 m in {s['floor_feasible_pct']:.2f} %)"
+        )
     lines.append("Termination causes: " + ", ".join(f"{c} {k}" for c, k in s["causes"].items()))
+    if "failures_aim" in s:
+        lines.append("Failures, aim: " + (", ".join(f"{c} {k}" for c, k in s["failures_aim"].items()) or "none"))
     lines.append(
         "Good landing (both: landed without surface contact, speed < 10 cm/s, every rate < 25 mrad/s): "
         "paper = | |r - r_site| - d | < 1 m (Table 8); aim = within 1 m of the point d above the site "

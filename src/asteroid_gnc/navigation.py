@@ -49,6 +49,19 @@ def rotate(phi: jax.Array, v: jax.Array) -> jax.Array:
     return v + s1[..., None] * c1 + s2[..., None] * vec.cross(phi, c1)
 
 
+def navigation_floor_m(att_err_A: jax.Array, target_rel_A: jax.Array, r_bias: jax.Array) -> jax.Array:
+    """Miss [m] that the virtual seeker's own errors put under any policy (per episode, batched):
+
+        floor = | R(phi_0) o / (1 + b) - o |
+
+    o = ``target_rel_A``, the target relative to the beacon in A [m]; phi_0 = ``att_err_A``, the
+    uploaded asteroid attitude error [rad]; b = ``r_bias``, the LIDAR range bias. A policy that brings
+    its estimate exactly onto the believed target stops at R(phi_0) o / (1 + b) (see
+    :func:`.approach.navigation_floor`)."""
+    stop = rotate(att_err_A, target_rel_A) / (1.0 + r_bias)[..., None]
+    return vec.norm(stop - target_rel_A)
+
+
 def knowledge_error_A(phi0_A: jax.Array, spin_err: jax.Array, t_s: jax.Array, w_A: jax.Array) -> jax.Array:
     """Rotation vector [rad] of the believed asteroid attitude relative to the true one, in A:
     phi = phi_0 + epsilon t omega_A (upload attitude error, plus a relative spin-rate error epsilon

@@ -57,7 +57,7 @@ if TYPE_CHECKING:
 HERE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "recipes")
 _TOP = {"name", "description", "arch", "preset", "seed", "ppo", "env", "stage", "validation"}
 _STAGE = {"name", "total_env_steps", "ppo", "env"}
-_VALID = {"preset", "seed", "episodes"}
+_VALID = {"preset", "seed", "episodes", "set"}
 #: PPO fields a recipe must not set: the recipe owns them (arch, preset, seed, budget per stage)
 _OWNED = {"arch", "preset", "seed", "total_env_steps"}
 
@@ -188,8 +188,6 @@ def _check_types(path: str, d: dict) -> None:
 def load_recipe(name_or_path: str) -> Recipe:
     """Read and check a recipe: a shipped name (:func:`recipe_names`) or a path to a TOML file.
     Every stage's PPO config and environment overrides are validated here, before any training."""
-    from .config import make_config
-
     path = find_toml(name_or_path, HERE, "recipe", recipe_names(), RecipeError)
     with open(path, "rb") as f:
         source = f.read().decode()
@@ -215,7 +213,15 @@ def load_recipe(name_or_path: str) -> Recipe:
         parsed.append(Stage(str(st["name"]), st["total_env_steps"], dict(st.get("ppo", {})), dict(st.get("env", {}))))
     val = dict(d["validation"])
     _check_keys(f"{path}: validation", val, _VALID)
-    val = {"preset": val.get("preset", "paper"), "seed": val.get("seed", 2), "episodes": val.get("episodes", 2048)}
+    val_set = val.get("set", {})
+    if not isinstance(val_set, dict):
+        raise RecipeError(f"{path}: validation.set = {val_set!r}: expected a table of environment overrides")
+    val = {
+        "preset": val.get("preset", "paper"),
+        "seed": val.get("seed", 2),
+        "episodes": val.get("episodes", 2048),
+        "set": dict(val_set),
+    }
     for k in ("seed", "episodes"):
         if not isinstance(val[k], int) or isinstance(val[k], bool) or val[k] < (1 if k == "episodes" else 0):
             raise RecipeError(
@@ -253,7 +259,7 @@ def load_recipe(name_or_path: str) -> Recipe:
                     f"{path}: stage 1 has init_sharpen = {cfg.init_sharpen}: sharpening needs a previous stage"
                 )
             modes.append(stage_task(rec, i))  # also checks the stage's overrides
-        mode = make_config(val["preset"]).task.target
+        mode = validation_config(rec).task.target
     except RecipeError:
         raise
     except ValueError as e:
@@ -261,6 +267,14 @@ def load_recipe(name_or_path: str) -> Recipe:
     if mode not in modes:
         raise RecipeError(f"{path}: no stage trains in the validation preset's task mode {mode!r}: nothing to validate")
     return rec
+
+
+def validation_config(recipe: Recipe):
+    """The validation's environment: its preset with its ``set`` overrides (e.g. widened ranges)."""
+    from .config import make_config, with_overrides
+
+    v = recipe.validation
+    return with_overrides(make_config(v["preset"]), v.get("set", {}))
 
 
 def stage_task(recipe: Recipe, i: int) -> str:
@@ -276,9 +290,7 @@ def validation_candidates(recipe: Recipe, run_dir: str) -> list[str]:
     """The policy files the validation flies: each stage's best periodic-test policy and the last
     stage's final policy, of the stages that train in the validation preset's task mode (a policy flies
     in its own mode, so one of another mode would be judged on another task), where they exist."""
-    from .config import make_config
-
-    mode = make_config(recipe.validation["preset"]).task.target
+    mode = validation_config(recipe).task.target
     last = len(recipe.stages) - 1
     out = []
     for i, st in enumerate(recipe.stages):
@@ -321,16 +333,20 @@ def _stage_done(path: str, total: int) -> bool:
     return int(meta["env_steps"]) >= total
 
 
-def validate(path: str, preset: str, seed: int, episodes: int, progress: bool = False) -> dict:
-    """Greedy Monte Carlo of the policy file ``path`` on ``episodes`` episodes of ``seed`` (float32):
-    good landing by both criteria, mean fuel, causes."""
+def validate(
+    path: str, preset: str, seed: int, episodes: int, progress: bool = False, overrides: dict | None = None
+) -> dict:
+    """Greedy Monte Carlo of the policy file ``path`` on ``episodes`` episodes of ``seed`` (float32) of
+    ``preset`` with the environment ``overrides`` (the recipe's ``validation.set``): good landing by
+    both criteria, mean fuel, causes."""
     from .config import make_config, with_overrides
     from .env import Env
     from .evaluation import monte_carlo, summarize
     from .policies.trained import TrainedPolicy, training_observation
 
     # the held-out episodes of the validation preset, observed as in training (env.OBSERVATION_FIELDS)
-    env = Env(with_overrides(make_config(preset, dtype="float32"), training_observation(path)))
+    cfg = with_overrides(make_config(preset, dtype="float32"), dict(overrides or {}))
+    env = Env(with_overrides(cfg, training_observation(path)))
     res = monte_carlo(
         env,
         TrainedPolicy(path, env, mode="greedy"),
@@ -349,6 +365,7 @@ def validate(path: str, preset: str, seed: int, episodes: int, progress: bool = 
         "episodes": episodes,
         "seed": seed,
         "preset": preset,
+        **({"set": dict(overrides)} if overrides else {}),
         "act": "greedy",
         "dtype": "float32",
     }
@@ -436,14 +453,14 @@ def _run_recipe(recipe, run_dir, seed, progress, log, tensorboard) -> dict:
     results = {}
     for c in cands:
         release_if_crowded()
-        results[os.path.relpath(c, run_dir)] = r = validate(c, v["preset"], v["seed"], v["episodes"], progress)
+        results[os.path.relpath(c, run_dir)] = r = validate(
+            c, v["preset"], v["seed"], v["episodes"], progress, v.get("set")
+        )
         log(
             f"[{recipe.name}] validation {os.path.relpath(c, run_dir)}: good landing {r['good_landing_pct']:.2f} % "
             f"(aim {r['good_landing_aim_pct']:.2f} %), fuel {r['fuel_kg_mean'] or float('nan'):.3f} kg"
         )
-    from .config import make_config
-
-    aim = make_config(v["preset"]).task.target == "aim_point"
+    aim = validation_config(recipe).task.target == "aim_point"
     crit = "good_landing_aim_pct" if aim else "good_landing_pct"
     score = lambda k: (
         results[k][crit],  # noqa: E731
@@ -463,7 +480,9 @@ def _run_recipe(recipe, run_dir, seed, progress, log, tensorboard) -> dict:
             "commit_at_selection": _commit(),
             "seed": seed,
             "chosen": chosen,
-            "selected_by": f"greedy validation, preset {v['preset']}, seed {v['seed']}, {v['episodes']} episodes "
+            "selected_by": f"greedy validation, preset {v['preset']}"
+            + (f" with {json.dumps(v['set'], sort_keys=True)}" if v.get("set") else "")
+            + f", seed {v['seed']}, {v['episodes']} episodes "
             f"(criterion {'aim' if aim else 'paper'}, then lower mean fuel)",
             "validation": results,
         },
