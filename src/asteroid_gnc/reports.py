@@ -85,15 +85,29 @@ CRITERIA_NOTE = (
 )
 
 
-def _row(name: str, s: dict) -> str:
+def _row(name: str, s: dict, floor: bool = False) -> str:
+    """One Markdown row of a summary; ``floor`` (tables with :data:`HEADER_FLOOR`): also the share of
+    episodes whose navigation floor is under 1 m and the good landings by criterion aim among them, and
+    the failures named by criterion (:func:`.evaluation.failure_causes`) instead of the termination causes."""
     lo, hi = s["good_landing_ci95"]
     alo, ahi = s["good_landing_aim_ci95"]
     pos, spd, fuel = s["terminal_position_cm"], s["terminal_velocity_cms"], s["fuel_kg"]
     g = lambda st, k: "n/a" if st["n"] == 0 else f"{st[k]:.2f}"  # noqa: E731
     causes = ", ".join(f"{k} {v}" for k, v in s["causes"].items() if k != "landed")
+    feas = ""
+    if floor:
+        fails = s.get("failures_aim" if "floor_feasible_pct" in s else "failures_paper", {})
+        causes = ", ".join(f"{k} {v}" for k, v in fails.items())
+        if "floor_feasible_pct" in s:
+            flo, fhi = s["good_landing_aim_of_feasible_ci95"]
+            feas = (
+                f" {s['floor_feasible_pct']:.2f} | {s['good_landing_aim_of_feasible_pct']:.2f} [{flo:.2f}, {fhi:.2f}] |"
+            )
+        else:
+            feas = " - | - |"
     return (
         f"| {name} | {s['good_landing_pct']:.2f} | [{lo:.2f}, {hi:.2f}] | {s['good_landing_aim_pct']:.2f} "
-        f"[{alo:.2f}, {ahi:.2f}] | {g(pos, 'mean')} / {g(pos, 'max')} | "
+        f"[{alo:.2f}, {ahi:.2f}] |{feas} {g(pos, 'mean')} / {g(pos, 'max')} | "
         f"{g(spd, 'mean')} / {g(spd, 'max')} | {g(fuel, 'mean')} | {causes or '-'} |"
     )
 
@@ -101,6 +115,13 @@ def _row(name: str, s: dict) -> str:
 HEADER = (
     "| case | good landing % (paper) | 95 % CI | good landing % (aim) [95 % CI] | position cm mean / max | "
     "speed cm/s mean / max | fuel kg | failures |\n|---|---|---|---|---|---|---|---|"
+)
+
+
+HEADER_FLOOR = (
+    "| case | good landing % (paper) | 95 % CI | good landing % (aim) [95 % CI] | navigation floor < 1 m % | "
+    "good landing % (aim) of floor-feasible [95 % CI] | position cm mean / max | speed cm/s mean / max | fuel kg | "
+    "failures |\n|---|---|---|---|---|---|---|---|---|---|"
 )
 
 
@@ -321,9 +342,13 @@ def exp_conops(r: Runner, out_dir: str | None = None) -> str:
     2x, 5x the defaults), the aim point's offset d swept, and approach paths in the site's frame."""
     S = make_config("aim-point").sensors
     att, spin = S.asteroid_attitude_error_deg, S.asteroid_spin_error_max
-    lines = [HEADER]
-    lines.append(_row("mode site: `compact`, preset `paper`", r.summary("compact", "paper", mode="greedy")[0]))
-    lines.append(_row("mode aim_point: `aim`, preset `aim-point`", r.summary("aim", "aim-point", mode="greedy")[0]))
+    lines = [HEADER_FLOOR]
+    lines.append(
+        _row("mode site: `compact`, preset `paper`", r.summary("compact", "paper", mode="greedy")[0], floor=True)
+    )
+    lines.append(
+        _row("mode aim_point: `aim`, preset `aim-point`", r.summary("aim", "aim-point", mode="greedy")[0], floor=True)
+    )
     exact = {"sensors.asteroid_attitude_error_deg": 0.0, "sensors.asteroid_spin_error_max": 0.0}
     unbiased = {**exact, "sensors.range_bias_max": 0.0, "sensors.angle_bias_max": 0.0}
     floors = [
@@ -336,19 +361,19 @@ def exp_conops(r: Runner, out_dir: str | None = None) -> str:
         (", no knowledge errors, no seeker biases", unbiased),
     ):
         s = r.summary("hover", "hover", extra, mode="greedy")[0]
-        lines.append(_row(f"mode hover: `hover`, preset `hover`{label}", s))
+        lines.append(_row(f"mode hover: `hover`, preset `hover`{label}", s, floor=True))
         floors.append(_floor_row(f"preset `hover`{label}", extra, r.episodes, r.seed))
     s = r.summary("aim", "hover", {"task.target": "hover", "task.realign_deg": 20.0}, mode="greedy")[0]
-    lines.append(_row("mode hover: `aim` (not trained for transfers), preset `hover`", s))
-    sweep = [HEADER]
+    lines.append(_row("mode hover: `aim` (not trained for transfers), preset `hover`", s, floor=True))
+    sweep = [HEADER_FLOOR]
     for k in (0.0, 1.0, 2.0, 5.0):
         over = {"sensors.asteroid_attitude_error_deg": k * att, "sensors.asteroid_spin_error_max": k * spin}
         s = r.summary("aim", "aim-point", over, mode="greedy")[0]
-        sweep.append(_row(f"{k:g}x: attitude <= {k * att:g} deg, spin rate +-{100 * k * spin:g} %", s))
-    offs = [HEADER]
+        sweep.append(_row(f"{k:g}x: attitude <= {k * att:g} deg, spin rate +-{100 * k * spin:g} %", s, floor=True))
+    offs = [HEADER_FLOOR]
     for d in (5.0, 10.0, 20.0, 50.0):
         s = r.summary("aim", "aim-point", {"task.target_offset_m": d}, mode="greedy")[0]
-        offs.append(_row(f"d = {d:g} m", s))
+        offs.append(_row(f"d = {d:g} m", s, floor=True))
     geo = [
         "| mode (preset) | approach s median | beacon out of view, platform aligned once % | beacon out of view, "
         "re-aligned at 30 deg % | largest beacon angle, re-aligned deg | largest turn in 6 s deg | "
