@@ -288,7 +288,12 @@ def test_monte_carlo_columns_carry_the_navigation_floor_of_each_episode():
     env = Env("aim-point", **{"sim.dtype": "float64", "task.time_limit_s": 60.0})
     res = monte_carlo(env, NullPolicy(env), 8, seed=3, progress=False)
     want = navigation_floor(env, 8, seed=3).floor_m
-    np.testing.assert_allclose(res["param/nav_floor_m"], want, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(res["param/nav_floor_range_m"], want, rtol=1e-12, atol=1e-12)
+    # with the angle bias at the platform's final attitude: another miss, the same without the bias
+    assert np.all(res["param/nav_floor_m"] != res["param/nav_floor_range_m"])
+    flat = Env("aim-point", **{"sim.dtype": "float64", "task.time_limit_s": 60.0, "sensors.angle_bias_max": 0.0})
+    res0 = monte_carlo(flat, NullPolicy(flat), 8, seed=3, progress=False)
+    np.testing.assert_allclose(res0["param/nav_floor_m"], res0["param/nav_floor_range_m"], rtol=0, atol=1e-9)
     assert res["landing_limits"] == (1.0, 0.1, 0.025)
     site = Env("paper", **{"sim.dtype": "float32", "task.time_limit_s": 60.0})
     assert "param/nav_floor_m" not in monte_carlo(site, NullPolicy(site), 4, seed=3, progress=False)

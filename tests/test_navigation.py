@@ -353,3 +353,53 @@ def test_waypoint_then_descent_to_the_aim_point():
     height = float(np.dot(np.asarray(s.phys.r_A) - np.asarray(site + 10.0 * n), np.asarray(n)))
     assert int(info["cause"]) == E.LANDED and float(info["miss_aim_point_m"]) < env.config.task.capture_radius_m
     assert -0.6 < height <= 0.0
+
+
+def test_navigation_floor_with_the_angle_bias_against_an_independent_solve():
+    """The stop point p* where the biased estimate meets the believed target, solved independently in
+    NumPy/SciPy (fsolve on p_est(p) - R(phi_0) o = 0, angles scaled by 1 + a off the platform boresight),
+    to 1e-9 m; with a = 0 the closed form |R(phi_0) o / (1 + b) - o|; with the boresight on the beacon
+    at the stop point the angle bias does nothing."""
+    import numpy as np
+    from scipy.optimize import fsolve
+    from scipy.spatial.transform import Rotation
+
+    from asteroid_gnc.navigation import navigation_floor_m
+
+    rng = np.random.default_rng(11)
+    for _ in range(6):
+        phi0 = rng.normal(size=3) * 0.01
+        o = rng.normal(size=3)
+        o *= 10.0 / np.linalg.norm(o)
+        b, a = rng.uniform(-0.1, 0.1, 2)
+        # put the beacon in front of the platform, within 40 deg of the boresight -Z_P, seen from o
+        bore = -o / np.linalg.norm(o)
+        tilt = Rotation.from_rotvec(np.cross(bore, rng.normal(size=3)) * 0.5)
+        want_z = tilt.apply(bore)
+        C_AP = (
+            Rotation.align_vectors([want_z], [[0.0, 0.0, -1.0]])[0].as_matrix()
+            @ Rotation.from_rotvec([0.0, 0.0, rng.uniform(0, 6)]).as_matrix()
+        )
+        o_bel = Rotation.from_rotvec(phi0).apply(o)
+
+        def est(p):
+            ell = C_AP.T @ (-p) / np.linalg.norm(p)
+            th = np.arcsin(ell[:2]) * (1 + a)
+            lam = np.array([np.sin(th[0]), np.sin(th[1]), -np.sqrt(1 - np.sin(th[0]) ** 2 - np.sin(th[1]) ** 2)])
+            return -(1 + b) * np.linalg.norm(p) * (C_AP @ lam)
+
+        p_star = fsolve(lambda p: est(p) - o_bel, o_bel, xtol=1e-12)
+        assert np.linalg.norm(est(p_star) - o_bel) < 1e-10  # solved
+        want = np.linalg.norm(p_star - o)
+        got = float(navigation_floor_m(phi0, o, np.float64(b), np.float64(a), C_AP))
+        assert got == pytest.approx(want, abs=1e-9)
+        closed = np.linalg.norm(o_bel / (1 + b) - o)
+        assert float(navigation_floor_m(phi0, o, np.float64(b))) == pytest.approx(closed, abs=1e-12)
+        assert float(navigation_floor_m(phi0, o, np.float64(b), np.float64(0.0), C_AP)) == pytest.approx(
+            closed, abs=1e-9
+        )
+    # the boresight on the beacon at the stop point: the angles are zero there and their bias does nothing
+    o = np.array([0.0, 0.0, 10.0])
+    on_beacon = np.eye(3)  # -Z_P = -Z_A: from the stop point (above the beacon) the beacon is straight below
+    got = float(navigation_floor_m(np.zeros(3), o, np.float64(0.05), np.float64(0.1), on_beacon))
+    assert got == pytest.approx(10.0 - 10.0 / 1.05, abs=1e-9)

@@ -21,6 +21,7 @@ import numpy as np
 from . import rollout
 from .env import CAUSES, LANDED, METRICS, Env
 from .navigation import navigation_floor_m
+from .physics import quaternion as quat
 
 if TYPE_CHECKING:
     import os
@@ -246,9 +247,13 @@ def _episode_columns(env: Env, state: EnvState, params: EpisodeParams, ret: jax.
     """Per-episode outcome, terminal metrics and sampled parameters of a finished batch."""
     m = jax.vmap(env.metrics)(state.phys, params)
     p = params
-    floor = (
-        {"param/nav_floor_m": navigation_floor_m(p.att_err_A, p.target_rel_A, p.r_bias)} if env.virtual else {}
-    )  # the virtual seeker's navigation floor (modes aim_point and hover)
+    floor = {}
+    if env.virtual:  # the virtual seeker's navigation floor, with the platform where it pointed at the end
+        dcm_AP = jnp.swapaxes(quat.to_dcm(state.phys.q_AN), -1, -2) @ quat.to_dcm(state.q_PN)
+        floor = {
+            "param/nav_floor_m": navigation_floor_m(p.att_err_A, p.target_rel_A, p.r_bias, p.a_bias, dcm_AP),
+            "param/nav_floor_range_m": navigation_floor_m(p.att_err_A, p.target_rel_A, p.r_bias),
+        }
     return {
         **floor,
         **m,

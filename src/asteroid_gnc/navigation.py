@@ -49,17 +49,46 @@ def rotate(phi: jax.Array, v: jax.Array) -> jax.Array:
     return v + s1[..., None] * c1 + s2[..., None] * vec.cross(phi, c1)
 
 
-def navigation_floor_m(att_err_A: jax.Array, target_rel_A: jax.Array, r_bias: jax.Array) -> jax.Array:
-    """Miss [m] that the virtual seeker's own errors put under any policy (per episode, batched):
-
-        floor = | R(phi_0) o / (1 + b) - o |
+def navigation_floor_m(
+    att_err_A: jax.Array,
+    target_rel_A: jax.Array,
+    r_bias: jax.Array,
+    a_bias: jax.Array | None = None,
+    dcm_AP: jax.Array | None = None,
+    iterations: int = 12,
+) -> jax.Array:
+    """Miss [m] that the virtual seeker's own errors put under any policy (per episode, batched).
 
     o = ``target_rel_A``, the target relative to the beacon in A [m]; phi_0 = ``att_err_A``, the
-    uploaded asteroid attitude error [rad]; b = ``r_bias``, the LIDAR range bias. A policy that brings
-    its estimate exactly onto the believed target stops at R(phi_0) o / (1 + b) (see
-    :func:`.approach.navigation_floor`)."""
-    stop = rotate(att_err_A, target_rel_A) / (1.0 + r_bias)[..., None]
-    return vec.norm(stop - target_rel_A)
+    uploaded asteroid attitude error [rad]; b = ``r_bias``, the LIDAR range bias. The spacecraft at p
+    (relative to the beacon, in A) estimates p_est(p) from the real seeker and flies until p_est equals
+    the believed target R(phi_0) o; its miss is |p* - o| at the solution p* of p_est(p*) = R(phi_0) o.
+
+    Range bias alone (``a_bias`` None): p_est = (1 + b) p, so
+
+        floor = | R(phi_0) o / (1 + b) - o |.
+
+    With the angle bias a (angles off the platform boresight scaled by 1 + a) and the platform's
+    attitude C_AP (``dcm_AP``, P -> A, e.g. at the end of the episode): the beacon's direction in P is
+    l = C_PA (-p) / |p|, theta = arcsin(l_x), arcsin(l_y), and p_est = -(1 + b) |p| C_AP
+    lambda(theta (1 + a)) (:func:`los_from_angles`); p* by the fixed-point iteration
+    p <- p + R(phi_0) o - p_est(p) from R(phi_0) o / (1 + b) (a contraction of ratio ~ max(|a|, |b|)).
+    Left out: the angle noise and the spin-rate error's growth of phi during the flight."""
+    o_bel = rotate(att_err_A, target_rel_A)
+    p = o_bel / (1.0 + r_bias)[..., None]
+    if a_bias is not None:
+        dcm_PA = jnp.swapaxes(dcm_AP, -1, -2)
+
+        def estimate(p):
+            rng = vec.norm(p)
+            ell = vec.matvec(dcm_PA, -p) / jnp.maximum(rng, 1e-12)[..., None]
+            k = (1.0 + a_bias)[..., None]
+            th = jnp.arcsin(jnp.clip(ell[..., :2], -1.0, 1.0)) * k
+            return -((1.0 + r_bias) * rng)[..., None] * vec.matvec(dcm_AP, los_from_angles(th[..., 0], th[..., 1]))
+
+        for _ in range(iterations):
+            p = p + o_bel - estimate(p)
+    return vec.norm(p - target_rel_A)
 
 
 def knowledge_error_A(phi0_A: jax.Array, spin_err: jax.Array, t_s: jax.Array, w_A: jax.Array) -> jax.Array:
