@@ -84,6 +84,7 @@ def test_ppo_settings_from_the_command_line_are_checked(capsys, tmp_path):
 def test_output_destinations_are_checked_before_any_work(tmp_path, capsys, monkeypatch):
     """A destination that cannot be written (missing folder, a folder where a file goes, a file where
     a folder goes) is refused before the Monte Carlo, the demo or the training starts."""
+    import asteroid_gnc.demo
     import asteroid_gnc.env
     import asteroid_gnc.learning.train
     import asteroid_gnc.reports
@@ -93,8 +94,8 @@ def test_output_destinations_are_checked_before_any_work(tmp_path, capsys, monke
 
     monkeypatch.setattr(asteroid_gnc.env.Env, "__init__", no_work)  # the class (see test_bad_set_items...)
     monkeypatch.setattr(asteroid_gnc.learning.train, "shared_learner", no_work)
-    for name in ("demo", "reproduce"):
-        monkeypatch.setattr(asteroid_gnc.reports, name, no_work)
+    monkeypatch.setattr(asteroid_gnc.reports, "reproduce", no_work)
+    monkeypatch.setattr(asteroid_gnc.demo, "demo", no_work)
     a_file = tmp_path / "file.txt"
     a_file.write_text("x")
     missing = tmp_path / "no" / "such" / "folder"
@@ -341,6 +342,7 @@ def test_output_folders_with_names_too_long_or_a_file_for_cells_are_refused_befo
 ):
     """A folder to create whose name (or a parent's) is too long for the file system, and a campaign
     --out whose cells/ is a file: exit 2 and one line, before anything flies or trains."""
+    import asteroid_gnc.demo
     import asteroid_gnc.env
     import asteroid_gnc.learning.train
     import asteroid_gnc.reports
@@ -350,8 +352,8 @@ def test_output_folders_with_names_too_long_or_a_file_for_cells_are_refused_befo
 
     monkeypatch.setattr(asteroid_gnc.env.Env, "__init__", no_work)
     monkeypatch.setattr(asteroid_gnc.learning.train, "shared_learner", no_work)
-    for name in ("demo", "reproduce"):
-        monkeypatch.setattr(asteroid_gnc.reports, name, no_work)
+    monkeypatch.setattr(asteroid_gnc.reports, "reproduce", no_work)
+    monkeypatch.setattr(asteroid_gnc.demo, "demo", no_work)
     long = "d" * 300
     cases = [
         ["demo", "--out", str(tmp_path / long), "--quiet"],
@@ -369,3 +371,68 @@ def test_output_folders_with_names_too_long_or_a_file_for_cells_are_refused_befo
     assert cli.main(["campaign", "spin-com", "--out", str(out), "--quiet"]) == 2
     assert "cells: exists and is not a folder" in _one_error_line(capsys)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["camp"] and (out / "cells").read_text() == "not a folder"
+
+
+def test_demo_flies_the_aim_policy_and_the_paper_reproduction_by_both_criteria(tmp_path, capsys, monkeypatch):
+    """The main job (``asteroid-gnc demo``, what ./scripts/run.sh runs) flies the shipped ``aim``
+    policy (the paper's stated goal, task mode aim_point) first and ``compact`` (the paper's
+    site-homing experiment) beside it, greedily, on the same episodes; it prints and writes one table
+    with both criteria and each policy beside the paper's Table 8. The Monte Carlo and the figures are
+    stubbed here (their own tests fly them; tests/test_reports.py runs the whole demo)."""
+    import os
+    import types
+
+    import asteroid_gnc.demo
+    import asteroid_gnc.evaluation
+    import asteroid_gnc.figures
+
+    flown = []
+
+    def stat(mean):
+        return {"mean": mean, "std": 0.1, "max": 2 * mean, "n": 4}
+
+    def fake_fly(policy, preset, episodes, seed, act="greedy", progress=True):
+        flown.append((policy, preset, episodes, seed, act))
+        aim = policy == "aim"
+        s = {
+            "episodes": episodes,
+            "landed": episodes,
+            "good_landing_pct": 99.5 if aim else 99.25,
+            "good_landing_ci95": [98.0, 99.9],
+            "good_landing_aim_pct": 99.0 if aim else 2.5,
+            "good_landing_aim_ci95": [97.0, 99.6] if aim else [1.0, 5.0],
+            "terminal_position_cm": stat(26.0),
+            "terminal_velocity_cms": stat(4.9),
+            "rotational_velocity_mrads": stat(0.5),
+            "fuel_kg": stat(0.69 if aim else 0.71),
+            "causes": {"landed": episodes} if aim else {"landed": episodes - 1, "contact": 1},
+        }
+        env = types.SimpleNamespace(
+            config=types.SimpleNamespace(task=types.SimpleNamespace(target="aim_point" if aim else "site"))
+        )
+        return env, object(), {"wall_s": 1.0}, s
+
+    def fake_figure(*args):
+        path = next(a for a in args if isinstance(a, str) and "." in os.path.basename(a))
+        open(path, "w").write("x")
+        return path
+
+    monkeypatch.setattr(asteroid_gnc.demo, "fly", fake_fly)
+    monkeypatch.setattr(asteroid_gnc.evaluation, "record_episodes", lambda *a: [{"cause": "landed"}] * 8)
+    for f in ("plot_trajectory", "plot_histograms", "plot_asteroid_3d", "animate_episode"):
+        monkeypatch.setattr(asteroid_gnc.figures, f, fake_figure)
+    out = tmp_path / "demo"
+    assert cli.main(["demo", "--episodes", "4", "--out", str(out), "--quiet"]) == 0
+    assert flown == [("aim", "aim-point", 4, 0, "greedy"), ("compact", "paper", 4, 0, "greedy")]
+    text = capsys.readouterr().out
+    rows = [ln for ln in text.splitlines() if ln.startswith("| `")]
+    assert (
+        rows[0].startswith("| `aim` | aim_point (`aim-point`) |")
+        and "| 99.50 [98.00, 99.90] | 99.00 [97.00, 99.60] | 0 | 0.69 |" in rows[0]
+    )
+    assert rows[1].startswith("| `compact` | site (`paper`) |") and "| 2.50 [1.00, 5.00] | 1 | 0.71 |" in rows[1]
+    assert text.count("| Good landing, criterion aim (%) |") == 2 and "99.78" in text  # each beside Table 8
+    readme = (out / "README.md").read_text()
+    assert "Made by `asteroid-gnc demo --episodes 4 --seed 0 --act greedy --out " in readme
+    assert rows[0] in readme and rows[1] in readme and "![episode](episode.gif)" in readme
+    assert sorted(os.listdir(out)) == ["README.md", "asteroid.png", "episode.gif", "histograms.png", "trajectory.png"]

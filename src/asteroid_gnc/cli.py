@@ -1,8 +1,9 @@
 """Command line: ``asteroid-gnc [demo|evaluate|campaign|train|sweep|plot-training|reproduce|presets|fields] ...``.
 
-With no sub-command it runs the built-in default job, ``demo``: the shipped ``compact`` policy (the
-best one) flying a 500-episode Monte Carlo of preset ``paper``, its results table beside the
-paper's, and figures (``--policy paper`` for the Table 6 architecture).
+With no sub-command it runs the built-in default job, ``demo`` (:mod:`.demo`): the shipped ``aim``
+policy (the paper's stated goal, task mode aim_point) and the shipped ``compact`` policy (the paper's
+site-homing experiment) fly the same 500 episodes, each judged by both landing criteria, beside the
+paper's Table 8, with figures.
 """
 
 from __future__ import annotations
@@ -440,10 +441,10 @@ def cmd_demo(args) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     _setup_jax("float64")
-    from .reports import demo
+    from .demo import demo
 
     try:
-        demo(args.policy, args.episodes, args.seed, args.out, progress=not args.quiet)
+        demo(args.episodes, args.seed, args.out, act=args.act, progress=not args.quiet)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -722,8 +723,12 @@ def main(argv=None) -> int:
     pt = sub.add_parser("plot-training", help="learning curves of a run (the paper's Figs. 3-5)")
     pt.add_argument("run", metavar="DIR")
     pt.add_argument("--out", default=None, metavar="DIR", help="output folder (default: the run folder)")
-    d = sub.add_parser("demo", help="the shipped policy flies a Monte Carlo; table beside the paper's, figures")
-    d.add_argument("--policy", default="compact", help="shipped policy or policy file (default: compact, the best)")
+    d = sub.add_parser(
+        "demo", help="the shipped aim and compact policies fly the same episodes; both criteria, Table 8, figures"
+    )
+    d.add_argument(
+        "--act", default="greedy", choices=["greedy", "sample"], help="greedy (default, the paper's test) or sample"
+    )
     d.add_argument("--episodes", type=_int_arg(1, EPISODES_MAX), default=500)
     d.add_argument("--seed", type=_int_arg(0, SEED_MAX), default=0)
     d.add_argument("--out", default="reports/demo")
