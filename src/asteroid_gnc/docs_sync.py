@@ -196,6 +196,7 @@ def fill(spec: str, page: str, root: str = ROOT) -> str:
 
 def refresh(text: str, page: str, root: str = ROOT) -> str:
     """The page's text with every block refilled."""
+    blocks(text, page)  # raises on an unclosed or nested block
     lines, out, i = text.split("\n"), [], 0
     while i < len(lines):
         out.append(lines[i])
@@ -207,7 +208,6 @@ def refresh(text: str, page: str, root: str = ROOT) -> str:
             out += ["", fill(m["spec"].strip(), page, root), "", lines[j]]
             i = j
         i += 1
-    blocks(text, page)  # raises on an unclosed block
     return "\n".join(out)
 
 
