@@ -11,11 +11,20 @@ gives the latency of one jitted step call from Python. Steps run inside ``lax.sc
 The contact_cost line compares the environment with and without the hull-surface contact test
 (``task.surface_contact``) in one process, as a ratio.
 
-Usage: python bench/env_throughput.py [--quick]
+Usage: python bench/env_throughput.py [--quick] [--sizes 1 256 4096] [--reps R] [--chunk 50]
+    [--gravity ellipsoid point] [--dtype float32 float64] [--points 4096] [--gravity-reps 200]
+    [--contact-runs 2] [--contact-n 4096]
+
+``--quick`` is ``--sizes 4096``. ``--reps`` is the number of timed chunks per case (default 2 at N = 1,
+else 4); ``--contact-runs 0`` leaves out the contact_cost line. Also printed, per ellipsoid form and
+dtype: ``gravity_cost form=<prolate|general> dtype=<d> N=<n> ns_per_point=<x>``, the closed-form
+ellipsoid field alone (``--points`` points, ``--gravity-reps`` calls). A smoke run:
+``--sizes 4 --reps 1 --chunk 2 --gravity point --dtype float32 --points 16 --gravity-reps 1
+--contact-runs 1 --contact-n 4``.
 """
 
+import argparse
 import os
-import sys
 
 os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
 
@@ -31,10 +40,8 @@ asteroid_gnc.enable_x64()
 from asteroid_gnc.env import Env  # noqa: E402
 from asteroid_gnc.physics import gravity  # noqa: E402
 
-CHUNK = 50
 
-
-def throughput(preset, grav, dtype, n, reps, **overrides):
+def throughput(preset, grav, dtype, n, reps, chunk=50, **overrides):
     env = Env(preset, dtype=dtype, gravity_model="point_mass" if grav == "point" else "ellipsoid", **overrides)
     d = jax.local_device_count() if n >= 256 else 1
     keys = jax.random.split(jax.random.PRNGKey(0), n).reshape(d, n // d, -1)
@@ -54,7 +61,7 @@ def throughput(preset, grav, dtype, n, reps, **overrides):
             s, o, r, te, tr, info = jax.vmap(env.step)(ks, s, act, p)
             return s, r.sum()
 
-        return jax.lax.scan(body, s, jnp.arange(CHUNK))
+        return jax.lax.scan(body, s, jnp.arange(chunk))
 
     f_start, f_roll = jax.pmap(start), jax.pmap(roll)
     p, s = f_start(keys)
@@ -66,7 +73,7 @@ def throughput(preset, grav, dtype, n, reps, **overrides):
     for _ in range(reps):
         s2, r = f_roll(keys, p, s)
     jax.block_until_ready(r)
-    rate = reps * CHUNK * n / (time.perf_counter() - t0)
+    rate = reps * chunk * n / (time.perf_counter() - t0)
     extra = ""
     if n == 1:
         from asteroid_gnc.gym import PackedCore
@@ -109,31 +116,45 @@ def gravity_cost(dtype, form, n=4096, reps=200):
     print(f"gravity_cost form={form} dtype={dtype} N={n} ns_per_point={ns:.1f} (one device)", flush=True)
 
 
-def main():
-    quick = "--quick" in sys.argv
+def main(argv=None):
+    ap = argparse.ArgumentParser(description="env-steps per second of the JAX environment")
+    ap.add_argument("--quick", action="store_true", help="only N = 4096 (--sizes 4096)")
+    ap.add_argument("--sizes", type=int, nargs="+", default=None, help="batch sizes N (default 1 256 4096)")
+    ap.add_argument("--reps", type=int, default=None, help="timed chunks per case (default 2 at N = 1, else 4)")
+    ap.add_argument("--chunk", type=int, default=50, help="guidance steps per lax.scan chunk")
+    ap.add_argument("--gravity", nargs="+", default=["ellipsoid", "point"], choices=["ellipsoid", "point"])
+    ap.add_argument("--dtype", nargs="+", default=["float32", "float64"], choices=["float32", "float64"])
+    ap.add_argument("--points", type=int, default=4096, help="points per gravity_cost call")
+    ap.add_argument("--gravity-reps", type=int, default=200, help="timed gravity_cost calls")
+    ap.add_argument("--contact-runs", type=int, default=2, help="alternating runs of contact_cost (0: none)")
+    ap.add_argument("--contact-n", type=int, default=4096, help="batch size of contact_cost")
+    a = ap.parse_args(argv)
     print(
         f"# jax {jax.__version__}, backend {jax.default_backend()}, {jax.local_device_count()} devices, {os.cpu_count()} cpus",
         flush=True,
     )
-    for dtype in ("float32", "float64"):
+    for dtype in a.dtype:
         for form in ("prolate", "general"):
-            gravity_cost(dtype, form)
-    # the cost of the hull-surface contact test: with and without, alternating, in one process
-    rates = {True: [], False: []}
-    for _ in range(2):
-        for sc in (True, False):
-            rates[sc].append(throughput("paper", "ellipsoid", "float32", 4096, 4, surface_contact=sc))
-    on, off = np.median(rates[True]), np.median(rates[False])
-    print(
-        f"contact_cost env_steps_per_s_with={on:.0f} without={off:.0f} ratio={on / off:.3f} "
-        "(float32, N=4096, medians of two alternating runs each)",
-        flush=True,
-    )
-    sizes = (4096,) if quick else (1, 256, 4096)
-    for grav in ("ellipsoid", "point"):
-        for dtype in ("float32", "float64"):
+            gravity_cost(dtype, form, a.points, a.gravity_reps)
+    if a.contact_runs > 0:
+        # the cost of the hull-surface contact test: with and without, alternating, in one process
+        rates = {True: [], False: []}
+        for _ in range(a.contact_runs):
+            for sc in (True, False):
+                rates[sc].append(
+                    throughput("paper", "ellipsoid", "float32", a.contact_n, a.reps or 4, a.chunk, surface_contact=sc)
+                )
+        on, off = np.median(rates[True]), np.median(rates[False])
+        print(
+            f"contact_cost env_steps_per_s_with={on:.0f} without={off:.0f} ratio={on / off:.3f} "
+            f"(float32, N={a.contact_n}, medians of {a.contact_runs} alternating runs each)",
+            flush=True,
+        )
+    sizes = a.sizes or ((4096,) if a.quick else (1, 256, 4096))
+    for grav in a.gravity:
+        for dtype in a.dtype:
             for n in sizes:
-                throughput("paper", grav, dtype, n, reps=2 if n == 1 else 4)
+                throughput("paper", grav, dtype, n, a.reps or (2 if n == 1 else 4), a.chunk)
 
 
 if __name__ == "__main__":

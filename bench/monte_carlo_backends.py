@@ -11,11 +11,14 @@ programs are kept; its ratio is against the in-process warm line (the same block
 shards: scheduling, transfer and idle time per shard. Every case's per-episode results are checked
 bit-identical to the in-process default run.
 
-Usage: python bench/monte_carlo_backends.py [--quick]
+Usage: python bench/monte_carlo_backends.py [--quick] [--episodes N] [--no-ray]
+
+``--episodes`` replaces the count (default 5,000; ``--quick``: 500); ``--no-ray`` prints the in-process
+lines only. A smoke run: ``--episodes 4 --no-ray``.
 """
 
+import argparse
 import os
-import sys
 
 os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
 
@@ -27,20 +30,25 @@ import numpy as np  # noqa: E402
 import asteroid_gnc  # noqa: E402
 
 asteroid_gnc.enable_x64()
-from asteroid_gnc.config import make_config  # noqa: E402
 from asteroid_gnc.env import Env  # noqa: E402
 from asteroid_gnc.evaluation import BlockRunner, block_plan, monte_carlo  # noqa: E402
-from asteroid_gnc.policies import make_policy  # noqa: E402
+from asteroid_gnc.policies import flight_config, make_policy  # noqa: E402
 
 
 def same(a, b):
     return all(np.array_equal(a[k], b[k]) for k in a if isinstance(a[k], np.ndarray) and k != "shard_wall_s")
 
 
-def main():
-    quick = "--quick" in sys.argv
-    n = 500 if quick else 5000
-    cfg = make_config("paper", dtype="float64")
+def main(argv=None):
+    ap = argparse.ArgumentParser(description="Monte Carlo throughput, in process and on Ray")
+    ap.add_argument("--quick", action="store_true", help="500 episodes")
+    ap.add_argument("--episodes", type=int, default=None, help="episodes (default 5000, --quick 500)")
+    ap.add_argument("--no-ray", action="store_true", help="leave out the Ray lines")
+    a = ap.parse_args(argv)
+    n = a.episodes or (500 if a.quick else 5000)
+    if n < 2:
+        raise SystemExit("error: --episodes must be at least 2 (one block per device)")
+    cfg = flight_config("compact", "paper", {"sim.dtype": "float64"})  # with what it observed in training
     env = Env(cfg)
     pol = make_policy("compact", env, mode="greedy")
     print(f"# jax {jax.__version__}, backend {jax.default_backend()}, {jax.local_device_count()} devices, "
@@ -68,6 +76,8 @@ def main():
     big_s = time.perf_counter() - t0
     print(f"monte_carlo backend=inprocess warm block={n // 2} blocks=2 episodes={n} wall_s={big_s:.1f} "
           f"episodes_per_s={n / big_s:.1f} speed_vs_default_warm={warm_s / big_s:.2f} (one block per device)")  # fmt: skip
+    if a.no_ray:
+        return
     from asteroid_gnc.distributed import monte_carlo_ray, ray_session
 
     t0 = time.perf_counter()

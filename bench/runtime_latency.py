@@ -1,8 +1,13 @@
 """Latency of the NumPy flight runtime: one guidance step of one spacecraft.
 
-    .venv/bin/python bench/runtime_latency.py [--policy NAME_OR_PATH ...] [--steps 20000]
+    .venv/bin/python bench/runtime_latency.py [--policy NAME_OR_PATH ...] [--steps 20000] [--repeats 3]
 
-Prints ``runtime_latency policy=<name> us_per_step=<x> weights_bytes=<y> params=<n>``.
+Prints one line per policy (default: every shipped policy)::
+
+    runtime_latency policy=<name> us_per_step=<x> weights_bytes=<y> params=<n>
+
+us_per_step is the best of ``--repeats`` passes over ``--steps`` random observations, each pass from a
+zero hidden state, after 200 warm-up steps. A smoke run: ``--steps 50 --repeats 1``.
 """
 
 import argparse
@@ -10,24 +15,23 @@ import time
 
 import numpy as np
 
-from asteroid_gnc.runtime import _HERE, PolicyRuntime
+from asteroid_gnc.learning.checkpoint import shipped_names
+from asteroid_gnc.runtime import PolicyRuntime
 
 
-def main():
-    import os
-
-    ap = argparse.ArgumentParser()
-    shipped = sorted(f[:-4] for f in os.listdir(_HERE) if f.endswith(".npz"))
-    ap.add_argument("--policy", nargs="+", default=shipped)
-    ap.add_argument("--steps", type=int, default=20000)
-    a = ap.parse_args()
+def main(argv=None):
+    ap = argparse.ArgumentParser(description="latency of one PolicyRuntime.step")
+    ap.add_argument("--policy", nargs="+", default=shipped_names(), help="shipped names or policy files")
+    ap.add_argument("--steps", type=int, default=20000, help="timed steps per pass")
+    ap.add_argument("--repeats", type=int, default=3, help="timed passes; the best is reported")
+    a = ap.parse_args(argv)
     obs = np.random.default_rng(0).normal(size=(a.steps, 13)).astype(np.float32)
     for name in a.policy:
         rt = PolicyRuntime.load(name)
         for o in obs[:200]:
             rt.step(o)
         best = float("inf")
-        for _ in range(3):
+        for _ in range(a.repeats):
             rt.reset()
             t0 = time.perf_counter()
             for o in obs:

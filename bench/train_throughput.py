@@ -10,7 +10,8 @@ does; the median because single updates on a shared 2-core machine vary by +-20 
 for the rollout alone. With ``--variant`` (repeatable) each architecture is built once per variant
 (the ``--set``s, then the variant's comma-separated ``field=value``s) and the variants' updates
 are interleaved in one process, so that their ratio is measured under the same machine load;
-the line then carries ``variant=...``.
+the line then carries ``variant=...``. A smoke run: ``--arch compact --updates 1 --set n_envs=4
+--set rollout_steps=4 --set bptt_chunk=2 --set minibatches=1 --set epochs=1 --set test_every=0``.
 """
 
 import argparse
@@ -37,13 +38,13 @@ def _sets(items):
     return out
 
 
-def main():
+def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--arch", nargs="+", default=["paper", "compact", "mlp"])
-    ap.add_argument("--updates", type=int, default=10)
+    ap.add_argument("--updates", type=int, default=10, help="timed updates (and rollouts); the median is reported")
     ap.add_argument("--set", action="append", default=[])
     ap.add_argument("--variant", action="append", default=None)
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
     sets = _sets(a.set)
     print(f"# jax {jax.__version__}, backend {jax.default_backend()}, {jax.local_device_count()} devices, "
           f"{os.cpu_count()} cpus", flush=True)  # fmt: skip
