@@ -343,7 +343,7 @@ def policy_contract(root: str = ROOT) -> str:
         o = _observation(root, name)
         frame = o["task.seeker_frame"]
         frame = {
-            "inertial": "inertial (the platform's frame at the start)",
+            "inertial": "fixed in inertial space (the body frame at the start)",
             "asteroid": "carried by the asteroid (as believed on board)",
         }.get(frame, frame)
         realign = "-" if o["task.target"] == "site" else f"{o['task.realign_deg']:g}"
