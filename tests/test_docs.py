@@ -100,3 +100,14 @@ def test_the_policy_contract_is_read_from_the_policy_metadata():
         assert ("carried by the asteroid" in row) == (o["task.seeker_frame"] == "asteroid")
     with open(os.path.join(ds.ROOT, "docs", "deploying.md"), encoding="utf-8") as f:
         assert "<!-- include generated:policy-contract -->" in f.read()
+
+
+def test_the_readme_is_a_landing_page():
+    """The README stays short and starts with the two commands; the results live in docs/results.md."""
+    with open(os.path.join(ds.ROOT, "README.md"), encoding="utf-8") as f:
+        text = f.read()
+    assert len(text.splitlines()) <= 120
+    first_code = text.split("```bash\n", 1)[1].split("```", 1)[0]
+    assert first_code.startswith("./scripts/run.sh") and "./scripts/test.sh" in first_code
+    with open(os.path.join(ds.ROOT, ".ci", "run"), encoding="utf-8") as f:
+        assert "./scripts/test.sh --all" in f.read()
