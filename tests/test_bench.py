@@ -76,7 +76,7 @@ CASES = {
             (rf"update_profile arch=compact devices=\d part=rollout env_steps=16 s={NUM}", 1),
             (
                 rf"update_profile arch=compact devices=\d part=grad sequences_per_device=\d+ .*s={NUM} ms_per_sequence={NUM}",
-                1,
+                2,  # --sequences 2 and the config's own minibatch (4)
             ),
             (rf"update_profile arch=compact devices=\d part=update .*s={NUM} env_steps_per_s=\d+", 1),
         ],

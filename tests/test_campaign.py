@@ -4,6 +4,7 @@ Monte Carlo it names, a rerun flies only what is missing, and the table and heat
 import csv
 import json
 import os
+import tomllib
 
 import pytest
 
@@ -32,6 +33,12 @@ labels = ["small"]
 """
 
 
+def load_campaign_text(text: str):
+    from asteroid_gnc.campaign import campaign_from_dict
+
+    return campaign_from_dict(tomllib.loads(text), "test")
+
+
 def _write(tmp_path, text, name="c.toml"):
     p = tmp_path / name
     p.write_text(text)
@@ -45,6 +52,23 @@ def test_shipped_campaigns_load_and_expand():
     assert [c.preset for c in iv.cells[-2:]] == ["increased-variation"] * 2
     sc = load_campaign("spin-com", episodes=7)
     assert sc.episodes == 7 and len(sc.cells) == 9 and len(set(c.overrides for c in sc.cells)) == 9
+    cs = load_campaign("classical-stress")
+    assert len(cs.cells) == 16 and cs.cols == ("drdv", "zemzev", "drdv-seeker", "zemzev-seeker")
+
+
+def test_a_case_may_name_its_own_policies_and_act():
+    """Cases with their own policies fly only those (the columns: every policy, in order of first
+    appearance); a case's act replaces the campaign's; without a case of its own, the campaign's."""
+    c = load_campaign_text(
+        'act = "greedy"\npolicies = ["null"]\n[[case]]\nname = "a"\n'
+        '[[case]]\nname = "b"\npolicies = ["scripted", "null"]\nact = "sample"\n'
+    )
+    assert [(x.row, x.policy, x.act) for x in c.cells] == [
+        ("a", "null", "greedy"), ("b", "scripted", "sample"), ("b", "null", "sample"),
+    ]  # fmt: skip
+    assert c.cols == ("null", "scripted") == c.policies
+    own = load_campaign_text('[[case]]\nname = "a"\npolicies = ["scripted"]\n')  # no top-level policies needed
+    assert [x.policy for x in own.cells] == ["scripted"] and own.act == "sample"
 
 
 @pytest.mark.parametrize(
@@ -91,6 +115,12 @@ def test_shipped_campaigns_load_and_expand():
             'policies = ["null"]\n[[case]]\nname = "a"\nset = { time_limit_s = 200.0, "task.time_limit_s" = 300.0 }\n',
             "case 'a': set names one field twice",
         ),  # fmt: skip
+        # a case's own policies and act
+        ('policies = ["null"]\n[[case]]\nname = "a"\nact = "best"\n', "case 'a': act = 'best': allowed greedy"),
+        ('policies = ["null"]\n[[case]]\nname = "a"\npolicies = []\n', "case 'a': policies = []: expected"),
+        ('[[case]]\nname = "a"\npolicies = ["null", "null"]\n', "case 'a': policies: null given twice"),
+        ('[[case]]\nname = "a"\npolicies = ["null"]\n[[case]]\nname = "b"\n', "policies = None: expected"),
+        ('[[case]]\nname = "a"\npolicies = ["nope"]\n', "cell nope | a: unknown policy 'nope'"),
         (
             GRID.replace("episodes = 3", "episodes = 20000000"),
             "episodes = 20000000: expected an integer >= 1 and <= 10,000,000",

@@ -26,6 +26,12 @@ or a list of named cases (heat-map rows; columns: the policies)::
     name = "sensor biases 0.1"
     preset = "paper"               # optional, default the campaign's
     set = { "sensors.range_bias_max" = 0.1, "sensors.angle_bias_max" = 0.1 }
+    policies = ["compact"]         # optional: the policies that fly this case (default the campaign's)
+    act = "sample"                 # optional, default the campaign's
+
+A campaign whose every case names its policies needs no top-level ``policies``. The same campaign can
+be given as a dict (the TOML's tables as dicts, :func:`campaign_from_dict`): the reports of
+``asteroid-gnc reproduce`` (:mod:`.reports`) are campaigns written that way.
 
 Every cell's config is built and checked when the file is loaded, before anything flies. A cell's
 summary is written to ``OUT/cells/<key>.json`` (atomically) as soon as it is done; ``key`` hashes
@@ -53,7 +59,7 @@ _TOP = {
 METRICS = ("good_landing_pct", "good_landing_aim_pct", "good_landing_aim_of_feasible_pct",
            "good_landing_aim_of_thrust_feasible_pct")  # fmt: skip
 _AXIS = {"field", "values", "labels"}
-_CASE = {"name", "preset", "set"}
+_CASE = {"name", "preset", "set", "policies", "act"}
 
 
 class CampaignError(ValueError):
@@ -70,6 +76,7 @@ class Cell:
     policy: str
     preset: str
     overrides: tuple  # ((qualified field, value), ...), in file order
+    act: str = "sample"  # trained policies: greedy or sample
 
     def label(self) -> str:
         return f"{self.policy} | {self.row}" + (f" | {self.col}" if self.col != self.policy else "")
@@ -81,7 +88,7 @@ class Campaign:
     episodes: int
     seed: int
     dtype: str
-    act: str
+    act: str  # the campaign's default (a case may fly another: Cell.act)
     policies: tuple
     cells: tuple
     row_name: str  # heat-map row axis (field name, or "case")
@@ -133,8 +140,6 @@ def _tables(path: str, key: str, v) -> list:
 def load_campaign(name_or_path: str, episodes: int | None = None) -> Campaign:
     """Read and check a campaign: a shipped name (:func:`campaign_names`) or a path to a TOML file.
     ``episodes`` replaces the file's episode count. Every cell's config and policy are checked here."""
-    from .config import make_config, qualified_name
-    from .policies import flight_config
     from .recipe import find_toml
 
     path = find_toml(name_or_path, HERE, "campaign", campaign_names(), CampaignError)
@@ -143,6 +148,15 @@ def load_campaign(name_or_path: str, episodes: int | None = None) -> Campaign:
             d = tomllib.load(f)
         except tomllib.TOMLDecodeError as e:
             raise CampaignError(f"{path}: not valid TOML: {e}") from None
+    return campaign_from_dict(d, path, episodes)
+
+
+def campaign_from_dict(d: dict, path: str, episodes: int | None = None) -> Campaign:
+    """Check a campaign given as a dict (the TOML file's keys and tables); ``path`` names it in messages
+    (and in its table, when it is a file). ``episodes`` replaces its episode count."""
+    from .config import make_config, qualified_name
+    from .policies import flight_config
+
     unknown = set(d) - _TOP
     if unknown:
         raise CampaignError(f"{path}: unknown keys {', '.join(sorted(unknown))}; allowed: {', '.join(sorted(_TOP))}")
@@ -166,12 +180,19 @@ def load_campaign(name_or_path: str, episodes: int | None = None) -> Campaign:
     act = d.get("act", "sample")
     if act not in ("greedy", "sample"):
         raise CampaignError(f"{path}: act = {act!r}: allowed greedy, sample")
-    policies = d.get("policies")
-    if not (isinstance(policies, list) and policies and all(isinstance(p, str) for p in policies)):
-        raise CampaignError(f"{path}: policies = {policies!r}: expected a non-empty list of policy names")
-    twice = sorted({p for p in policies if policies.count(p) > 1})
-    if twice:
-        raise CampaignError(f"{path}: policies: {', '.join(twice)} given twice")
+
+    def policy_list(v, where):
+        if not (isinstance(v, list) and v and all(isinstance(p, str) for p in v)):
+            raise CampaignError(f"{path}: {where} = {v!r}: expected a non-empty list of policy names")
+        twice = sorted({p for p in v if v.count(p) > 1})
+        if twice:
+            raise CampaignError(f"{path}: {where}: {', '.join(twice)} given twice")
+        return v
+
+    own = (
+        "case" in d and isinstance(d["case"], list) and all(isinstance(t, dict) and "policies" in t for t in d["case"])
+    )
+    policies = policy_list(d.get("policies"), "policies") if "policies" in d or not own else []
 
     def qualified(key, where):
         try:
@@ -179,7 +200,7 @@ def load_campaign(name_or_path: str, episodes: int | None = None) -> Campaign:
         except ValueError as e:
             raise CampaignError(f"{path}: {where}: {e}") from None
 
-    groups = []  # (row label, column label or None, preset, overrides)
+    groups = []  # (row label, column label or None, preset, overrides, policies, act)
     if "axis" in d:
         axes = _tables(path, "axis", d["axis"])
         if not 1 <= len(axes) <= 2:
@@ -214,17 +235,18 @@ def load_campaign(name_or_path: str, episodes: int | None = None) -> Campaign:
         cols = tuple(parsed[1][2]) if len(parsed) == 2 else tuple(policies)
         for combo in itertools.product(*[list(zip(p[1], p[2])) for p in parsed]):
             over = tuple((p[0], _freeze(v)) for p, (v, _) in zip(parsed, combo))
-            groups.append((combo[0][1], combo[1][1] if len(combo) == 2 else None, preset, over))
+            groups.append((combo[0][1], combo[1][1] if len(combo) == 2 else None, preset, over, policies, act))
     else:
         cases = _tables(path, "case", d["case"])
         for i, c in enumerate(cases):
             unknown = set(c) - _CASE
             if unknown:
                 raise CampaignError(
-                    f"{path}: case {i + 1}: unknown keys {', '.join(sorted(unknown))}; allowed: name, preset, set"
+                    f"{path}: case {i + 1}: unknown keys {', '.join(sorted(unknown))}; allowed: "
+                    + ", ".join(sorted(_CASE))
                 )
             if "name" not in c:
-                raise CampaignError(f"{path}: case {i + 1}: needs 'name' (optional 'preset', 'set')")
+                raise CampaignError(f"{path}: case {i + 1}: needs 'name' (optional 'preset', 'set', 'policies', 'act')")
             name = _typed(path, f"case {i + 1}: name", c["name"], str, "a string")
             pre = _typed(path, f"case {name!r}: preset", c.get("preset", preset), str, "a preset name (a string)")
             sets = _typed(path, f"case {name!r}: set", c.get("set", {}), dict, "a table of field = value")
@@ -232,18 +254,23 @@ def load_campaign(name_or_path: str, episodes: int | None = None) -> Campaign:
             keys = [k for k, _ in over]
             if len(set(keys)) != len(keys):
                 raise CampaignError(f"{path}: case {name!r}: set names one field twice ({', '.join(keys)})")
-            groups.append((name, None, pre, over))
+            pols = policy_list(c["policies"], f"case {name!r}: policies") if "policies" in c else policies
+            cact = c.get("act", act)
+            if cact not in ("greedy", "sample"):
+                raise CampaignError(f"{path}: case {name!r}: act = {cact!r}: allowed greedy, sample")
+            groups.append((name, None, pre, over, pols, cact))
         row_name, col_name = "case", "policy"
-        rows, cols = tuple(g[0] for g in groups), tuple(policies)
+        rows = tuple(g[0] for g in groups)
+        cols = tuple(dict.fromkeys([*policies, *(p for g in groups for p in g[4])]))  # first appearance order
         if len(set(rows)) != len(rows):
             raise CampaignError(f"{path}: case names must be distinct")
-    for _, _, _, over in groups:
+    for _, _, _, over, _, _ in groups:
         if any(k == "sim.dtype" for k, _ in over):
             raise CampaignError(f"{path}: sim.dtype is the campaign's own 'dtype', not an override")
     cells = []
-    for row, col, pre, over in groups:
-        for pol in policies:
-            cell = Cell(row, col if col is not None else pol, pol, pre, over)
+    for row, col, pre, over, pols, cact in groups:
+        for pol in pols:
+            cell = Cell(row, col if col is not None else pol, pol, pre, over, cact)
             try:
                 flight_config(pol, pre, {**dict(over), "sim.dtype": dtype})
                 _check_policy(pol)
@@ -259,8 +286,9 @@ def load_campaign(name_or_path: str, episodes: int | None = None) -> Campaign:
         raise CampaignError(f"{path}: thrust_feasibility = {thrust!r}: expected true or false")
     if metric == "good_landing_aim_of_thrust_feasible_pct" and not thrust:
         raise CampaignError(f"{path}: metric = {metric!r} needs thrust_feasibility = true")
+    pols = cols if row_name == "case" else tuple(policies)  # every policy a case flies
     return Campaign(
-        title, n, seed, dtype, act, tuple(policies), tuple(cells), row_name, col_name, rows, cols, path, metric, thrust
+        title, n, seed, dtype, act, pols, tuple(cells), row_name, col_name, rows, cols, path, metric, thrust
     )
 
 
@@ -296,7 +324,7 @@ def cell_key(c: Campaign, cell: Cell, block: int | None) -> str:
         "version": __version__,
         "policy": pol,
         "policy_sha256": digest,
-        "act": c.act,
+        "act": cell.act,
         "preset": cell.preset,
         "overrides": [[k, v] for k, v in cell.overrides],
         "episodes": c.episodes,
@@ -360,6 +388,7 @@ def _stored_cell(path: str, label: str, log) -> dict | None:
 
 
 def _run_cells(c, out_dir, backend, address, block, workers, progress, log) -> list[dict]:
+    from .compiled import release_if_crowded
     from .env import Env
     from .evaluation import monte_carlo, summarize
     from .learning.checkpoint import atomic_write_bytes, dumps_strict
@@ -383,12 +412,13 @@ def _run_cells(c, out_dir, backend, address, block, workers, progress, log) -> l
             from .distributed import monte_carlo_ray
 
             res = monte_carlo_ray(
-                cfg, cell.policy, c.episodes, c.seed, c.act, block, address, progress=progress, label=label,
+                cfg, cell.policy, c.episodes, c.seed, cell.act, block, address, progress=progress, label=label,
                 num_cpus=workers,
             )  # fmt: skip
         else:
+            release_if_crowded()  # a campaign of many cells compiles many programs (compiled.py)
             env = Env(cfg)
-            res = monte_carlo(env, make_policy(cell.policy, env, mode=c.act), c.episodes, c.seed, progress=progress,
+            res = monte_carlo(env, make_policy(cell.policy, env, mode=cell.act), c.episodes, c.seed, progress=progress,
                               label=label, block=block)  # fmt: skip
         tf = None
         if c.thrust_feasibility:
@@ -398,7 +428,7 @@ def _run_cells(c, out_dir, backend, address, block, workers, progress, log) -> l
         s = summarize(res, thrust_feasible=tf)
         doc = {
             "cell": dataclasses.asdict(cell),
-            "act": c.act,
+            "act": cell.act,
             "episodes": c.episodes,
             "seed": c.seed,
             "dtype": c.dtype,
@@ -417,16 +447,25 @@ def _run_cells(c, out_dir, backend, address, block, workers, progress, log) -> l
 
 
 COLUMNS = (
-    "row", "col", "policy", "preset", "overrides", "episodes", "good_landing_pct", "ci95_lo", "ci95_hi",
+    "row", "col", "policy", "act", "preset", "overrides", "episodes", "good_landing_pct", "ci95_lo", "ci95_hi",
     "good_landing_aim_pct", "aim_ci95_lo", "aim_ci95_hi", "position_cm_mean", "position_cm_max", "speed_cms_mean",
-    "speed_cms_max", "fuel_kg_mean", "floor_feasible_pct", "good_landing_aim_of_feasible_pct", "feasible_ci95_lo",
-    "feasible_ci95_hi", "thrust_feasible_pct", "good_landing_aim_of_thrust_feasible_pct", "failures",
+    "speed_cms_max", "fuel_kg_mean", "arrival_angle_deg_mean", "floor_feasible_pct",
+    "good_landing_aim_of_feasible_pct", "feasible_ci95_lo", "feasible_ci95_hi", "thrust_feasible_pct",
+    "good_landing_aim_of_thrust_feasible_pct", "failures",
 )  # fmt: skip
 
 
 def _num(x) -> float:
     """A statistic as a float: NaN where there is none (stored cells hold null for NaN)."""
     return float("nan") if x is None else float(x)
+
+
+def _policy_shown(name: str) -> str:
+    """A policy as a table names it: a policy file by its path relative to the working folder."""
+    from .policies import policy_file
+
+    path = policy_file(name)
+    return name if path is None else name.replace(path, _shown(path))
 
 
 def _table_rows(c: Campaign, records: list[dict]) -> list[dict]:
@@ -438,11 +477,13 @@ def _table_rows(c: Campaign, records: list[dict]) -> list[dict]:
         if fails is None:  # a cell stored before failures were named: the termination causes
             fails = {k: v for k, v in s["causes"].items() if k != "landed"}
         ci = s.get("good_landing_aim_of_feasible_ci95", [None, None])
+        policy = _policy_shown(cell.policy)
         rows.append(
             {
                 "row": cell.row,
-                "col": cell.col,
-                "policy": cell.policy,
+                "col": policy if cell.col == cell.policy else cell.col,
+                "policy": policy,
+                "act": cell.act,
                 "preset": cell.preset,
                 "overrides": "; ".join(f"{k}={_label(v)}" for k, v in cell.overrides),
                 "episodes": s["episodes"],
@@ -457,6 +498,7 @@ def _table_rows(c: Campaign, records: list[dict]) -> list[dict]:
                 "speed_cms_mean": _num(s["terminal_velocity_cms"]["mean"]),
                 "speed_cms_max": _num(s["terminal_velocity_cms"]["max"]),
                 "fuel_kg_mean": _num(s["fuel_kg"]["mean"]),
+                "arrival_angle_deg_mean": _num(s.get("arrival_angle_deg", {}).get("mean")),
                 "floor_feasible_pct": _num(s.get("floor_feasible_pct")),
                 "good_landing_aim_of_feasible_pct": _num(s.get("good_landing_aim_of_feasible_pct")),
                 "feasible_ci95_lo": _num(ci[0]),
@@ -476,32 +518,28 @@ def _shown(path: str) -> str:
     return path if rel.startswith("..") else rel
 
 
-def write_tables(c: Campaign, records: list[dict], out_dir: str) -> tuple[str, str]:
-    """``OUT/table.csv`` (every column, full precision) and ``OUT/table.md``; returns their paths."""
-    import csv
-    import io
+def one_act(c: Campaign) -> str | None:
+    """The act every cell flies with, or None when the cases differ."""
+    acts = {cell.act for cell in c.cells}
+    return acts.pop() if len(acts) == 1 else None
 
-    from .learning.checkpoint import atomic_write_bytes
 
+def markdown_table(c: Campaign, records: list[dict], notes: bool = True) -> str:
+    """The campaign's results as one Markdown table, a row per cell: good landing by both criteria with
+    95 % Wilson intervals, the navigation-floor columns where a cell flies a virtual seeker, the thrust
+    feasibility where the campaign asks for it, position, speed, fuel and the failures by cause; with
+    ``notes``, the lines that define the columns after it. Every results table is written by this
+    function (the campaign command's table.md, the reports of ``asteroid-gnc reproduce``)."""
     rows = _table_rows(c, records)
-    buf = io.StringIO(newline="")
-    w = csv.DictWriter(buf, fieldnames=COLUMNS)
-    w.writeheader()
-    w.writerows(rows)
-    csv_path = os.path.join(out_dir, "table.csv")
-    atomic_write_bytes(csv_path, buf.getvalue().encode())
     f = lambda x: "n/a" if x is None or x != x else f"{x:.1f}"  # noqa: E731
     f2 = lambda x: "n/a" if x is None or x != x else f"{x:.2f}"  # noqa: E731
-    head = [c.row_name] + ([c.col_name] if c.col_name != "policy" else []) + ["policy"]
+    act = one_act(c)
+    head = [c.row_name] + ([c.col_name] if c.col_name != "policy" else []) + ["policy"] + ([] if act else ["act"])
     floor = any(r["floor_feasible_pct"] == r["floor_feasible_pct"] for r in rows)  # a virtual-seeker cell
     extra = (["navigation floor < 1 m %", "good landing % (aim) of feasible [95 % CI]"] if floor else []) + (
         ["thrust-feasible %", "good landing % (aim) of floor- and thrust-feasible"] if c.thrust_feasibility else []
     )
     lines = [
-        f"# {c.title}",
-        "",
-        f"{c.episodes} episodes per cell, seed {c.seed}, {c.dtype}, act={c.act}; campaign file `{_shown(c.path)}`.",
-        "",
         "| "
         + " | ".join(head)
         + " | good landing % (paper) [95 % CI] | good landing % (aim) [95 % CI] | "
@@ -510,7 +548,8 @@ def write_tables(c: Campaign, records: list[dict], out_dir: str) -> tuple[str, s
         "|" + "---|" * (len(head) + 6 + len(extra)),
     ]
     for r in rows:
-        keys = [r["row"]] + ([r["col"]] if c.col_name != "policy" else []) + [r["policy"]]
+        keys = [r["row"]] + ([r["col"]] if c.col_name != "policy" else []) + [f"`{r['policy']}`"]
+        keys += [] if act else [r["act"]]
         cols = []
         if floor:
             cols += [
@@ -520,7 +559,7 @@ def write_tables(c: Campaign, records: list[dict], out_dir: str) -> tuple[str, s
         if c.thrust_feasibility:
             cols += [f2(r["thrust_feasible_pct"]), f2(r["good_landing_aim_of_thrust_feasible_pct"])]
         lines.append(
-            "| " + " | ".join(f"`{k}`" if k == r["policy"] else k for k in keys) + " | "
+            "| " + " | ".join(keys) + " | "
             f"{r['good_landing_pct']:.2f} [{r['ci95_lo']:.2f}, {r['ci95_hi']:.2f}] | "
             f"{r['good_landing_aim_pct']:.2f} [{r['aim_ci95_lo']:.2f}, {r['aim_ci95_hi']:.2f}] | "
             + "".join(f"{x} | " for x in cols)
@@ -528,17 +567,26 @@ def write_tables(c: Campaign, records: list[dict], out_dir: str) -> tuple[str, s
             f"{f(r['speed_cms_max'])} | {f2(r['fuel_kg_mean'])} | "
             f"{r['failures']} |"
         )
-    lines += [
-        "",
+    if notes:
+        lines += ["", table_notes(floor, c.thrust_feasibility)]
+    return "\n".join(lines)
+
+
+def table_notes(floor: bool = False, thrust: bool = False) -> str:
+    """What the columns of :func:`markdown_table` mean (``floor``, ``thrust``: its optional columns)."""
+    lines = [
         "Good landing: paper = | |r - r_site| - d | < 1 m (Table 8), aim = within 1 m of the point d above "
-        "the site; both: landed without surface contact, speed < 10 cm/s, every rate < 25 mrad/s.",
+        "the site; both: landed without surface contact, speed < 10 cm/s, every rate < 25 mrad/s. act: "
+        "greedy = a thruster fires where its network output > 0 (the paper's test), sample = thrusters drawn "
+        "from the distribution the policy was trained with."
     ]
     if floor:
         lines.append(
             "Feasible: the episode's navigation floor (the miss its LIDAR range bias and uploaded attitude error "
-            "put under any policy, `approach.navigation_floor`) is under the 1 m position limit."
+            "put under any policy, `approach.navigation_floor`) is under the 1 m position limit; a site-mode "
+            "cell has no such column (n/a)."
         )
-    if c.thrust_feasibility:
+    if thrust:
         lines.append(
             "Thrust-feasible: the failed thruster set can fly the kinematic approach and hold on the target "
             "as the asteroid turns (`approach.thrust_feasibility`)."
@@ -549,8 +597,34 @@ def write_tables(c: Campaign, records: list[dict], out_dir: str) -> tuple[str, s
         "range_divergence, numerical, time_limit), else the first landing limit it broke (landed_rate, "
         "landed_speed, position)."
     )
+    return "\n".join(lines)
+
+
+def table_csv(c: Campaign, records: list[dict]) -> str:
+    """The campaign's results as CSV: every column of :data:`COLUMNS`, full precision."""
+    import csv
+    import io
+
+    buf = io.StringIO(newline="")
+    w = csv.DictWriter(buf, fieldnames=COLUMNS)
+    w.writeheader()
+    w.writerows(_table_rows(c, records))
+    return buf.getvalue()
+
+
+def write_tables(c: Campaign, records: list[dict], out_dir: str) -> tuple[str, str]:
+    """``OUT/table.csv`` (every column, full precision) and ``OUT/table.md``; returns their paths."""
+    from .learning.checkpoint import atomic_write_bytes
+
+    csv_path = os.path.join(out_dir, "table.csv")
+    atomic_write_bytes(csv_path, table_csv(c, records).encode())
+    act = one_act(c)
+    head = (
+        f"# {c.title}\n\n{c.episodes} episodes per cell, seed {c.seed}, {c.dtype}, "
+        f"act={act or 'per case'}; campaign file `{_shown(c.path)}`.\n\n"
+    )
     md_path = os.path.join(out_dir, "table.md")
-    atomic_write_bytes(md_path, ("\n".join(lines) + "\n").encode())
+    atomic_write_bytes(md_path, (head + markdown_table(c, records) + "\n").encode())
     return csv_path, md_path
 
 

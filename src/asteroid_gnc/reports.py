@@ -7,6 +7,14 @@ results table is printed beside the paper's Table 8 and figures go to ``reports/
 experiment of :data:`EXPERIMENTS` (its tables with 95 % Wilson intervals, the command that made it)
 and ``reports/README.md`` (the summary). Every Monte Carlo uses seed 0 unless stated, so two
 tables in one report compare policies or settings on the same episodes' random draws.
+
+Each experiment that flies policies is a campaign (:mod:`.campaign`, given as a dict here, or the
+shipped ``increased-variation`` campaign): its cells are flown by the campaign engine and stored in
+``reports/cells/`` (a rerun reads them back instead of flying them again; the key of a cell is what
+decides its episodes, so a changed experiment flies again), and its tables are written by the
+campaign's one table writer (:func:`.campaign.markdown_table`). ``table8`` sets its cells beside the
+paper's Table 8 (:func:`beside_paper`); the navigation-floor and geometric-feasibility tables of
+``conops`` fly no policy (:mod:`.approach`).
 """
 
 from __future__ import annotations
@@ -18,6 +26,7 @@ import time
 
 import numpy as np
 
+from .campaign import table_notes
 from .config import make_config, with_overrides
 from .learning.checkpoint import atomic_write_bytes
 
@@ -85,100 +94,82 @@ CRITERIA_NOTE = (
 )
 
 
-def _row(name: str, s: dict, floor: bool = False) -> str:
-    """One Markdown row of a summary; ``floor`` (tables with :data:`HEADER_FLOOR`): also the share of
-    episodes whose navigation floor is under 1 m and the good landings by criterion aim among them, and
-    the failures named by criterion (:func:`.evaluation.failure_causes`) instead of the termination causes."""
-    lo, hi = s["good_landing_ci95"]
-    alo, ahi = s["good_landing_aim_ci95"]
-    pos, spd, fuel = s["terminal_position_cm"], s["terminal_velocity_cms"], s["fuel_kg"]
-    g = lambda st, k: "n/a" if st["n"] == 0 else f"{st[k]:.2f}"  # noqa: E731
-    causes = ", ".join(f"{k} {v}" for k, v in s["causes"].items() if k != "landed")
-    feas = ""
-    if floor:
-        fails = s.get("failures_aim" if "floor_feasible_pct" in s else "failures_paper", {})
-        causes = ", ".join(f"{k} {v}" for k, v in fails.items())
-        if "floor_feasible_pct" in s:
-            flo, fhi = s["good_landing_aim_of_feasible_ci95"]
-            feas = (
-                f" {s['floor_feasible_pct']:.2f} | {s['good_landing_aim_of_feasible_pct']:.2f} [{flo:.2f}, {fhi:.2f}] |"
-            )
-        else:
-            feas = " - | - |"
-    return (
-        f"| {name} | {s['good_landing_pct']:.2f} | [{lo:.2f}, {hi:.2f}] | {s['good_landing_aim_pct']:.2f} "
-        f"[{alo:.2f}, {ahi:.2f}] |{feas} {g(pos, 'mean')} / {g(pos, 'max')} | "
-        f"{g(spd, 'mean')} / {g(spd, 'max')} | {g(fuel, 'mean')} | {causes or '-'} |"
-    )
+class Reproduction:
+    """Where and how the experiments fly: every Monte Carlo is a cell of a campaign (:mod:`.campaign`),
+    flown by the campaign engine and stored in ``OUT/cells`` (so an interrupted ``reproduce`` goes on
+    where it stopped, and a cell two experiments share is flown once), tabulated by its table writer."""
 
+    def __init__(self, out_dir: str, episodes: int, seed: int = 0, progress: bool = True):
+        self.out_dir, self.episodes, self.seed, self.progress = out_dir, episodes, seed, progress
 
-HEADER = (
-    "| case | good landing % (paper) | 95 % CI | good landing % (aim) [95 % CI] | position cm mean / max | "
-    "speed cm/s mean / max | fuel kg | failures |\n|---|---|---|---|---|---|---|---|"
-)
+    def log(self, line: str) -> None:
+        if self.progress:
+            print(line, file=sys.stderr)
 
+    def campaign(self, spec: dict | str, name: str):
+        """The campaign ``spec`` (a dict as :func:`.campaign.campaign_from_dict` reads, or a shipped
+        campaign's name) at this reproduction's episodes and seed, float64."""
+        import dataclasses
 
-HEADER_FLOOR = (
-    "| case | good landing % (paper) | 95 % CI | good landing % (aim) [95 % CI] | navigation floor < 1 m % | "
-    "good landing % (aim) of floor-feasible [95 % CI] | position cm mean / max | speed cm/s mean / max | fuel kg | "
-    "failures |\n|---|---|---|---|---|---|---|---|---|---|"
-)
+        from .campaign import campaign_from_dict, load_campaign
 
+        if isinstance(spec, str):
+            return dataclasses.replace(load_campaign(spec, self.episodes), seed=self.seed)
+        d = {"title": name, "dtype": "float64", **spec, "episodes": self.episodes, "seed": self.seed}
+        return campaign_from_dict(d, f"reproduce {name}")
 
-class Runner:
-    """Caches environments; runs Monte Carlo tests and returns their summaries."""
+    def fly(self, spec: dict | str, name: str):
+        """(campaign, records): its cells flown (or read back from ``OUT/cells``)."""
+        from .campaign import run_campaign
 
-    def __init__(self, episodes: int, seed: int = 0, dtype: str = "float64", progress: bool = True):
-        self.episodes, self.seed, self.dtype, self.progress = episodes, seed, dtype, progress
+        c = self.campaign(spec, name)
+        return c, run_campaign(c, self.out_dir, progress=self.progress, log=self.log)
 
-    def summary(
-        self,
-        policy: str,
-        preset: str = "paper",
-        overrides: dict | None = None,
-        mode: str = "sample",
-        episodes: int | None = None,
-    ) -> tuple[dict, dict]:
-        from .compiled import release_if_crowded
-        from .env import Env
-        from .evaluation import monte_carlo, summarize
-        from .policies import make_policy, observation_overrides
+    def table(self, spec: dict | str, name: str, notes: bool = True) -> str:
+        """The campaign's Markdown table (:func:`.campaign.markdown_table`)."""
+        from .campaign import markdown_table, one_act
 
-        release_if_crowded()  # a report of many cases compiles many programs (compiled.py)
-        over = dict(observation_overrides(policy), **(overrides or {}), **{"sim.dtype": self.dtype})
-        cfg = with_overrides(make_config(preset), over)
-        env = Env(cfg)
-        pol = make_policy(policy, env, mode=mode)
-        res = monte_carlo(
-            env,
-            pol,
-            episodes or self.episodes,
-            seed=self.seed,
-            progress=self.progress,
-            label=f"{policy} {preset} {overrides or ''}"[:60],
+        c, records = self.fly(spec, name)
+        act = one_act(c)
+        how = {"greedy": "greedily (the paper's test)", "sample": "sampled (as trained)"}.get(
+            act, "as the act column says"
         )
-        return summarize(res), res
+        return f"Flown {how}, {c.episodes} episodes per cell.\n\n" + markdown_table(c, records, notes=notes)
+
+
+def _cases(pairs, **common) -> list[dict]:
+    """[[case]] entries from (name, overrides) pairs; ``common`` keys go into every case."""
+    return [{"name": n, **({"set": dict(o)} if o else {}), **common} for n, o in pairs]
 
 
 # ---------------------------------------------------------------------- experiments
-def exp_table8(r: Runner) -> str:
+def exp_table8(r: Reproduction) -> str:
+    spec = {
+        "preset": "paper",
+        "policies": ["paper", "compact"],
+        "case": [
+            {"name": "paper, sampled", "act": "sample"},
+            {"name": "paper, greedy", "act": "greedy"},
+            {"name": "increased-variation, sampled", "preset": "increased-variation", "act": "sample"},
+        ],
+    }
+    c, records = r.fly(spec, "table8")
+    got = {(x["cell"].policy, x["cell"].row): x for x in records}
     parts = []
     for pol in ("paper", "compact"):
-        s, res = r.summary(pol)
-        s2, _ = r.summary(pol, mode="greedy")
+        s, g = got[pol, "paper, sampled"], got[pol, "paper, greedy"]
         parts.append(
             f"### `{pol}` policy, sampled (thrusters drawn from the distribution it was trained with, seeded per episode)\n\n"
-            + beside_paper(s, "sampled")
-            + f"\n\nWall time: {res['wall_s']:.1f} s (compile included).\n\n"
+            + beside_paper(s["summary"], "sampled")
+            + f"\n\nWall time: {s['doc']['wall_s']:.1f} s (compile included).\n\n"
             f"### `{pol}` policy, greedy (a thruster fires where its network output > 0: the paper's test)\n\n"
-            + beside_paper(s2, "greedy")
+            + beside_paper(g["summary"], "greedy")
         )
     for pol in ("paper", "compact"):
-        s, _ = r.summary(pol, "increased-variation")
         parts.append(
             f"### `{pol}` policy, sampled, preset `increased-variation` (spins up to 6e-4 rad/s, failure "
             "scale from 0.4, centre of mass +-0.2 m, sensor biases 0.1: each wider than the policy's training)\n\n"
-            + beside_paper(s, "sampled")
+            + beside_paper(got[pol, "increased-variation, sampled"]["summary"], "sampled")
         )
     return (
         f"Shipped policies on preset `paper` (ellipsoid gravity), then on `increased-variation`, seed {r.seed}, "
@@ -186,194 +177,158 @@ def exp_table8(r: Runner) -> str:
     )
 
 
-def exp_increased_variation(r: Runner) -> str:
-    cases = [
-        ("paper (Table 4/5 ranges)", {}),
-        (
-            "sensor biases 0.1 (range, angle, attitude, rate)",
-            {
-                "sensors.range_bias_max": 0.1,
-                "sensors.angle_bias_max": 0.1,
-                "sensors.attitude_bias_max": 0.1,
-                "sensors.rate_bias_max": 0.1,
-            },
-        ),
-        ("failure scale U(0.40, 1)", {"spacecraft.failure_scale_range": (0.40, 1.0)}),
-        ("spin rate up to 6e-4 rad/s", {"asteroid.spin_rate_range_rads": (1e-6, 6e-4)}),
-        ("centre of mass +-0.2 m", {"spacecraft.com_offset_max_m": 0.2}),
-    ]
-    lines = []
-    for pol in ("paper", "compact"):
-        lines += [f"\n### policy `{pol}` (sampled)\n", HEADER]
-        for name, ov in cases:
-            lines.append(_row(name, r.summary(pol, "paper", ov)[0]))
-        lines.append(_row("all together (preset `increased-variation`)", r.summary(pol, "increased-variation")[0]))
-    return 'The paper\'s "Increased Parameter Variation" section: each change alone, then all together.\n' + "\n".join(
-        lines
+def exp_increased_variation(r: Reproduction) -> str:
+    return (
+        'The paper\'s "Increased Parameter Variation" section: each change alone, then all together '
+        "(campaign `increased-variation`, both shipped architectures sampled as trained).\n\n"
+        + r.table("increased-variation", "increased-variation")
     )
 
 
-def exp_small_lander(r: Runner) -> str:
+def exp_small_lander(r: Reproduction) -> str:
     from .policies.trained import shipped_names
 
     if "small-lander" not in shipped_names():
         return "No shipped `small-lander` policy: train one with `asteroid-gnc train --preset small-lander`."
-    s, _ = r.summary("small-lander", "small-lander")
-    s_p, _ = r.summary("paper", "small-lander")
+    spec = {
+        "preset": "small-lander",
+        "policies": ["small-lander", "paper"],
+        "case": [{"name": "preset `small-lander`"}],
+    }
     return (
         "The paper's small-lander experiment (20 cm cube, 5 kg, 10 mN thrusters): its own policy, and the "
-        "500 kg spacecraft's `paper` policy flown on it.\n\n"
-        + HEADER
-        + "\n"
-        + _row("`small-lander` policy", s)
-        + "\n"
-        + _row("`paper` policy (not trained for it)", s_p)
+        "500 kg spacecraft's `paper` policy (not trained for it) flown on it.\n\n" + r.table(spec, "small-lander")
     )
 
 
-def exp_target_offset(r: Runner) -> str:
-    lines = [HEADER]
-    for d in (10.0, 7.5, 5.0, 2.5):
-        lines.append(_row(f"d = {d} m", r.summary("paper", "paper", {"task.target_offset_m": d})[0]))
+def exp_target_offset(r: Reproduction) -> str:
     no_surface = {"task.surface_contact": False}
-    lines.append(
-        _row(
-            "d = 1.0 m, no surface (the paper's simulator)",
-            r.summary("paper", "paper", {"task.target_offset_m": 1.0, **no_surface})[0],
-        )
-    )
-    lines.append(
-        _row(
+    pairs = [(f"d = {d} m", {"task.target_offset_m": d}) for d in (10.0, 7.5, 5.0, 2.5)] + [
+        ("d = 1.0 m, no surface (the paper's simulator)", {"task.target_offset_m": 1.0, **no_surface}),
+        (
             "d = 0, stop at the site's tangent plane, no surface (the reference code)",
-            r.summary("paper", "paper", {"task.target_offset_m": 0.0, "task.landing_mode": "plane", **no_surface})[0],
-        )
-    )
+            {"task.target_offset_m": 0.0, "task.landing_mode": "plane", **no_surface},
+        ),
+    ]
     return (
         "Target offset d (the policy was trained with d = 10 m; the observation's t_go uses the range "
         "adjusted by d). Below the hull's reach (~1.9 m: the cube's half-diagonal plus the centre-of-mass "
         "offset) a stop is a touchdown, which the simulator does not model (no landing gear, no regolith): "
-        "those rows fly without the surface, as the paper's simulator does.\n\n" + "\n".join(lines)
+        "those rows fly without the surface, as the paper's simulator does.\n\n"
+        + r.table({"policies": ["paper"], "case": _cases(pairs)}, "target-offset")
     )
 
 
-def exp_failure_floor(r: Runner) -> str:
-    lines = [HEADER]
-    for f in (0.50, 0.45, 0.40, 0.35):
-        lines.append(
-            _row(
-                f"failure scale U({f:.2f}, 1)",
-                r.summary("paper", "paper", {"spacecraft.failure_scale_range": (f, 1.0)})[0],
-            )
-        )
-    return (
-        "Failure floor: the failed thruster keeps a fraction U(f_min, 1) of its thrust (paper: 0.5).\n\n"
-        + "\n".join(lines)
+def exp_failure_floor(r: Reproduction) -> str:
+    pairs = [
+        (f"failure scale U({f:.2f}, 1)", {"spacecraft.failure_scale_range": [f, 1.0]}) for f in (0.5, 0.45, 0.4, 0.35)
+    ]
+    return "Failure floor: the failed thruster keeps a fraction U(f_min, 1) of its thrust (paper: 0.5).\n\n" + r.table(
+        {"policies": ["paper"], "case": _cases(pairs)}, "failure-floor"
     )
 
 
-def exp_spin_rate(r: Runner) -> str:
-    lines = [HEADER]
-    for w in (5e-4, 7.5e-4, 1e-3, 1.5e-3, 2e-3, 3e-3):
-        lines.append(
-            _row(
-                f"spin rate up to {w:.1e} rad/s",
-                r.summary("paper", "paper", {"asteroid.spin_rate_range_rads": (1e-6, w)})[0],
-            )
-        )
-    return (
-        "Spin rate: the asteroid's maximum spin rate raised until landing breaks (paper: 5e-4 rad/s).\n\n"
-        + "\n".join(lines)
+def exp_spin_rate(r: Reproduction) -> str:
+    pairs = [
+        (f"spin rate up to {w:.1e} rad/s", {"asteroid.spin_rate_range_rads": [1e-6, w]})
+        for w in (5e-4, 7.5e-4, 1e-3, 1.5e-3, 2e-3, 3e-3)
+    ]
+    return "Spin rate: the asteroid's maximum spin rate raised until landing breaks (paper: 5e-4 rad/s).\n\n" + r.table(
+        {"policies": ["paper"], "case": _cases(pairs)}, "spin-rate"
     )
 
 
-def exp_com(r: Runner) -> str:
-    lines = [HEADER]
-    for c in (0.05, 0.1, 0.2):
-        lines.append(
-            _row(f"centre of mass +-{c} m", r.summary("paper", "paper", {"spacecraft.com_offset_max_m": c})[0])
-        )
-    return "Centre-of-mass variation, each axis U(+-max) (paper and training: 0.1 m).\n\n" + "\n".join(lines)
+def exp_com(r: Reproduction) -> str:
+    pairs = [(f"centre of mass +-{c} m", {"spacecraft.com_offset_max_m": c}) for c in (0.05, 0.1, 0.2)]
+    return "Centre-of-mass variation, each axis U(+-max) (paper and training: 0.1 m).\n\n" + r.table(
+        {"policies": ["paper"], "case": _cases(pairs)}, "com"
+    )
 
 
 # the 20 M env-step snapshots of one training config per architecture, kept in the repository
 _EB = os.path.join(
     os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "reports", "data", "equal-budget"
 )
-EQUAL_BUDGET = {
-    "paper": os.path.join(_EB, "paper.npz"),
-    "compact": os.path.join(_EB, "compact.npz"),
-    "mlp": os.path.join(_EB, "mlp.npz"),
-    # the same with Bernoulli thrusters (--set dist=bernoulli; paper-bern stopped at 20.2 M)
-    "paper, Bernoulli": os.path.join(_EB, "paper-bern.npz"),
-    "compact, Bernoulli": os.path.join(_EB, "compact-bern.npz"),
-}
+#: paper, compact, mlp: Gaussian thrusters; the -bern files: the same with --set dist=bernoulli
+#: (paper-bern stopped at 20.2 M)
+EQUAL_BUDGET = ("paper", "compact", "mlp", "paper-bern", "compact-bern")
 
 
-def exp_recurrent_vs_mlp(r: Runner) -> str:
+def exp_recurrent_vs_mlp(r: Reproduction) -> str:
     """The three architectures after the same 20 M env-steps of the same training config."""
-    here = {k: v for k, v in EQUAL_BUDGET.items() if os.path.isfile(v)}
+    here = [p for p in (os.path.join(_EB, f"{k}.npz") for k in EQUAL_BUDGET) if os.path.isfile(p)]
     if not here:
         return f"The 20 M env-step snapshots ({_EB}) are not in this checkout."
-    lines = []
-    for preset in ("paper", "increased-variation"):
-        for mode in ("greedy", "sample"):
-            lines += [f"\n### preset `{preset}`, {mode}\n", HEADER]
-            for name, path in here.items():
-                lines.append(_row(f"`{name}` @ 20 M", r.summary(path, preset, mode=mode)[0]))
+    cases = [
+        {"name": f"preset `{preset}`, {act}", "preset": preset, "act": act}
+        for preset in ("paper", "increased-variation")
+        for act in ("greedy", "sample")
+    ]
     return (
         "Recurrent (GRU: `paper`, `compact`) against non-recurrent (`mlp`) policies, each after 20 M env-steps "
-        "of the default training config (Gaussian thrusters; the two Bernoulli rows: the same config with "
-        "`dist=bernoulli`), on the same episodes.\n" + "\n".join(lines)
+        "of the default training config (Gaussian thrusters; the two `-bern` rows: the same config with "
+        "`dist=bernoulli`), on the same episodes.\n\n" + r.table({"policies": here, "case": cases}, "recurrent-vs-mlp")
     )
 
 
-def exp_baselines(r: Runner) -> str:
-    lines = [HEADER]
-    for pol in ("paper", "compact", "drdv", "zemzev", "drdv-seeker", "zemzev-seeker"):
-        lines.append(_row(f"`{pol}`", r.summary(pol, "paper")[0]))
+#: the classical guidance laws, ideal navigation and seeker-only navigation
+CLASSICAL = ["drdv", "zemzev", "drdv-seeker", "zemzev-seeker"]
+
+
+def exp_baselines(r: Reproduction) -> str:
+    spec = {"policies": ["paper", "compact", *CLASSICAL], "case": [{"name": "preset `paper`"}]}
     return (
         "Learned policies against the classical guidance laws (ideal navigation, and seeker-only navigation), "
-        "preset `paper`, same episodes.\n\n" + "\n".join(lines)
+        "preset `paper`, same episodes; the classical laws under the stress cases: campaign "
+        "`classical-stress` (scripts/baselines_table.py).\n\n" + r.table(spec, "baselines")
     )
 
 
-def exp_conops(r: Runner, out_dir: str | None = None) -> str:
+def exp_conops(r: Reproduction) -> str:
     """The concept of operations: each task mode with its policy, the knowledge errors swept (0, 1x,
     2x, 5x the defaults), the aim point's offset d swept, and approach paths in the site's frame."""
     S = make_config("aim-point").sensors
     att, spin = S.asteroid_attitude_error_deg, S.asteroid_spin_error_max
-    lines = [HEADER_FLOOR]
-    lines.append(
-        _row("mode site: `compact`, preset `paper`", r.summary("compact", "paper", mode="greedy")[0], floor=True)
-    )
-    lines.append(
-        _row("mode aim_point: `aim`, preset `aim-point`", r.summary("aim", "aim-point", mode="greedy")[0], floor=True)
-    )
     exact = {"sensors.asteroid_attitude_error_deg": 0.0, "sensors.asteroid_spin_error_max": 0.0}
     unbiased = {**exact, "sensors.range_bias_max": 0.0, "sensors.angle_bias_max": 0.0}
+    hover_cases = (
+        ("", {}),
+        (", no knowledge errors", exact),
+        (", no knowledge errors, no seeker biases", unbiased),
+    )
+    modes = {
+        "act": "greedy",
+        "case": [
+            {"name": "mode site, preset `paper`", "preset": "paper", "policies": ["compact"]},
+            {"name": "mode aim_point, preset `aim-point`", "preset": "aim-point", "policies": ["aim"]},
+            *(
+                {"name": f"mode hover, preset `hover`{label}", "preset": "hover", "policies": ["hover"], "set": extra}
+                for label, extra in hover_cases
+            ),
+            {
+                "name": "mode hover, preset `hover` (not trained for transfers)",
+                "preset": "hover",
+                "policies": ["aim"],
+                "set": {"task.target": "hover", "task.realign_deg": 20.0},
+            },
+        ],
+    }
     floors = [
         "| case | navigation floor under 1 m % | floor m mean / max | range bias alone under 1 m % |",
         "|---|---|---|---|",
     ]
-    for label, extra in (
-        ("", {}),
-        (", no knowledge errors", exact),
-        (", no knowledge errors, no seeker biases", unbiased),
-    ):
-        s = r.summary("hover", "hover", extra, mode="greedy")[0]
-        lines.append(_row(f"mode hover: `hover`, preset `hover`{label}", s, floor=True))
+    for label, extra in hover_cases:
         floors.append(_floor_row(f"preset `hover`{label}", extra, r.episodes, r.seed))
-    s = r.summary("aim", "hover", {"task.target": "hover", "task.realign_deg": 20.0}, mode="greedy")[0]
-    lines.append(_row("mode hover: `aim` (not trained for transfers), preset `hover`", s, floor=True))
-    sweep = [HEADER_FLOOR]
-    for k in (0.0, 1.0, 2.0, 5.0):
-        over = {"sensors.asteroid_attitude_error_deg": k * att, "sensors.asteroid_spin_error_max": k * spin}
-        s = r.summary("aim", "aim-point", over, mode="greedy")[0]
-        sweep.append(_row(f"{k:g}x: attitude <= {k * att:g} deg, spin rate +-{100 * k * spin:g} %", s, floor=True))
-    offs = [HEADER_FLOOR]
-    for d in (5.0, 10.0, 20.0, 50.0):
-        s = r.summary("aim", "aim-point", {"task.target_offset_m": d}, mode="greedy")[0]
-        offs.append(_row(f"d = {d:g} m", s, floor=True))
+    knowledge = [
+        (
+            f"{k:g}x: attitude <= {k * att:g} deg, spin rate +-{100 * k * spin:g} %",
+            {"sensors.asteroid_attitude_error_deg": k * att, "sensors.asteroid_spin_error_max": k * spin},
+        )
+        for k in (0.0, 1.0, 2.0, 5.0)
+    ]
+    sweep = {"preset": "aim-point", "act": "greedy", "policies": ["aim"], "case": _cases(knowledge)}
+    offsets = [(f"d = {d:g} m", {"task.target_offset_m": d}) for d in (5.0, 10.0, 20.0, 50.0)]
+    offs = {"preset": "aim-point", "act": "greedy", "policies": ["aim"], "case": _cases(offsets)}
     geo = [
         "| mode (preset) | approach s median | beacon out of view, platform aligned once % | beacon out of view, "
         "re-aligned at 30 deg % | largest beacon angle, re-aligned deg | largest turn in 6 s deg | "
@@ -383,11 +338,9 @@ def exp_conops(r: Runner, out_dir: str | None = None) -> str:
     ]
     for preset, over in (("paper", {}), ("aim-point", {}), ("aim-point", CARRIED), ("hover", {})):
         geo.append(_geometry(preset, r.episodes, r.seed, over))
-    fig = ""
-    if out_dir:
-        fig = "\n\n![Approach paths, site mode vs aim-point mode](conops-paths.png)\n\n" + _conops_paths(
-            os.path.join(out_dir, "conops-paths.png"), r.seed
-        )
+    fig = "\n\n![Approach paths, site mode vs aim-point mode](conops-paths.png)\n\n" + _conops_paths(
+        os.path.join(r.out_dir, "conops-paths.png"), r.seed
+    )
     return (
         "The paper's concept of operations (docs/conops.md): task modes site (the paper: home on the beacon, "
         "stop 10 m from it), aim_point (a virtual seeker on the point d above the site: the paper's stated "
@@ -400,8 +353,8 @@ def exp_conops(r: Runner, out_dir: str | None = None) -> str:
         "(``asteroid_gnc.approach.navigation_floor``: the miss these errors alone leave a policy that "
         "brings its estimate exactly onto the believed target, no policy flown) says how many good hovers "
         "the errors allow; the last row flies the aim-point policy, which shares the virtual seeker."
-        f"\n\n{CRITERIA_NOTE}\n\n"
-        + "\n".join(lines)
+        "\n\n"
+        + r.table(modes, "conops: task modes", notes=False)
         + "\n\nNavigation floor of mode hover, the same episodes:\n\n"
         + "\n".join(floors)
         + "\n\nGeometric feasibility, before any training (``asteroid_gnc.approach.parallel_approach``: "
@@ -410,9 +363,11 @@ def exp_conops(r: Runner, out_dir: str | None = None) -> str:
         + "\n".join(geo)
         + "\n\nKnowledge errors of the uploaded asteroid attitude and spin rate (policy `aim`, trained with "
         f"the defaults: attitude error <= {att:g} deg, spin-rate error +-{100 * spin:g} %):\n\n"
-        + "\n".join(sweep)
+        + r.table(sweep, "conops: knowledge errors", notes=False)
         + "\n\nOffset d of the aim point above the site (policy `aim`, trained with d = 10 m):\n\n"
-        + "\n".join(offs)
+        + r.table(offs, "conops: aim-point offset", notes=False)
+        + "\n\n"
+        + table_notes(floor=True)
         + fig
     )
 
@@ -513,11 +468,11 @@ def reproduce(
         if n not in EXPERIMENTS:
             raise ValueError(f"unknown experiment {n!r}; allowed: {', '.join(EXPERIMENTS)}")
     os.makedirs(out_dir, exist_ok=True)
-    r = Runner(episodes, seed, progress=progress)
+    r = Reproduction(out_dir, episodes, seed, progress=progress)
     paths, summary = [], []
     for n in names:
         t0 = time.perf_counter()
-        body = EXPERIMENTS[n](r, out_dir) if n == "conops" else EXPERIMENTS[n](r)
+        body = EXPERIMENTS[n](r)
         wall = time.perf_counter() - t0
         cmd = f"asteroid-gnc reproduce --only {n} --episodes {episodes} --seed {seed}"
         text = (
