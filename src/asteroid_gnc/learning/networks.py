@@ -206,11 +206,6 @@ class ActorCritic(eqx.Module):
         self.value = RecurrentMLP(kv, obs_dim, *value_sizes(value_width), value_outputs, dtype)
         self.log_std = jnp.full((act_dim,), math.log(init_std), dtype)
 
-    def initial_state(self, n: int):
-        """Zero hidden states for n episodes: (policy (n, n2), value (n, n2v))."""
-        dt = self.log_std.dtype
-        return (jnp.zeros((n, self.policy.hidden_size), dt), jnp.zeros((n, self.value.hidden_size), dt))
-
 
 def count_params(module) -> int:
     """Number of trainable scalars."""

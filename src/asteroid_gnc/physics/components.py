@@ -15,23 +15,23 @@ def unstack(a, n=None):
     return tuple(a[..., i] for i in range(n))
 
 
-def add(a, b):
-    return tuple(x + y for x, y in zip(a, b))
-
-
 def sub(a, b):
+    """a - b."""
     return tuple(x - y for x, y in zip(a, b))
 
 
 def scale(s, a):
+    """s a (s a scalar)."""
     return tuple(s * x for x in a)
 
 
 def dot(a, b):
+    """a . b."""
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
 def cross(a, b):
+    """a x b."""
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 

@@ -307,11 +307,6 @@ def hull_level(model: Model, params: PhysParams, r_A, q_BN, q_AN, m):
     return hull_level_c(model, params, C.unstack(r_A), C.unstack(q_BN), C.unstack(q_AN), m)
 
 
-def derivatives(model: Model, params: PhysParams, t, x: PhysState, thrust_N) -> PhysState:
-    """Time derivative of the state for actual thruster thrusts ``thrust_N`` (k,) [N]."""
-    return _from_c(_deriv_c(model, _step_const(model, params, thrust_N), t, _to_c(x)))
-
-
 def rk4_step(model: Model, params: PhysParams, t, x: PhysState, thrust_N, dt_s) -> PhysState:
     """One classical RK4 step of ``dt_s`` [s] with thrust held; quaternions renormalized after it."""
     return _from_c(_rk4_c(model, _step_const(model, params, thrust_N), t, _to_c(x), dt_s))

@@ -81,8 +81,3 @@ def mass_properties(m, m0, com0_B, tank_B, side_m):
     ds_dP = 2.0 * vec.dot(s, tank_B)[..., None, None] * eye - vec.outer(tank_B, s) - vec.outer(s, tank_B)
     dJ_dm = P(tank_B) - ds_dP / m[..., None, None] + P(s) / (m * m)[..., None, None]
     return r_com, J, dJ_dm
-
-
-def mass_flow(thrust_N, isp_s, g_ref):
-    """dm/dt = -sum_i T_i / (Isp g_ref) [kg/s] (Eq. EQOMc)."""
-    return -jnp.sum(thrust_N, axis=-1) / (isp_s * g_ref)
