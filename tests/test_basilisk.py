@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from asteroid_gnc import cli, rollout, scenario
+from asteroid_gnc import cli, measurement, rollout, scenario
 from asteroid_gnc.config import make_config
 from asteroid_gnc.env import OBS_SCALE, Env
 from asteroid_gnc.integrations import basilisk as B
@@ -226,7 +226,7 @@ def test_observation_from_basilisk_state_is_ours(bsk, preset, sets):
     @jax.jit
     def observe(x):
         noise = (jnp.asarray(0.3), jnp.asarray(-1.1))
-        _, _, meas, _, _ = env._measure(None, x, state.q_BN0, state.q_PN, params, state.t, noise)
+        meas = measurement.measure(env.config, None, x, state.q_BN0, state.q_PN, params, state.t, noise).meas
         return env._obs(meas, state.prev_meas, env.config.sim.guidance_period_s, x, state.q_BN0, params, state.t)
 
     o_ours, o_bsk = np.asarray(observe(x)), np.asarray(observe(jax.tree.map(jnp.asarray, xb)))

@@ -174,8 +174,9 @@ def test_the_printed_preset_says_when_it_was_overridden(tmp_path, capsys, monkey
 
 
 def test_fields_lists_every_field_with_its_value_and_description(capsys):
-    from asteroid_gnc.config import field_names, make_config
+    from asteroid_gnc.config import make_config
     from asteroid_gnc.learning.config import PPOConfig
+    from asteroid_gnc.overrides import field_names
 
     assert cli.main(["fields", "--preset", "small-lander"]) == 0
     text = capsys.readouterr().out
@@ -195,7 +196,7 @@ def test_fields_lists_every_field_with_its_value_and_description(capsys):
 
 
 def test_set_routing_never_sends_a_name_to_the_wrong_config(monkeypatch):
-    import asteroid_gnc.config as C
+    import asteroid_gnc.overrides as O
 
     ppo, env = cli._split_sets(["ppo.epochs=3", "lr_policy=1e-4", "env.reward.zeta=30", "srp_max_ms2=1e-6"])
     assert ppo == {"epochs": 3, "lr_policy": 1e-4}
@@ -203,8 +204,8 @@ def test_set_routing_never_sends_a_name_to_the_wrong_config(monkeypatch):
     with pytest.raises(ValueError, match="unknown PPO config field"):
         cli._split_sets(["ppo.zeta=1"])
     # a bare name that both configs have is refused, never guessed
-    real = C.field_names
-    monkeypatch.setattr(C, "field_names", lambda: real() + ["reward.epochs"])
+    real = O.field_names
+    monkeypatch.setattr(O, "field_names", lambda: real() + ["reward.epochs"])
     with pytest.raises(ValueError, match="both a PPO and an environment field"):
         cli._split_sets(["epochs=3"])
     assert cli._split_sets(["ppo.epochs=3"])[0] == {"epochs": 3}

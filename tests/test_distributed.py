@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 
 from asteroid_gnc import cli
-from asteroid_gnc.config import make_config, with_overrides
+from asteroid_gnc.config import make_config
 from asteroid_gnc.env import Env
 from asteroid_gnc.evaluation import BlockRunner, block_plan, monte_carlo
+from asteroid_gnc.overrides import with_overrides
 from asteroid_gnc.policies import make_policy
 
 # short episodes (the 300 s time limit: 145 guidance steps; 200 s: 95), so that many blocks fly in

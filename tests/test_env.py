@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from asteroid_gnc import env as E
-from asteroid_gnc import scenario, sensors
+from asteroid_gnc import outcome, scenario, sensors
 from asteroid_gnc.config import PRESETS
 from asteroid_gnc.env import Env
 from asteroid_gnc.physics import quaternion as quat
@@ -56,7 +56,7 @@ def test_reset_and_step_every_preset(preset, dtype):
         state, obs, r, term, trunc, info = step(keys, state, act, params)
     assert np.all(np.isfinite(np.asarray(obs))) and np.all(np.isfinite(np.asarray(r)))
     assert r.dtype == jnp.dtype(dtype) and state.phys.r_A.dtype == jnp.dtype(dtype)
-    assert set(info["reward_terms"]) == set(E.REWARD_TERMS)
+    assert set(info["reward_terms"]) == set(outcome.REWARD_TERMS)
     np.testing.assert_allclose(np.asarray(sum(info["reward_terms"].values())), np.asarray(r), rtol=1e-6)
 
 
@@ -297,37 +297,3 @@ def test_plane_landing_mode():
     _, _, _, term, _, info = jit_step(env)(keys[0], s, jnp.zeros(12), p)
     assert bool(term) and int(info["cause"]) == E.LANDED
     assert abs(float(info["range_m"]) - 5.0) < 0.01
-
-
-def test_landing_bonus_margin_pays_only_inside_the_tighter_limits():
-    """reward.bonus_margin = 0.8: a 9 cm/s landing is a good landing (limit 10 cm/s) but earns no bonus
-    (8 cm/s asked); a 4 cm/s one earns it. The margin never changes what counts as a good landing."""
-    env = Env("paper", dtype="float64", reward__bonus_margin=0.8)
-    keys, params, state, _ = _batch(env, 1, 7)
-    p = jax.tree.map(lambda a: a[0], params)
-    s = jax.tree.map(lambda a: a[0], state)
-    for speed, bonus in ((0.09, False), (0.04, True)):
-        sl = _near_landing_state(env, p, s, 10.0 + 0.5 * speed, speed)
-        _, _, _, term, _, info = jit_step(env)(keys[0], sl, jnp.zeros(12), p)
-        assert bool(term) and int(info["cause"]) == E.LANDED and bool(info["good_landing"])
-        assert float(info["speed_ms"]) < 0.1
-        assert float(info["reward_terms"]["landing"]) == (env.config.reward.zeta if bonus else 0.0)
-    with pytest.raises(ValueError, match="bonus_margin"):
-        Env("paper", reward__bonus_margin=1.5)
-
-
-def test_precision_bonus_grades_the_landing_by_its_position_error(env64):
-    """reward.precision_bonus adds bonus x max(0, 1 - error / limit) to the landing term on any
-    landing: a landing at 10.05 m from the site (error ~0.0 m after the 2 s step) earns nearly all of
-    it, and 0 by default (the paper's reward)."""
-    keys, params, state, obs = _batch(env64, 1, 7)
-    p = jax.tree.map(lambda a: a[0], params)
-    s = _near_landing_state(env64, p, jax.tree.map(lambda a: a[0], state), 10.05, 0.04)
-    graded = Env("paper", **{"reward.precision_bonus": 20.0})
-    *_, info0 = jit_step(env64)(keys[0], s, jnp.zeros(12), p)
-    *_, info1 = jit_step(graded)(keys[0], s, jnp.zeros(12), p)
-    assert int(info1["cause"]) == E.LANDED
-    err = float(info1["position_error_m"])
-    extra = float(info1["reward_terms"]["landing"]) - float(info0["reward_terms"]["landing"])
-    assert abs(extra - 20.0 * max(0.0, 1.0 - err / graded.config.task.good_position_m)) < 1e-9
-    assert extra > 19.0

@@ -19,8 +19,9 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from asteroid_gnc.config import PRESETS, field_names, make_config, parse_value, with_overrides
+from asteroid_gnc.config import PRESETS, make_config
 from asteroid_gnc.learning import checkpoint as ck
+from asteroid_gnc.overrides import field_names, parse_value, with_overrides
 from asteroid_gnc.runtime import PolicyRuntime
 
 FIELDS = field_names()

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from asteroid_gnc import env as E
+from asteroid_gnc import measurement
 from asteroid_gnc import navigation as nav
 from asteroid_gnc.env import Env
 from asteroid_gnc.physics import quaternion as quat
@@ -203,7 +204,7 @@ def _estimate_error(env_err, seed, steps=30):
     """|L_est - L_true| [m] at one state of an episode flown without thrust, for a configuration of
     errors (angle noise and seeker biases off), and the params and state."""
     p, s = _episode(env_err, seed, steps)
-    _, _, meas, _, _ = env_err._measure(None, s.phys, s.q_BN0, s.q_PN, p, s.t, (0.0, 0.0))
+    meas = measurement.measure(env_err.config, None, s.phys, s.q_BN0, s.q_PN, p, s.t, (0.0, 0.0)).meas
     vs_true = _true_virtual(p, s, env_err.range_offset_m)
 
     def L_S(tu, tv, r):  # the vector in S from its two angles (the x, y components are their sines) and range
@@ -327,32 +328,6 @@ def test_hover_arrival_at_the_target_is_a_good_hover_by_both_criteria():
     assert bool(term) and int(info["cause"]) == E.LANDED
     assert bool(info["good_landing"]) and bool(info["good_landing_aim"])  # both criteria: the hover criterion
     assert float(info["miss_aim_point_m"]) < 0.3 and float(info["position_error_m"]) == float(info["miss_aim_point_m"])
-
-
-def test_waypoint_then_descent_to_the_aim_point():
-    """With task.waypoint_height_m, the virtual seeker is first locked on the point h above the site;
-    crossing it (on board) re-locks it on the aim point, observed afresh, and the episode lands only
-    at the aim point."""
-    env = _env(**NO_ERRORS, **{"task.waypoint_height_m": 60.0})
-    p, s = _episode(env, 51)
-    assert int(s.leg) == 0
-    n, site = p.normal_A, p.site_A
-    s = s._replace(phys=s.phys._replace(r_A=site + 60.2 * n, v_A=-0.06 * n, w_B=jnp.zeros(3)))
-    step = _jits(env)[2]
-    s, obs, r, term, trunc, info = step(jax.random.PRNGKey(0), s, jnp.zeros(12), p)
-    assert int(s.leg) == 1 and not bool(term)  # the waypoint is not a landing
-    assert np.all(np.asarray(obs[2:4]) == 0.0)  # fresh lock: no angle rates across the switch
-    dist_aim = float(np.linalg.norm(np.asarray(s.phys.r_A) - np.asarray(site + 10.0 * n)))
-    assert abs(float(s.prev_meas[2]) - dist_aim) < 1e-9 and abs(float(s.min_range) - dist_aim) < 1e-9
-    for i in range(400):
-        s, obs, r, term, trunc, info = step(jax.random.PRNGKey(i + 1), s, jnp.zeros(12), p)
-        if bool(term):
-            break
-    # an unpowered fall drifts (gravity points at the centre, the frame turns): it lands where it
-    # crosses the aim point's plane, within the capture radius of the aim point
-    height = float(np.dot(np.asarray(s.phys.r_A) - np.asarray(site + 10.0 * n), np.asarray(n)))
-    assert int(info["cause"]) == E.LANDED and float(info["miss_aim_point_m"]) < env.config.task.capture_radius_m
-    assert -0.6 < height <= 0.0
 
 
 def test_navigation_floor_with_the_angle_bias_against_an_independent_solve():

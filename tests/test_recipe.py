@@ -68,7 +68,7 @@ def test_validation_flies_its_preset_with_its_overrides(tmp_path):
     # the widened validation is what the last stages train on
     assert rec.stage_config(2)[1]["asteroid.spin_rate_range_rads"] == [1e-6, 2e-3]
     bad = tmp_path / "bad.toml"
-    bad.write_text(TINY.replace("[validation]", '[validation]\nset = 5'))
+    bad.write_text(TINY.replace("[validation]", "[validation]\nset = 5"))
     with pytest.raises(R.RecipeError, match="validation.set"):
         R.load_recipe(str(bad))
     wrong = tmp_path / "wrong.toml"

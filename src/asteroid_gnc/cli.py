@@ -113,7 +113,7 @@ def _setup_jax(dtype: str):
 
 
 def _parse_sets(items):
-    from .config import parse_value
+    from .overrides import parse_value
 
     out = {}
     for it in items or []:
@@ -127,7 +127,8 @@ def _parse_sets(items):
 
 
 def cmd_evaluate(args) -> int:
-    from .config import changed_fields, make_config, preset_label, qualified_name
+    from .config import make_config
+    from .overrides import changed_fields, preset_label, qualified_name
 
     try:
         make_config(args.preset)
@@ -262,8 +263,8 @@ def _split_sets(items):
     exists, and a bare name that exists in both is refused (never routed to the wrong config)."""
     import dataclasses
 
-    from .config import coerce_field, field_names
     from .learning.config import PPOConfig
+    from .overrides import coerce_field, field_names
 
     sets = _parse_sets(items)
     ppo, env = {}, {}
@@ -346,10 +347,11 @@ def cmd_train(args) -> int:
         print("error: --ship goes with --recipe", file=sys.stderr)
         return 2
     _setup_jax("float32")
-    from .config import make_config, with_overrides
+    from .config import make_config
     from .learning import train as T
     from .learning.checkpoint import CheckpointError
     from .learning.config import PPOConfig
+    from .overrides import with_overrides
 
     try:
         check_output_dir(args.run, "--run")
@@ -398,8 +400,8 @@ def cmd_fields(args) -> int:
     """Every field --set accepts: the environment's (value in --preset) and the trainer's (PPOConfig)."""
     import dataclasses
 
-    from .config import describe_fields, field_docs
     from .learning.config import PPOConfig
+    from .overrides import describe_fields, field_docs
 
     try:
         rows = describe_fields(args.preset)
@@ -537,7 +539,7 @@ def cmd_sweep(args) -> int:
 
 def cmd_basilisk(args) -> int:
     """``asteroid-gnc basilisk``: a trained policy's episodes flown in Basilisk and in our simulator."""
-    from .config import changed_fields, preset_label
+    from .overrides import changed_fields, preset_label
 
     try:
         from .policies import flight_config

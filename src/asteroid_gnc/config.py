@@ -12,13 +12,13 @@ Every number carries its unit in its name and its source in its comment. Presets
 * ``reference-code``: the authors' reference code where it differs (SRP 1e-6, Isp 210 s, triaxial
   asteroids up to 400 m).
 
-Overrides by field name: ``make_config("paper", srp_max_ms2=1e-6)`` or ``"asteroid.srp_max_ms2"``.
-An impossible value raises ``ValueError`` naming the field and what is allowed.
+Overrides by field name: ``make_config("paper", srp_max_ms2=1e-6)`` or ``"asteroid.srp_max_ms2"``
+(the keys, the value parsing and the field listing are in :mod:`.overrides`). An impossible value
+raises ``ValueError`` naming the field and what is allowed.
 """
 
 from __future__ import annotations
 
-import ast
 import dataclasses
 import math
 import numbers
@@ -278,7 +278,6 @@ class TaskConfig:
     target: str = "site"  # task mode, one of TARGETS (see the env card and docs/conops.md)
     capture_radius_m: float = 10.0  # aim_point, hover: arrival on the target's plane within this of it [m]
     realign_deg: float = 0.0  # re-align the seeker platform at this beacon angle off boresight [deg] (0: never)
-    waypoint_height_m: float = 0.0  # aim_point: first to the point this high above the site, then down (0: none) [m]
     seeker_frame: str = "inertial"  # aim_point, hover: the frame S of the virtual seeker's angles, one of
     #                                 SEEKER_FRAMES: the body frame at the start ("inertial", as the paper's
     #                                 stabilized seeker) or that frame carried along by the asteroid's
@@ -293,14 +292,6 @@ class TaskConfig:
         _check_num(s, "capture_radius_m", self.capture_radius_m, lo=0.0, hi=100.0, strict_lo=True)
         _check_num(s, "realign_deg", self.realign_deg, lo=0.0, hi=90.0)
         _check_range(s, "hover_height_range_m", self.hover_height_range_m, lo=1.0, hi=5000.0)
-        _check_num(s, "waypoint_height_m", self.waypoint_height_m, lo=0.0, hi=1000.0)
-        if 0.0 < self.waypoint_height_m <= self.target_offset_m:
-            raise _err(
-                s,
-                "waypoint_height_m",
-                self.waypoint_height_m,
-                f"must be 0 or > target_offset_m ({self.target_offset_m})",
-            )
         _check_num(s, "hover_cone_deg", self.hover_cone_deg, lo=0.0, hi=80.0)
         _check_choice(s, "seeker_frame", self.seeker_frame, SEEKER_FRAMES)
         if self.seeker_frame != "inertial" and self.target == "site":
@@ -352,7 +343,8 @@ class SimConfig:
         return int(round(self.guidance_period_s / self.dt_s))
 
 
-_SECTIONS = {
+#: the environment config's sections, by name
+SECTIONS = {
     "asteroid": AsteroidConfig,
     "spacecraft": SpacecraftConfig,
     "sensors": SensorConfig,
@@ -404,168 +396,6 @@ class EnvConfig:
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
-
-
-def _field_index() -> dict[str, list[str]]:
-    idx: dict[str, list[str]] = {}
-    for sec, cls in _SECTIONS.items():
-        for f in dataclasses.fields(cls):
-            idx.setdefault(f.name, []).append(sec)
-    return idx
-
-
-def field_names() -> list[str]:
-    """All overridable fields as ``section.field``."""
-    return [f"{s}.{f.name}" for s, c in _SECTIONS.items() for f in dataclasses.fields(c)]
-
-
-def field_docs(cls) -> dict[str, str]:
-    """{field: its description} of a config dataclass, from its source: the comment on the field's line
-    (the environment's sections) or the string literal after it (``PPOConfig``)."""
-    import inspect
-    import io
-    import textwrap
-    import tokenize
-
-    src = textwrap.dedent(inspect.getsource(cls))
-    comments = {}
-    for tok in tokenize.generate_tokens(io.StringIO(src).readline):
-        if tok.type == tokenize.COMMENT:
-            comments[tok.start[0]] = tok.string.lstrip("#").strip()
-    body = ast.parse(src).body[0].body
-    out = {}
-    for i, node in enumerate(body):
-        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
-            text = comments.get(node.end_lineno, "")
-            nxt = body[i + 1] if i + 1 < len(body) else None
-            if not text and isinstance(nxt, ast.Expr) and isinstance(getattr(nxt, "value", None), ast.Constant):
-                text = " ".join(str(nxt.value.value).split())
-            out[node.target.id] = text
-    return out
-
-
-def describe_fields(preset: str = "paper") -> list[tuple[str, object, str]]:
-    """(``section.field``, its value in ``preset``, description) of every environment field."""
-    cfg = make_config(preset)
-    return [
-        (f"{s}.{f.name}", getattr(getattr(cfg, s), f.name), field_docs(c).get(f.name, ""))
-        for s, c in _SECTIONS.items()
-        for f in dataclasses.fields(c)
-    ]
-
-
-def changed_fields(cfg: EnvConfig, preset: str | None = None) -> dict:
-    """{``section.field``: value} of the fields where ``cfg`` differs from its preset (or ``preset``)."""
-    base = make_config(preset or cfg.preset)
-    return {
-        f"{s}.{f.name}": getattr(getattr(cfg, s), f.name)
-        for s in _SECTIONS
-        for f in dataclasses.fields(_SECTIONS[s])
-        if getattr(getattr(cfg, s), f.name) != getattr(getattr(base, s), f.name)
-    }
-
-
-def preset_label(cfg: EnvConfig) -> str:
-    """``paper``, or ``paper (overridden: asteroid.srp_max_ms2=1e-05, ...)`` where fields differ from
-    the preset (the numeric type ``sim.dtype`` excepted: it is reported on its own)."""
-    ch = {k: v for k, v in changed_fields(cfg).items() if k != "sim.dtype"}
-    if not ch:
-        return cfg.preset
-    return f"{cfg.preset} (overridden: {', '.join(f'{k}={v!r}' for k, v in ch.items())})"
-
-
-def parse_value(text: str):
-    """Parse a CLI override value: a Python literal (number, tuple, bool, None), ``true`` / ``false``
-    in any case, or a bare string (checked against the field's type by :func:`with_overrides`)."""
-    t = text.strip()
-    if t.lower() in ("true", "false"):
-        return t.lower() == "true"
-    try:
-        return ast.literal_eval(t)
-    except (ValueError, SyntaxError, MemoryError, RecursionError):
-        return text
-
-
-def _to_tuple(value):
-    return tuple(_to_tuple(v) if isinstance(v, (list, tuple)) else v for v in value)
-
-
-def _leaves(value):
-    for v in value:
-        if isinstance(v, (list, tuple)):
-            yield from _leaves(v)
-        else:
-            yield v
-
-
-def coerce_field(sec: str, name: str, ftype: str, value):
-    """An override value checked against its field's declared type at entry: booleans accept
-    True/False, 1/0 and the text true/false/1/0 (any case); number fields convert number-like text;
-    tuple fields hold finite numbers only. Non-finite numbers are refused by the section's checks."""
-    if ftype == "bool":
-        if isinstance(value, bool):
-            return value
-        if isinstance(value, int) and value in (0, 1):
-            return bool(value)
-        if isinstance(value, str) and value.strip().lower() in ("true", "false", "1", "0"):
-            return value.strip().lower() in ("true", "1")
-        raise _err(sec, name, value, "expected true or false (or 1 / 0)")
-    if ftype == "float":
-        if isinstance(value, str):
-            try:
-                return float(value)
-            except ValueError:
-                raise _err(sec, name, value, "expected a finite number") from None
-        if not _is_number(value):
-            raise _err(sec, name, value, "expected a finite number (no bool or text)")
-        return value
-    if ftype.startswith("tuple"):
-        if value is None and "None" in ftype:
-            return None
-        if not isinstance(value, (list, tuple)):
-            raise _err(sec, name, value, "expected a tuple of numbers, e.g. (1.0, 2.0)")
-        if any(_finite(v) is None for v in _leaves(value)):
-            raise _err(sec, name, value, "expected a tuple of finite numbers (no inf, NaN, bool or text)")
-        return _to_tuple(value)
-    return value
-
-
-def _unknown(key: str) -> ValueError:
-    import difflib
-
-    names = field_names()
-    near = difflib.get_close_matches(key, names + [n.split(".", 1)[1] for n in names], n=3)
-    hint = f"; did you mean {', '.join(near)}?" if near else ""
-    return ValueError(f"unknown config field {key!r}{hint} ('asteroid-gnc fields' lists them)")
-
-
-def qualified_name(key: str) -> str:
-    """``section.field`` of an override key ``field`` (if unique) or ``section.field``; ValueError
-    for an unknown or ambiguous name."""
-    if not isinstance(key, str):
-        raise _unknown(repr(key))
-    if "." in key:
-        sec, name = key.split(".", 1)
-        if sec not in _SECTIONS or name not in {f.name for f in dataclasses.fields(_SECTIONS[sec])}:
-            raise _unknown(key)
-        return key
-    secs = _field_index().get(key)
-    if not secs:
-        raise _unknown(key)
-    if len(secs) > 1:
-        raise ValueError(f"config field {key!r} is ambiguous; use one of {', '.join(s + '.' + key for s in secs)}")
-    return f"{secs[0]}.{key}"
-
-
-def with_overrides(cfg: EnvConfig, overrides: dict) -> EnvConfig:
-    """Return ``cfg`` with fields replaced; keys ``field`` (if unique) or ``section.field``."""
-    per_sec: dict[str, dict] = {}
-    for key, value in overrides.items():
-        sec, name = qualified_name(key).split(".", 1)
-        ftype = next(f.type for f in dataclasses.fields(_SECTIONS[sec]) if f.name == name)
-        per_sec.setdefault(sec, {})[name] = coerce_field(sec, name, str(ftype), value)
-    changes = {sec: dataclasses.replace(getattr(cfg, sec), **kv) for sec, kv in per_sec.items()}
-    return dataclasses.replace(cfg, **changes)
 
 
 def _paper() -> EnvConfig:
@@ -670,10 +500,27 @@ PRESETS = {
 
 
 def make_config(preset: str = "paper", **overrides) -> EnvConfig:
-    """Build a preset and apply overrides (``field=value`` or ``section__field=value``)."""
+    """Build a preset and apply overrides (``field=value`` or ``section__field=value``,
+    :func:`.overrides.with_overrides`)."""
     if preset not in PRESETS:
         raise ValueError(f"unknown preset {preset!r}; allowed: {', '.join(PRESETS)}")
     cfg = PRESETS[preset]()
     if overrides:
+        from .overrides import with_overrides  # overrides builds on this module
+
         cfg = with_overrides(cfg, {k.replace("__", "."): v for k, v in overrides.items()})
     return cfg
+
+
+#: names that live in :mod:`.overrides`, still importable from here for modules not yet moved to it
+_IN_OVERRIDES = ("changed_fields", "coerce_field", "describe_fields", "field_docs", "field_names", "parse_value",
+                 "preset_label", "qualified_name", "with_overrides")  # fmt: skip
+
+
+def __getattr__(name):
+    """The :mod:`.overrides` function ``name`` (PEP 562: looked up only for names not defined here)."""
+    if name in _IN_OVERRIDES:
+        from . import overrides
+
+        return getattr(overrides, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

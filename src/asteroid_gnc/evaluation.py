@@ -19,8 +19,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import rollout
-from .env import CAUSES, LANDED, METRICS, Env
+from .env import CAUSES, LANDED, Env
 from .navigation import navigation_floor_m
+from .outcome import METRICS
 from .physics import quaternion as quat
 
 if TYPE_CHECKING:

@@ -24,7 +24,8 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from . import ENV_ID  # noqa: F401 (re-exported; registered by the package on import)
-from .env import CAUSES, METRICS, OBS_CLIP, OBS_DIM, REWARD_TERMS, Env
+from .env import CAUSES, OBS_CLIP, OBS_DIM, Env
+from .outcome import METRICS, REWARD_TERMS
 from .wrappers import AutoReset
 
 if TYPE_CHECKING:

@@ -30,7 +30,7 @@ picks the policy to ship::
 each stage after the first starting from the previous stage's final checkpoint), flies every
 candidate (each stage's best periodic-test policy and the last stage's final one) greedily on the
 validation episodes, and writes the winner (best good landing by the validation preset's
-criterion, ``aim`` in task mode ``aim_point`` and ``paper`` otherwise, then lower mean fuel) to ``RUN/policy.npz`` + ``.json`` with its provenance: the recipe and its hash, the
+criterion, :func:`.outcome.criterion_of` its task mode, then lower mean fuel) to ``RUN/policy.npz`` + ``.json`` with its provenance: the recipe and its hash, the
 commit, the seed, every candidate's validation figures. Killed at any moment, the same command
 continues where it stopped: a stage with a checkpoint resumes from it bit-exactly, a finished stage
 is skipped, the validation is recomputed (it is deterministic).
@@ -271,7 +271,8 @@ def load_recipe(name_or_path: str) -> Recipe:
 
 def validation_config(recipe: Recipe):
     """The validation's environment: its preset with its ``set`` overrides (e.g. widened ranges)."""
-    from .config import make_config, with_overrides
+    from .config import make_config
+    from .overrides import with_overrides
 
     v = recipe.validation
     return with_overrides(make_config(v["preset"]), v.get("set", {}))
@@ -280,7 +281,8 @@ def validation_config(recipe: Recipe):
 def stage_task(recipe: Recipe, i: int) -> str:
     """The task mode (``task.target``) stage ``i`` trains in: its preset with the recipe's and the
     stage's environment overrides."""
-    from .config import make_config, with_overrides
+    from .config import make_config
+    from .overrides import with_overrides
 
     cfg, env = recipe.stage_config(i)
     return with_overrides(make_config(cfg.preset), env).task.target
@@ -339,9 +341,10 @@ def validate(
     """Greedy Monte Carlo of the policy file ``path`` on ``episodes`` episodes of ``seed`` (float32) of
     ``preset`` with the environment ``overrides`` (the recipe's ``validation.set``): good landing by
     both criteria, mean fuel, causes."""
-    from .config import make_config, with_overrides
+    from .config import make_config
     from .env import Env
     from .evaluation import monte_carlo, summarize
+    from .overrides import with_overrides
     from .policies.trained import TrainedPolicy, training_observation
 
     # the held-out episodes of the validation preset, observed as in training (env.OBSERVATION_FIELDS)
@@ -460,8 +463,10 @@ def _run_recipe(recipe, run_dir, seed, progress, log, tensorboard) -> dict:
             f"[{recipe.name}] validation {os.path.relpath(c, run_dir)}: good landing {r['good_landing_pct']:.2f} % "
             f"(aim {r['good_landing_aim_pct']:.2f} %), fuel {r['fuel_kg_mean'] or float('nan'):.3f} kg"
         )
-    aim = validation_config(recipe).task.target == "aim_point"
-    crit = "good_landing_aim_pct" if aim else "good_landing_pct"
+    from .outcome import GOOD_LANDING_KEY, criterion_of
+
+    criterion = criterion_of(validation_config(recipe).task.target)
+    crit = GOOD_LANDING_KEY[criterion] + "_pct"
     score = lambda k: (
         results[k][crit],  # noqa: E731
         -(results[k]["fuel_kg_mean"] if results[k]["fuel_kg_mean"] is not None else 1e9),
@@ -483,7 +488,7 @@ def _run_recipe(recipe, run_dir, seed, progress, log, tensorboard) -> dict:
             "selected_by": f"greedy validation, preset {v['preset']}"
             + (f" with {json.dumps(v['set'], sort_keys=True)}" if v.get("set") else "")
             + f", seed {v['seed']}, {v['episodes']} episodes "
-            f"(criterion {'aim' if aim else 'paper'}, then lower mean fuel)",
+            f"(criterion {criterion}, then lower mean fuel)",
             "validation": results,
         },
     )

@@ -36,8 +36,10 @@ import optax
 from jax.flatten_util import ravel_pytree
 
 from .. import rollout
-from ..config import make_config, with_overrides
-from ..env import CAUSES, LANDED, REWARD_TERMS, Env
+from ..config import make_config
+from ..env import CAUSES, LANDED, Env
+from ..outcome import GOOD_LANDING_KEY, REWARD_TERMS
+from ..overrides import with_overrides
 from ..wrappers import AutoReset
 from . import normalizer as nz
 from .config import PPOConfig
@@ -274,7 +276,7 @@ class Learner:
                 "h_v": h_v,
                 "ep_terms": ep_terms2,
                 "ep_len": ep_len2,
-                "good": info["good_landing_aim" if self.env.criterion == "aim" else "good_landing"],
+                "good": info[GOOD_LANDING_KEY[self.env.criterion]],
                 "cause": info["cause"],
                 "miss": info["position_error_m"],
                 "speed": info["speed_ms"],

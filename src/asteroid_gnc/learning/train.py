@@ -32,6 +32,7 @@ import jax
 import numpy as np
 
 from ..env import CAUSES, OBSERVATION_FIELDS
+from ..outcome import GOOD_LANDING_KEY
 from . import checkpoint as ck
 from .config import PPOConfig, config_hash
 from .networks import count_params, policy_sizes
@@ -455,8 +456,8 @@ class Trainer:
                 if cfg.test_every and u % cfg.test_every == 0:
                     m.update(self.greedy_test())
                     fuel = m["test/fuel_kg_mean"]
-                    # selected by the task mode's criterion: "aim" in mode aim_point, "paper" otherwise
-                    good = m["test/good_landing_aim" if self.test_env.criterion == "aim" else "test/good_landing"]
+                    # selected by the test preset's task-mode criterion (:func:`.outcome.criterion_of`)
+                    good = m["test/" + GOOD_LANDING_KEY[self.test_env.criterion]]
                     score = (good, -fuel if np.isfinite(fuel) else -1e9)
                     if self.best is None or score > self.best:
                         self.best = score

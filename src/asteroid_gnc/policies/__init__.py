@@ -81,7 +81,8 @@ def flight_config(policy: str, preset: str = "paper", overrides: dict | None = N
     and, for a trained policy, what it observed in training (:func:`observation_overrides`) where
     ``overrides`` do not set it. A trained policy flies in its own task mode whatever the preset: a
     ``task.target`` override that would give it another seeker raises ValueError."""
-    from ..config import make_config, with_overrides
+    from ..config import make_config
+    from ..overrides import with_overrides
     from .trained import seeker_kind
 
     sets = dict(overrides or {})
