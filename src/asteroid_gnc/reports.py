@@ -134,7 +134,7 @@ class Reproduction:
         how = {"greedy": "greedily (the paper's test)", "sample": "sampled (as trained)"}.get(
             act, "as the act column says"
         )
-        return f"Flown {how}, {c.episodes} episodes per cell.\n\n" + markdown_table(c, records, notes=notes)
+        return f"Flown {how}.\n\n" + markdown_table(c, records, notes=notes)
 
 
 def _cases(pairs, **common) -> list[dict]:
@@ -403,7 +403,7 @@ def _geometry(preset: str, episodes: int, seed: int, overrides: dict | None = No
         f"| {env.config.task.target} (`{preset}`{frame}) | {np.median(g.duration_s):.0f} | "
         f"{100 * np.mean(g.beacon_off_fixed_deg > half):.2f} | {100 * np.mean(g.beacon_off_realigned_deg > half):.2f} | "
         f"{g.beacon_off_realigned_deg.max():.1f} | {g.max_turn_deg.max():.2f} | {100 * np.mean(g.min_clearance_m < hull):.2f} | "
-        + ("- | - |" if env.hover else f"{100 * np.mean(elev < 20.0):.2f} | {elev.min():.1f} |")
+        + ("- | - |" if env.config.task.target == "hover" else f"{100 * np.mean(elev < 20.0):.2f} | {elev.min():.1f} |")
     )
 
 
@@ -476,7 +476,7 @@ def reproduce(
         wall = time.perf_counter() - t0
         cmd = f"asteroid-gnc reproduce --only {n} --episodes {episodes} --seed {seed}"
         text = (
-            f"# {n}\n\nMade by `{cmd}` ({episodes} episodes per row, float64, {wall:.0f} s on "
+            f"# {n}\n\nMade by `{cmd}` ({episodes} episodes per cell, float64, {wall:.0f} s on "
             f"{os.cpu_count()} CPU cores).\n\n{body}\n"
         )
         p = os.path.join(out_dir, f"{n}.md")
