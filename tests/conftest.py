@@ -103,6 +103,7 @@ LONG = {
     "tests/test_basilisk.py::test_observation_from": "Basilisk: our observation of its state, in two task modes",
     "tests/test_basilisk.py::test_command_flies": "Basilisk: the basilisk command on two episodes, and evaluate's",
     "tests/test_basilisk.py::test_gravity_difference": "Basilisk: its polyhedral field against ours",
+    "tests/physics/test_shapes.py::test_eros_gravity_against_basilisk": "Basilisk: its polyhedral field on Eros",
     # matrices: the quick tier keeps preset paper (both dtypes), one seed, the shipped compact policy
     **{
         f"tests/test_env.py::test_reset_and_step_every_preset[{p}-": "the preset matrix beyond paper"

@@ -72,3 +72,27 @@ def test_altered_file_and_unknown_name_are_refused(tmp_path, monkeypatch):
             shapes.load("bennu")
     finally:
         shapes._load.cache_clear()
+
+
+def test_eros_gravity_against_basilisk():
+    # Basilisk's PolyhedralGravityModel (an independent C++ implementation of Werner & Scheeres) on the same
+    # 1,708-face Eros mesh and GM, at points from just outside the body to 3 bounding radii: measured
+    # agreement ~1e-13 relative (both float64); within 1e-9
+    pg = pytest.importorskip("Basilisk.simulation.polyhedralGravityModel")
+    v, f = shapes.load("eros_1708")
+    rho = 2670.0
+    mu = gravity.G_SI * rho * float(P.volume(v, f))
+    model = pg.PolyhedralGravityModel()
+    model.xyzVertex = v.tolist()
+    model.orderFacet = (np.asarray(f) + 1).tolist()
+    model.muBody = mu
+    assert not model.initializeParameters()
+    rng = np.random.default_rng(3)
+    d = rng.normal(size=(64, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    R = float(np.linalg.norm(v, axis=1).max())
+    pts = d * R * rng.uniform(1.02, 3.0, (64, 1))
+    g_bsk = np.array([np.ravel(model.computeField(p.reshape(3, 1))) for p in pts])
+    g_ours = np.asarray(P.acceleration(v, f, rho, pts, dtype=np.float64))
+    rel = np.linalg.norm(g_ours - g_bsk, axis=1) / np.linalg.norm(g_bsk, axis=1)
+    assert rel.max() < 1e-9, rel.max()
