@@ -415,7 +415,76 @@ def policy_training(root: str = ROOT) -> str:
 
 
 #: name -> function(root) -> Markdown, for blocks ``<!-- include generated:NAME -->``
-GENERATORS = {"policy-contract": policy_contract, "policy-training": policy_training}
+
+#: the policies flown in Basilisk for docs/results.md: ``reports/basilisk/<policy>.json``, each written by
+#: :func:`_basilisk_cmd`
+BASILISK_POLICIES = ("aim", "compact")
+
+
+def _basilisk_cmd(name: str) -> str:
+    return (
+        f"asteroid-gnc basilisk --policy {name} --episodes 200 --seed 0 "
+        f"--json reports/basilisk/{name}.json --csv reports/basilisk/{name}.csv"
+    )
+
+
+def basilisk_table(root: str = ROOT) -> str:
+    """The shipped policies flown in Basilisk beside asteroid_gnc on the same episodes: both criteria,
+    failures by the policy's own criterion, terminal position and speed, fuel, and the per-episode
+    agreement of the two simulators; read from the ``asteroid-gnc basilisk --json`` files in
+    ``reports/basilisk/``."""
+    rows, agree, cmds = [], [], []
+    for name in BASILISK_POLICIES:
+        cmd = _basilisk_cmd(name)
+        rel = f"reports/basilisk/{name}.json"
+        path = os.path.join(root, rel)
+        if not os.path.isfile(path):
+            raise SyncError(f"{rel} is missing: {cmd}")
+        with open(path, encoding="utf-8") as f:
+            doc = json.load(f)
+        if (doc["policy"], doc["episodes"], doc["seed"]) != (name, 200, 0):
+            raise SyncError(f"{rel} is not the output of {cmd}")
+        crit = doc["criterion"]
+        for sim, label in (("basilisk", "Basilisk"), ("asteroid_gnc", "asteroid_gnc")):
+            s = doc[sim]
+            fails = s[f"failures_{crit}"]
+            fl = ", ".join(f"{k} {v}" for k, v in fails.items()) or "none"
+            pos, vel, fuel = s["terminal_position_cm"], s["terminal_velocity_cms"], s["fuel_kg"]
+            rows.append(
+                f"| `{name}` ({crit}) | {label} | {_ci(s, 'good_landing')} | {_ci(s, 'good_landing_aim')} | {fl} "
+                f"| {pos['mean']:.1f} / {pos['max']:.1f} | {vel['mean']:.1f} / {vel['max']:.1f} | {fuel['mean']:.3f} |"
+            )
+        a = doc["agreement"]
+        dr = a["terminal_position_difference_m"]
+        first = a["first_command_difference_step"]
+        first_txt = f"{first['median']:.0f} (min {first['min']:.0f})" if first else "-"
+        agree.append(
+            f"| `{name}` | {a['episodes']} | {dr['median']:.3f} / {dr['p90']:.3f} / {dr['max']:.3f} "
+            f"| {a['fuel_difference_kg']['mean']:+.4f} | {a['same_cause']} | {a[f'same_verdict_{crit}']} "
+            f"| {first_txt} |"
+        )
+        cmds.append(cmd)
+    st = doc["settings"]
+    return (
+        f"Basilisk {st['bsk_version']} (RK4 {st['bsk_dt_s']:g} s, `PolyhedralGravityModel` on {st['mesh_faces']} faces) "
+        f"beside asteroid_gnc (RK4 {st['dt_s']:g} s, exact ellipsoid), the same 200 episodes of seed 0 flown "
+        "greedily by the same flight software (`PolicyRuntime`); each policy in its own task mode and judged "
+        "by its own criterion (in brackets).\n\n"
+        "| policy (criterion) | simulator | good landing % (paper) [95 % CI] | good landing % (aim) [95 % CI] "
+        "| failures | position cm mean / max | speed cm/s mean / max | fuel kg mean |\n"
+        "|---|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n\n"
+        "Agreement per episode (terminal position difference between the simulators, fuel Basilisk - ours, "
+        "episodes with the same termination cause and the same verdict, the first 6 s guidance step whose "
+        "thruster command differs):\n\n"
+        "| policy | episodes | position difference m median / p90 / max | fuel difference kg mean | same cause "
+        "| same verdict | first differing command (median step) |\n|---|---|---|---|---|---|---|\n"
+        + "\n".join(agree)
+        + "\n\nWritten by `python -m asteroid_gnc.docs_sync` from the files in `reports/basilisk/`, each written by:"
+        "\n\n```\n" + "\n".join(cmds) + "\n```"
+    )
+
+
+GENERATORS = {"policy-contract": policy_contract, "policy-training": policy_training, "basilisk": basilisk_table}
 
 
 def main(argv: list[str] | None = None) -> int:
