@@ -21,9 +21,9 @@ os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
 
 import jax  # noqa: E402
 
-from asteroid_gnc.config import parse_value  # noqa: E402
 from asteroid_gnc.learning.config import PPOConfig  # noqa: E402
 from asteroid_gnc.learning.ppo import Learner  # noqa: E402
+from asteroid_gnc.overrides import parse_value  # noqa: E402
 
 
 def timed(f, *args, n=5):

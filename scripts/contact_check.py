@@ -65,7 +65,7 @@ def main():
     ap.add_argument("--act", default="greedy", choices=["greedy", "sample"])
     ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE")
     args = ap.parse_args()
-    from asteroid_gnc.config import parse_value
+    from asteroid_gnc.overrides import parse_value
 
     over = {k: parse_value(v) for k, v in (s.split("=", 1) for s in args.set)}
     env = Env(args.preset, **over)

@@ -10,9 +10,10 @@ import pytest
 
 from asteroid_gnc import cli
 from asteroid_gnc.campaign import CampaignError, campaign_names, load_campaign, run_campaign, write_tables
-from asteroid_gnc.config import make_config, with_overrides
+from asteroid_gnc.config import make_config
 from asteroid_gnc.env import Env
 from asteroid_gnc.evaluation import monte_carlo, summarize
+from asteroid_gnc.overrides import with_overrides
 from asteroid_gnc.policies import make_policy
 
 # its cells (200 and 300 s, small) are the configs of tests/test_distributed.py (2-episode blocks): one

@@ -65,13 +65,3 @@ def test_numbers_and_booleans_given_as_text():
         TaskConfig(time_limit_s=float("inf"))
     with pytest.raises(ValueError, match="c_range_m"):
         AsteroidConfig(c_range_m=(150.0, float("nan")))
-
-
-def test_the_names_read_from_config_are_the_overrides_module_s():
-    import asteroid_gnc.config as C
-    import asteroid_gnc.overrides as O
-
-    for name in C._IN_OVERRIDES:
-        assert getattr(C, name) is getattr(O, name)
-    with pytest.raises(AttributeError):
-        C.no_such_name  # noqa: B018

@@ -154,7 +154,8 @@ def load_campaign(name_or_path: str, episodes: int | None = None) -> Campaign:
 def campaign_from_dict(d: dict, path: str, episodes: int | None = None) -> Campaign:
     """Check a campaign given as a dict (the TOML file's keys and tables); ``path`` names it in messages
     (and in its table, when it is a file). ``episodes`` replaces its episode count."""
-    from .config import make_config, qualified_name
+    from .config import make_config
+    from .overrides import qualified_name
     from .policies import flight_config
 
     unknown = set(d) - _TOP

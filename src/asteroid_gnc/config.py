@@ -510,17 +510,3 @@ def make_config(preset: str = "paper", **overrides) -> EnvConfig:
 
         cfg = with_overrides(cfg, {k.replace("__", "."): v for k, v in overrides.items()})
     return cfg
-
-
-#: names that live in :mod:`.overrides`, still importable from here for modules not yet moved to it
-_IN_OVERRIDES = ("changed_fields", "coerce_field", "describe_fields", "field_docs", "field_names", "parse_value",
-                 "preset_label", "qualified_name", "with_overrides")  # fmt: skip
-
-
-def __getattr__(name):
-    """The :mod:`.overrides` function ``name`` (PEP 562: looked up only for names not defined here)."""
-    if name in _IN_OVERRIDES:
-        from . import overrides
-
-        return getattr(overrides, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -27,8 +27,9 @@ import time
 import numpy as np
 
 from .campaign import table_notes
-from .config import make_config, with_overrides
+from .config import make_config
 from .learning.checkpoint import atomic_write_bytes
+from .overrides import with_overrides
 
 #: The paper's Table 8 (5,000 episodes) and the authors' reference-code test (shared/notes).
 PAPER_TABLE8 = {
