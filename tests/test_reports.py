@@ -155,3 +155,11 @@ def test_a_site_cell_shows_no_floor_beside_a_virtual_seeker_cell_and_failures_ar
     assert site[4] == "n/a" and site[5] == "n/a [n/a, n/a]"
     assert aim[-1] == "contact 1, rate_limit 1, landed_speed 1, position 1"
     assert site[-1] == "contact 1, rate_limit 1, landed_speed 1"
+
+
+def test_summary_line_is_the_first_sentence_never_cut_mid_word():
+    from asteroid_gnc.reports import _first_sentence
+
+    long = "Recurrent against non-recurrent policies, " + "each word kept " * 20 + "to the end. Then more."
+    assert _first_sentence(long + "\n\n| table |") == long.split(". ")[0] + "."
+    assert _first_sentence("No full stop (e.g. 0.5) here") == "No full stop (e.g. 0.5) here"

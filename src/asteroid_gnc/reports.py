@@ -1,7 +1,5 @@
-"""The demo and the paper's experiments as reproducible Markdown reports.
-
-``asteroid-gnc demo``: the shipped ``paper`` policy flies 500 episodes of preset ``paper``; the
-results table is printed beside the paper's Table 8 and figures go to ``reports/demo/``.
+"""The paper's experiments as reproducible Markdown reports (the main job, ``asteroid-gnc demo``, is
+:mod:`.demo`; it uses :func:`beside_paper` from here).
 
 ``asteroid-gnc reproduce [--episodes N] [--only NAME ...]`` writes ``reports/<name>.md`` for each
 experiment of :data:`EXPERIMENTS` (its tables with 95 % Wilson intervals, the command that made it)
@@ -20,7 +18,7 @@ paper's Table 8 (:func:`beside_paper`); the navigation-floor and geometric-feasi
 from __future__ import annotations
 
 import os
-import shlex
+import re
 import sys
 import time
 
@@ -460,6 +458,13 @@ EXPERIMENTS = {
 }
 
 
+def _first_sentence(body: str) -> str:
+    """The report's first line up to its first full stop (whole words: the summary is never cut mid-word)."""
+    line = body.splitlines()[0] if body else ""
+    m = re.search(r"\.\s+(?=[A-Z`])", line)  # a full stop before the next sentence, not "e.g. 0.5"
+    return line if m is None else line[: m.start() + 1]
+
+
 def reproduce(
     out_dir: str = "reports", episodes: int = 5000, only: list[str] | None = None, seed: int = 0, progress: bool = True
 ) -> list[str]:
@@ -483,7 +488,7 @@ def reproduce(
         p = os.path.join(out_dir, f"{n}.md")
         atomic_write_bytes(p, text.encode())
         paths.append(p)
-        summary.append(f"- [{n}]({n}.md): {body.splitlines()[0][:140]}")
+        summary.append(f"- [{n}]({n}.md): {_first_sentence(body)}")
         print(f"wrote {p} ({wall:.0f} s)", file=sys.stderr)
     readme = os.path.join(out_dir, "README.md")
     old = {}
@@ -503,70 +508,3 @@ def reproduce(
     )
     paths.append(readme)
     return paths
-
-
-def demo(
-    policy: str = "compact", episodes: int = 500, seed: int = 0, out_dir: str = "reports/demo", progress: bool = True
-) -> str:
-    """Fly the shipped policy, print the table beside the paper's, write the figures."""
-    from .env import Env
-    from .evaluation import format_table, monte_carlo, record_episodes, summarize
-    from .figures import animate_episode, plot_asteroid_3d, plot_histograms, plot_trajectory
-    from .policies import make_policy
-
-    t0 = time.perf_counter()
-    from .policies import observation_overrides
-
-    env = Env("paper", **{"sim.dtype": "float64", **observation_overrides(policy)})
-    pol = make_policy(policy, env)
-    res = monte_carlo(env, pol, episodes, seed=seed, progress=progress, label="demo")
-    s = summarize(res)
-    T = env.config.task
-    mode = (
-        ""
-        if T.target == "site"
-        else f" task mode {T.target} (the policy's; platform re-aligned at {T.realign_deg:g} deg)"
-    )
-    print(
-        format_table(
-            s,
-            f"policy={policy} (sampled, as trained) preset=paper{mode} episodes={episodes} seed={seed} "
-            f"float64, {res['wall_s']:.1f} s (compile included)",
-        )
-    )
-    print()
-    print(beside_paper(s, "ours"))
-    from .policies.trained import TrainedPolicy
-
-    if isinstance(pol, TrainedPolicy):
-        g = summarize(monte_carlo(env, make_policy(policy, env, mode="greedy"), episodes, seed=seed, progress=False))
-        lo, hi = g["good_landing_ci95"]
-        alo, ahi = g["good_landing_aim_ci95"]
-        print(
-            f"\nThe same episodes flown greedily (a thruster fires where its network output > 0, the paper's test): good "
-            f"landing {g['good_landing_pct']:.2f} % [{lo:.2f}, {hi:.2f}] by criterion paper, "
-            f"{g['good_landing_aim_pct']:.2f} % [{alo:.2f}, {ahi:.2f}] by criterion aim, "
-            f"fuel {g['fuel_kg']['mean']:.2f} kg."
-        )
-    recs = record_episodes(env, pol, seed, range(8))
-    os.makedirs(out_dir, exist_ok=True)
-    paths = [
-        plot_trajectory(
-            recs[0], os.path.join(out_dir, "trajectory.png"), f"{policy}: episode 0 of seed {seed} ({recs[0]['cause']})"
-        ),
-        plot_histograms(res, os.path.join(out_dir, "histograms.png"), f"{policy}: {episodes} episodes"),
-        plot_asteroid_3d(
-            recs[0], recs[1:], os.path.join(out_dir, "asteroid.png"), f"{policy} on preset paper, seed {seed}"
-        ),
-        animate_episode(recs[0], os.path.join(out_dir, "episode.gif")),
-    ]
-    print(f"\nfigures: {', '.join(paths)}  (total {time.perf_counter() - t0:.0f} s)")
-    cmd = " ".join(shlex.quote(a) for a in sys.argv)
-    atomic_write_bytes(
-        os.path.join(out_dir, "README.md"),
-        (
-            f"# demo\n\nMade by `{cmd}`.\n\n{beside_paper(s)}\n\n![trajectory](trajectory.png)\n"
-            "![asteroid](asteroid.png)\n![episode](episode.gif)\n![histograms](histograms.png)\n"
-        ).encode(),
-    )
-    return out_dir
