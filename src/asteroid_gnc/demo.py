@@ -4,7 +4,7 @@ Two shipped policies fly the same held-out episodes, each in its own task mode a
 thruster fires where its network output > 0, the paper's test), and each is judged by both landing
 criteria:
 
-- ``aim``: the policy that meets the paper's stated goal, to come to rest within 1 m of the point
+- ``aim``: the policy that flies to the paper's stated goal, to come to rest within 1 m of the point
   d = 10 m above the site (task mode ``aim_point``: the concept of operations' virtual seeker, preset
   ``aim-point``);
 - ``compact``: the paper's own experiment, homing on the beacon at the site (task mode ``site``,
