@@ -53,14 +53,20 @@ class ApproachGeometry(NamedTuple):
     min_clearance_m: np.ndarray  # (n,) smallest clearance of the centre of mass above the surface
 
 
-def parallel_approach(env: Env, episodes: int, seed: int, realign_deg: float = 30.0) -> ApproachGeometry:
-    """Per-episode geometry of the parallel-navigation approach of ``env``'s episodes (see module)."""
+def _reference_path(env: Env, episodes: int):
+    """The kinematic approach's settings: (config, guidance period [s], integration step [s], reference
+    speed v0 [m/s], its time constant tau [s], the range at which it stops [m]: 0.5 m from a virtual
+    target, else the target offset d). Refuses ``episodes`` < 1."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     cfg = env.config
-    period, dt = cfg.sim.guidance_period_s, cfg.sim.dt_s
-    v0, tau = cfg.reward.v0_ms, cfg.reward.tau_s
     stop = 0.5 if env.virtual else cfg.task.target_offset_m
+    return cfg, cfg.sim.guidance_period_s, cfg.sim.dt_s, cfg.reward.v0_ms, cfg.reward.tau_s, stop
+
+
+def parallel_approach(env: Env, episodes: int, seed: int, realign_deg: float = 30.0) -> ApproachGeometry:
+    """Per-episode geometry of the parallel-navigation approach of ``env``'s episodes (see module)."""
+    cfg, period, dt, v0, tau, stop = _reference_path(env, episodes)
     n_max = env.max_steps
     cos_realign = np.cos(np.radians(realign_deg))
     zero = jnp.zeros(env.n_thrusters, env.dtype)
@@ -211,12 +217,7 @@ def thrust_feasibility(env: Env, episodes: int, seed: int) -> ThrustFeasibility:
     removing the start's velocity mismatch with the path (a transient a policy may spread out), the
     torque the centre-of-mass offset adds to every burn, and the on/off quantization of the commands.
     """
-    if episodes < 1:
-        raise ValueError(f"episodes must be >= 1, got {episodes}")
-    cfg = env.config
-    period, dt = cfg.sim.guidance_period_s, cfg.sim.dt_s
-    v0, tau = cfg.reward.v0_ms, cfg.reward.tau_s
-    stop = 0.5 if env.virtual else cfg.task.target_offset_m
+    cfg, period, dt, v0, tau, stop = _reference_path(env, episodes)
     n_sub = int(round(period / dt))
     dirs = jnp.asarray(env.model.directions, env.dtype)  # (k, 3) thrust directions, body frame
     base = jax.random.PRNGKey(seed)
