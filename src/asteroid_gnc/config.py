@@ -76,6 +76,13 @@ def _check_num(section, name, value, lo=None, hi=None, strict_lo=False):
         raise _err(section, name, value, f"must be <= {hi}")
 
 
+def _check_int(section, name, value, lo=None, hi=None):
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise _err(section, name, value, "expected a whole number")
+    if (lo is not None and value < lo) or (hi is not None and value > hi):
+        raise _err(section, name, value, f"must be in [{lo}, {hi}]")
+
+
 def _check_bool(section, name, value):
     if not isinstance(value, bool):
         raise _err(section, name, value, "expected True or False")
@@ -101,6 +108,21 @@ class AsteroidConfig:
     spin_model: str = "torque_free"  # "torque_free" (physical) or "paper" (Sawai formula)
     gravity_model: str = "ellipsoid"  # "ellipsoid" or "point_mass"
     srp_max_ms2: float = 100e-6  # SRP acceleration, each inertial axis U(+-max) [m/s^2] (Table 4)
+    shape: str = "ellipsoid"  # "ellipsoid" (Table 4), a shipped shape model (physics.shapes.names()) or
+    #                           "irregular" (a bank of random bodies); a mesh body's gravity is the
+    #                           polyhedron's and its surface the mesh (physics.mesh)
+    shape_size_range_m: tuple | None = None  # mesh body: longest semi-extent ~ U(min, max) [m] (None: a
+    #                                          shape model's true size; required for "irregular")
+    spin_axis: str = "nutation"  # "nutation": w0 at the drawn nutation from the body x axis (Table 4);
+    #                              "short": principal-axis rotation about the body z axis (greatest inertia)
+    irregular_bodies: int = 64  # "irregular": bodies in the bank, one drawn per episode
+    irregular_seed: int = 0  # "irregular": seed of the bank (a held-out bank: another seed)
+    irregular_level: int = 3  # "irregular": icosphere level of each body (3: 1,280 faces)
+    irregular_amplitude: float = 0.12  # "irregular": r.m.s. relative radius perturbation
+    irregular_degree: int = 4  # "irregular": highest harmonic degree of the perturbation
+    irregular_axis_ratio_range: tuple = (0.5, 1.0)  # "irregular": c/a ~ U(min, max), b/a ~ U(c/a, 1)
+    site_candidates: int = 16  # mesh body: area-uniform site candidates drawn, the first reachable kept
+    site_corridor_m: float = 200.0  # mesh body: a site is reachable if this far along its normal is clear
 
     def __post_init__(self):
         s = "asteroid"
@@ -121,6 +143,38 @@ class AsteroidConfig:
         _check_choice(s, "spin_model", self.spin_model, ("torque_free", "paper"))
         _check_choice(s, "gravity_model", self.gravity_model, ("ellipsoid", "point_mass"))
         _check_num(s, "srp_max_ms2", self.srp_max_ms2, lo=0.0)
+        from .physics import shapes  # the shipped shape models' names
+
+        _check_choice(s, "shape", self.shape, ("ellipsoid", "irregular", *shapes.names()))
+        if self.shape_size_range_m is not None:
+            _check_range(s, "shape_size_range_m", self.shape_size_range_m, lo=1.0, hi=1e5)
+        if self.shape == "irregular" and self.shape_size_range_m is None:
+            raise _err(s, "shape_size_range_m", None, "required with shape 'irregular' (the bodies have unit size)")
+        _check_choice(s, "spin_axis", self.spin_axis, ("nutation", "short"))
+        _check_int(s, "irregular_bodies", self.irregular_bodies, lo=1, hi=4096)
+        _check_int(s, "irregular_seed", self.irregular_seed, lo=0, hi=2**31 - 1)
+        _check_int(s, "irregular_level", self.irregular_level, lo=1, hi=5)
+        _check_num(s, "irregular_amplitude", self.irregular_amplitude, lo=0.0, hi=0.3)
+        _check_int(s, "irregular_degree", self.irregular_degree, lo=1, hi=8)
+        _check_range(s, "irregular_axis_ratio_range", self.irregular_axis_ratio_range, lo=0.2, hi=1.0)
+        _check_int(s, "site_candidates", self.site_candidates, lo=1, hi=256)
+        _check_num(s, "site_corridor_m", self.site_corridor_m, lo=1.0, hi=1e5)
+
+    @property
+    def mesh(self) -> bool:
+        """True for a mesh body (a shape model or the irregular bank), False for the ellipsoid."""
+        return self.shape != "ellipsoid"
+
+    def irregular_key(self) -> tuple:
+        """The irregular bank's parameters, as :func:`.physics.mesh.bank_for` takes them."""
+        return (
+            self.irregular_bodies,
+            self.irregular_seed,
+            self.irregular_level,
+            self.irregular_amplitude,
+            self.irregular_degree,
+            tuple(self.irregular_axis_ratio_range),
+        )
 
     @property
     def prolate(self) -> bool:
@@ -223,9 +277,13 @@ class InitialConditionConfig:
     body_rate_max_rads: float = 0.05  # each body rate U(+-max) [rad/s]
     open_loop_burn_s: float = 10.0  # burn before the first observation [s]
     open_loop_thrusters: tuple = (11, 12)  # 1-based thrusters fired in the burn (+Z face: push -Z)
+    approach_axis: str = "radial"  # the offset angle's axis: "radial" (Table 3: the radial line through
+    #                                the site) or "normal" (the site's outward normal; with a mesh body the
+    #                                start is also redrawn, up to 8 times, until it sees the target)
 
     def __post_init__(self):
         s = "initial"
+        _check_choice(s, "approach_axis", self.approach_axis, ("radial", "normal"))
         _check_range(s, "range_m", self.range_m, lo=0.0, strict_lo=True)
         _check_range(s, "offset_angle_deg", self.offset_angle_deg, lo=0.0, hi=90.0)
         _check_range(s, "heading_error_deg", self.heading_error_deg, lo=0.0, hi=180.0)
@@ -488,6 +546,46 @@ def _reference_code() -> EnvConfig:
     )
 
 
+#: Itokawa's rotation (shapes README: period 12.132 h, principal-axis rotation about the shortest axis)
+ITOKAWA_SPIN_RADS = 2.0 * math.pi / (12.132 * 3600.0)
+
+
+def _mesh_preset(preset: str, shape: str, **asteroid) -> EnvConfig:
+    # the concept of operations (aim point) on a mesh body: the approach starts about the site's
+    # normal (a radial line may run through another part of a non-convex body)
+    c = _aim_point()
+    return dataclasses.replace(
+        c,
+        preset=preset,
+        asteroid=dataclasses.replace(c.asteroid, shape=shape, **asteroid),
+        initial=dataclasses.replace(c.initial, approach_axis="normal"),
+    )
+
+
+def _itokawa() -> EnvConfig:
+    # 25143 Itokawa at its true size (535 x 294 x 209 m), bulk density 1.9 g/cm^3, rotating about its
+    # shortest (greatest-inertia) axis with its 12.132 h period (shapes README)
+    return _mesh_preset(
+        "itokawa",
+        "itokawa_4998",
+        density_range_kgm3=(1900.0, 1900.0),
+        spin_rate_range_rads=(ITOKAWA_SPIN_RADS, ITOKAWA_SPIN_RADS),
+        spin_axis="short",
+    )
+
+
+def _eros_shaped() -> EnvConfig:
+    # 433 Eros's shape (7,790 faces) scaled to the paper's size range (longest semi-extent 150-300 m,
+    # as a of Table 4), with the paper's density and spin ranges
+    return _mesh_preset("eros-shaped", "eros_7790", shape_size_range_m=(150.0, 300.0))
+
+
+def _irregular() -> EnvConfig:
+    # random irregular bodies (a bank of 64 perturbed triaxial ellipsoids, 1,280 faces each), the
+    # paper's size, density and spin ranges
+    return _mesh_preset("irregular", "irregular", shape_size_range_m=(150.0, 300.0))
+
+
 PRESETS = {
     "paper": _paper,
     "paper-train": _paper_train,
@@ -496,6 +594,9 @@ PRESETS = {
     "reference-code": _reference_code,
     "aim-point": _aim_point,
     "hover": _hover,
+    "itokawa": _itokawa,
+    "eros-shaped": _eros_shaped,
+    "irregular": _irregular,
 }
 
 

@@ -203,7 +203,7 @@ class Env:
             landed = self._landed_c(xc[0], params).astype(jnp.int32)
         if not self.config.task.surface_contact:
             return landed
-        touch = dynamics.hull_level_c(self.model, params.phys, xc[0], xc[2], xc[5], xc[4]) <= 1.0
+        touch = dynamics.hull_touches_c(self.model, params.phys, xc[0], xc[2], xc[5], xc[4])
         return jnp.where(touch, 2, landed).astype(jnp.int32)
 
     def _propagate(self, t, x, thrust, params, n):

@@ -255,6 +255,15 @@ def _episode_columns(env: Env, state: EnvState, params: EpisodeParams, ret: jax.
             "param/nav_floor_m": navigation_floor_m(p.att_err_A, p.target_rel_A, p.r_bias, p.a_bias, dcm_AP),
             "param/nav_floor_range_m": navigation_floor_m(p.att_err_A, p.target_rel_A, p.r_bias),
         }
+    if env.config.asteroid.mesh:  # which body, its size, and whether its site could be reached
+        floor.update(
+            {
+                "param/shape_index": p.phys.shape_index,
+                "param/shape_scale_m": p.phys.shape_scale,
+                "param/site_reachable": p.site_reachable,
+                "param/site_rejected": p.site_rejected,
+            }
+        )
     return {
         **floor,
         **m,
@@ -551,14 +560,32 @@ def _thrust_summary(results: dict, position_limit_m: float, thrust_feasible) -> 
     }
 
 
+def _site_summary(results: dict) -> dict:
+    """Mesh bodies: ``site_unreachable_episodes`` (every candidate site unreachable, physics.mesh) and
+    ``site_rejected_pct``, the share of area-uniform candidates rejected as unreachable (an estimate of
+    the share of the surface a lander cannot reach)."""
+    if "param/site_reachable" not in results:
+        return {}
+    ok = np.asarray(results["param/site_reachable"], bool)
+    rej = np.asarray(results["param/site_rejected"], np.int64)
+    draws = int(rej.sum() + ok.sum())
+    return {
+        "site_unreachable_episodes": int((~ok).sum()),
+        "site_rejected_pct": 100.0 * float(rej.sum()) / max(draws, 1),
+    }
+
+
 def _floor_summary(results: dict, position_limit_m: float) -> dict:
     if "param/nav_floor_m" not in results:
         return {}
     feasible = np.asarray(results["param/nav_floor_m"]) < position_limit_m
+    if "param/site_reachable" in results:  # a site no lander can reach is not feasible either
+        feasible = feasible & np.asarray(results["param/site_reachable"], bool)
     nf = int(feasible.sum())
     k = int(np.sum(np.asarray(results["good_landing_aim"], bool) & feasible))
     lo, hi = wilson_interval(k, nf)
     return {
+        **_site_summary(results),
         "floor_feasible_pct": 100.0 * nf / feasible.size,
         "floor_feasible_episodes": nf,
         "good_landing_aim_of_feasible_pct": 100.0 * k / nf if nf else float("nan"),
@@ -600,6 +627,11 @@ def format_table(s: dict, title: str = "") -> str:
         lines.append(
             f"{'Good Landing, aim, of feasible (%)':34s} {s['good_landing_aim_of_feasible_pct']:10.2f}   "
             f"95% CI [{lo:.2f}, {hi:.2f}]   (navigation floor < 1 m in {s['floor_feasible_pct']:.2f} %)"
+        )
+    if "site_rejected_pct" in s:
+        lines.append(
+            f"Sites: {s['site_rejected_pct']:.2f} % of the area-uniform candidates unreachable (rejected, redrawn); "
+            f"{s['site_unreachable_episodes']} episodes with no reachable candidate (counted infeasible)"
         )
     lines.append("Termination causes: " + ", ".join(f"{c} {k}" for c, k in s["causes"].items()))
     if "failures_aim" in s:

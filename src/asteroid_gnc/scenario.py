@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .config import EnvConfig
-from .physics import asteroid, gravity, vec
+from .physics import asteroid, gravity, mesh, vec
 from .physics import quaternion as quat
 from .physics.dynamics import PhysParams, PhysState
 
@@ -47,6 +47,8 @@ class EpisodeParams(NamedTuple):
     arrive_axis_A: jax.Array  # (3,) unit normal of the arrival plane through the target, in A (aim point: n_A)
     att_err_A: jax.Array  # (3,) uploaded asteroid attitude error, rotation vector in A [rad]
     spin_err: jax.Array  # () uploaded spin-rate error, relative
+    site_rejected: jax.Array  # () int32: mesh body: site candidates rejected as unreachable (0: ellipsoid)
+    site_reachable: jax.Array  # () bool: mesh body: the site kept is reachable (physics.mesh; True: ellipsoid)
 
 
 def box_muller(u_a: jax.Array, u_b: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -122,27 +124,84 @@ def surface_point_uniform(
     return p, n / vec.norm(n)
 
 
+def mesh_bank(cfg: EnvConfig) -> mesh.MeshBank:
+    """The mesh bank of ``cfg.asteroid.shape`` (a mesh body)."""
+    A = cfg.asteroid
+    return mesh.bank_for(A.shape, A.irregular_key() if A.shape == "irregular" else ())
+
+
+def mesh_faces_A(cfg: EnvConfig, params: EpisodeParams) -> jax.Array:
+    """The episode's mesh body's faces (F, 3, 3) in A [m] (vertex k of face f at [f, k])."""
+    bank = mesh_bank(cfg)
+    dt = params.site_A.dtype
+    verts = jnp.asarray(bank.vertices, dt)
+    v = verts[0] if bank.size == 1 else verts[params.phys.shape_index]
+    return v[jnp.asarray(bank.faces)] * params.phys.shape_scale
+
+
+def _sample_mesh_body(U: UniformBlock, cfg: EnvConfig, dt):
+    """(index, scale s [m], semi-extents (3,) [m], GM [m^3/s^2], J/M (3,) [m^2], density, site, normal,
+    rejected, reachable) of a mesh body: a bank body drawn uniformly, its longest semi-extent
+    s ~ U(``asteroid.shape_size_range_m``) (or a shape model's true size), its density from the
+    config's range, a site by :func:`.physics.mesh.sample_site`."""
+    A = cfg.asteroid
+    bank = mesh_bank(cfg)
+    idx = jnp.minimum(jnp.floor(U(0.0, bank.size)), bank.size - 1).astype(jnp.int32)
+    pick = lambda a: jnp.asarray(a, dt)[idx]  # noqa: E731
+    scale = pick(bank.unit_m) if A.shape_size_range_m is None else U(*A.shape_size_range_m)
+    rho = U(*A.density_range_kgm3)
+    mu = gravity.G_SI * rho * pick(bank.volume) * scale**3 if A.mu_range_m3s2 is None else U(*A.mu_range_m3s2)
+    verts = jnp.asarray(bank.vertices, dt)[idx] * scale
+    tri = verts[jnp.asarray(bank.faces)]
+    site, normal, rejected, reachable = mesh.sample_site(
+        U, tri, pick(bank.area), A.site_candidates, jnp.asarray(A.site_corridor_m, dt)
+    )
+    return (
+        idx,
+        scale,
+        pick(bank.semi_extent) * scale,
+        mu,
+        pick(bank.j_per_mass) * scale**2,
+        rho,
+        site,
+        normal,
+        rejected,
+        reachable,
+    )
+
+
 def sample_params(key: jax.Array, cfg: EnvConfig) -> EpisodeParams:
     """Draw one episode's asteroid, site, spacecraft, failure and sensor biases."""
     dt = jnp.dtype(cfg.sim.dtype)
     A, S, Z = cfg.asteroid, cfg.spacecraft, cfg.sensors
-    U = UniformBlock(key, 32 + 4 * _N_SITE_CANDIDATES, dt)
-    c = U(*A.c_range_m)
-    b = c if A.b_equals_c else U(c, A.b_max_m)
-    a = U(b, A.a_max_m)
-    axes = jnp.stack([a, b, c])
-    rho = U(*A.density_range_kgm3)
-    mu = gravity.ellipsoid_mu(axes, rho) if A.mu_range_m3s2 is None else U(*A.mu_range_m3s2)
+    if A.mesh:
+        U = UniformBlock(key, 40 + 3 * A.site_candidates, dt)
+        shape_idx, shape_scale, axes, mu, j_ast, rho, site, normal, site_rejected, site_reachable = _sample_mesh_body(
+            U, cfg, dt
+        )
+    else:
+        U = UniformBlock(key, 32 + 4 * _N_SITE_CANDIDATES, dt)
+        c = U(*A.c_range_m)
+        b = c if A.b_equals_c else U(c, A.b_max_m)
+        a = U(b, A.a_max_m)
+        axes = jnp.stack([a, b, c])
+        rho = U(*A.density_range_kgm3)
+        mu = gravity.ellipsoid_mu(axes, rho) if A.mu_range_m3s2 is None else U(*A.mu_range_m3s2)
+        j_ast = asteroid.inertia_per_mass(axes)
+        shape_idx, shape_scale = jnp.zeros((), jnp.int32), jnp.ones((), dt)
+        site_rejected, site_reachable = jnp.zeros((), jnp.int32), jnp.ones((), bool)
     w0 = U(*A.spin_rate_range_rads)
     nut = jnp.deg2rad(U(*A.nutation_range_deg))
     phase = U(-np.pi, np.pi)
-    j_ast = asteroid.inertia_per_mass(axes)
     if A.spin_model == "paper":
         w_A0, _ = asteroid.paper_rate(jnp.zeros((), dt), w0, nut, phase, j_ast)
+    elif A.spin_axis == "short":  # principal-axis rotation about z, the axis of greatest inertia
+        w_A0 = jnp.stack([jnp.zeros_like(w0), jnp.zeros_like(w0), w0])
     else:
         w_A0 = asteroid.initial_rate_torque_free(w0, nut, phase)
     srp = U(-A.srp_max_ms2, A.srp_max_ms2, (3,))
-    site, normal = surface_point_uniform(None, axes, U)
+    if not A.mesh:
+        site, normal = surface_point_uniform(None, axes, U)
     m0 = U(*S.mass_range_kg)
     com0 = U(-S.com_offset_max_m, S.com_offset_max_m, (3,))
     k = S.n_thrusters
@@ -184,6 +243,8 @@ def sample_params(key: jax.Array, cfg: EnvConfig) -> EpisodeParams:
         m0=m0,
         com0_B=com0,
         thrust_max_N=thrust,
+        shape_index=shape_idx,
+        shape_scale=shape_scale,
     )
     return EpisodeParams(
         phys=phys,
@@ -202,6 +263,8 @@ def sample_params(key: jax.Array, cfg: EnvConfig) -> EpisodeParams:
         arrive_axis_A=axis_arrive,
         att_err_A=att_err,
         spin_err=spin_err,
+        site_rejected=site_rejected,
+        site_reachable=site_reachable,
     )
 
 
@@ -214,9 +277,18 @@ def sample_initial_state(
     U = U if U is not None else UniformBlock(key, 12, dt)
     deg = lambda lo_hi: jnp.deg2rad(U(lo_hi[0], lo_hi[1]))  # noqa: E731
     azi = lambda: U(-np.pi, np.pi)  # noqa: E731
-    r_at = params.site_A / vec.norm(params.site_A)
-    r_ts = cone_direction(r_at, deg(I.offset_angle_deg), azi())
+    r_at = params.normal_A if I.approach_axis == "normal" else params.site_A / vec.norm(params.site_A)
+    theta, phi = deg(I.offset_angle_deg), azi()
     rng = U(*I.range_m)
+    if cfg.asteroid.mesh:  # the first of 8 starts (azimuth turned by 45 deg, offset shrunk) that sees the target
+        tri = mesh_faces_A(cfg, params)
+        target = params.site_A + params.target_rel_A
+        k = jnp.arange(8, dtype=dt)
+        dirs = jax.vmap(lambda kk: cone_direction(r_at, theta * (1.0 - kk / 8.0), phi + kk * (np.pi / 4)))(k)
+        clear = jax.vmap(lambda u: ~mesh.segment_hits_mesh(tri, params.site_A + rng * u, target))(dirs)
+        r_ts = dirs[jnp.where(jnp.any(clear), jnp.argmax(clear), 7)]
+    else:
+        r_ts = cone_direction(r_at, theta, phi)
     r_A = params.site_A + rng * r_ts
     v_dir = cone_direction(-r_ts, deg(I.heading_error_deg), azi())
     v_A = U(*I.speed_ms) * v_dir

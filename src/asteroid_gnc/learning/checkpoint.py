@@ -340,13 +340,36 @@ def tree_to_arrays(tree) -> dict:
     return {jax.tree_util.keystr(p): np.asarray(v) for p, v in leaves}
 
 
+#: episode fields added after checkpoints were first written, and their value for the ellipsoid (the
+#: only body such checkpoints can hold): a run saved before them resumes with these filled in
+ADDED_EPISODE_FIELDS = {
+    ".phys.shape_index": 0,
+    ".phys.shape_scale": 1.0,
+    ".site_rejected": 0,
+    ".site_reachable": True,
+}
+
+
+def _fill_added_fields(arrays: dict, leaves, names) -> dict:
+    added = {}
+    for (_, ref), n in zip(leaves, names):
+        if n in arrays:
+            continue
+        for suffix, value in ADDED_EPISODE_FIELDS.items():
+            if n.endswith(suffix) and n[: -len(suffix)] + ".w_A0" in arrays:
+                added[n] = np.full(tuple(ref.shape), value, dtype=ref.dtype)
+    return {**arrays, **added} if added else arrays
+
+
 def arrays_to_tree(arrays: dict, template, path: str = "<file>"):
     """Rebuild a pytree shaped like ``template`` from :func:`tree_to_arrays` output, checking that
-    the names, shapes and dtypes agree exactly."""
+    the names, shapes and dtypes agree exactly (the episode fields of :data:`ADDED_EPISODE_FIELDS`,
+    absent from files written before them, are filled with their ellipsoid values)."""
     import jax
 
     leaves, treedef = jax.tree_util.tree_flatten_with_path(template)
     names = [jax.tree_util.keystr(p) for p, _ in leaves]
+    arrays = _fill_added_fields(arrays, leaves, names)
     missing = [n for n in names if n not in arrays]
     extra = [n for n in arrays if n not in set(names)]
     if missing or extra:

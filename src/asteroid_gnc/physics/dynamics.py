@@ -30,7 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import asteroid, contact, gravity, spacecraft
+from . import asteroid, contact, gravity, mesh, polyhedron, spacecraft
 from . import components as C
 
 
@@ -57,6 +57,8 @@ class PhysParams(NamedTuple):
     m0: jax.Array  # () initial spacecraft mass [kg]
     com0_B: jax.Array  # (3,) initial centre of mass from the cube centre [m]
     thrust_max_N: jax.Array  # (k,) available thrust per thruster (failure applied) [N]
+    shape_index: jax.Array  # () int32: the body of the model's mesh bank (0 for the ellipsoid)
+    shape_scale: jax.Array  # () mesh body: its size s, the bank body's unit length [m] (1 for the ellipsoid)
 
 
 @dataclass(frozen=True)
@@ -67,8 +69,9 @@ class Model:
     side_m: float
     tank_m: tuple  # (3,) fuel feed point [m]
     isp_g0: float  # Isp * g_ref [m/s]
-    gravity: str  # "prolate", "general" or "point_mass"
+    gravity: str  # "prolate", "general", "point_mass" or "polyhedron" (a mesh body)
     spin_model: str  # "torque_free" or "paper"
+    mesh: mesh.MeshBank | None = None  # the mesh bodies (asteroid.shape), None for the ellipsoid
 
     @property
     def directions(self) -> np.ndarray:
@@ -83,6 +86,9 @@ class Model:
     def from_config(cls, cfg) -> Model:
         a = cfg.asteroid
         g = "point_mass" if a.gravity_model == "point_mass" else ("prolate" if a.prolate else "general")
+        bank = mesh.bank_for(a.shape, a.irregular_key() if a.shape == "irregular" else ()) if a.mesh else None
+        if bank is not None and g != "point_mass":
+            g = "polyhedron"
         sc = cfg.spacecraft
         return cls(
             positions_m=tuple(map(tuple, sc.thruster_positions_m)),
@@ -91,7 +97,15 @@ class Model:
             isp_g0=float(sc.isp_s * sc.g_ref_ms2),
             gravity=g,
             spin_model=a.spin_model,
+            mesh=bank,
         )
+
+    def mesh_tables(self, p: PhysParams, dtype) -> polyhedron.Polyhedron:
+        """The episode's body's :class:`.polyhedron.Polyhedron` tables at unit size (a mesh model)."""
+        tables = self.mesh.tables(dtype)
+        if self.mesh.size == 1:
+            return jax.tree.map(lambda a: jnp.asarray(a[0]), tables)
+        return jax.tree.map(lambda a: jnp.asarray(a)[p.shape_index], tables)
 
 
 class _StepConst(NamedTuple):
@@ -113,6 +127,9 @@ class _StepConst(NamedTuple):
     F_B: tuple  # body force [N] (thrust held over the step)
     L_geo: tuple  # torque about the cube centre [N m]
     m_dot: jax.Array  # [kg/s]
+    poly: polyhedron.Polyhedron | None = None  # mesh body: the body's tables at unit size
+    scale: jax.Array | None = None  # mesh body: its size s [m]
+    grho: jax.Array | None = None  # mesh body: G rho = mu / (s^3 vol) [1/s^2]
 
 
 def _step_const(model: Model, p: PhysParams, thrust_N) -> _StepConst:
@@ -127,6 +144,13 @@ def _step_const(model: Model, p: PhysParams, thrust_N) -> _StepConst:
     j0 = p.m0 * model.side_m**2 / 6.0  # paper Eq. inertia_tensor for a cube: m/12 (s^2 + s^2)
     P0 = C.sym_parallel_axis(com0)
     J_O0 = tuple((j0 if i < 3 else 0.0) + p.m0 * P0[i] for i in range(6))
+    poly = scale = grho = None
+    if model.mesh is not None:
+        dt = jnp.result_type(p.mu)
+        poly = model.mesh_tables(p, dt)
+        scale = p.shape_scale
+        vol = jnp.asarray(model.mesh.volume, dt)[p.shape_index]
+        grho = p.mu / (vol * scale**3)
     return _StepConst(
         a2=ax[0] ** 2,
         b2=ax[1] ** 2,
@@ -144,6 +168,9 @@ def _step_const(model: Model, p: PhysParams, thrust_N) -> _StepConst:
         F_B=F_B,
         L_geo=L_geo,
         m_dot=-sum(T) / model.isp_g0,
+        poly=poly,
+        scale=scale,
+        grho=grho,
     )
 
 
@@ -152,6 +179,11 @@ def _gravity_c(model: Model, k: _StepConst, r):
         return gravity.point_mass_components(*r, k.mu)
     if model.gravity == "prolate":
         return gravity.prolate_components(*r, k.a2, k.c2, k.mu)
+    if model.gravity == "polyhedron":  # g(s V, r) = s g(V, r / s) (Werner & Scheeres, module polyhedron)
+        ru = jnp.stack(r, axis=-1).reshape(-1, 3) / jnp.reshape(k.scale, (-1, 1))
+        ev, _, fv, _, _ = polyhedron._block_terms(k.poly, ru)  # (3, B) each
+        g = tuple((-k.grho * k.scale) * (ev[i] - fv[i]) for i in range(3))
+        return tuple(c.reshape(jnp.shape(r[0])) for c in g)
     return gravity.general_components(*r, k.a2, k.b2, k.c2, k.mu)
 
 
@@ -298,6 +330,33 @@ def hull_level_c(model: Model, params: PhysParams, r, q_BN, q_AN, m):
     inv_m = 1.0 / m
     r_com = tuple((params.m0 * params.com0_B[..., i] - burnt * model.tank_m[i]) * inv_m for i in range(3))
     return contact.hull_level_c(C.unstack(params.axes_m), r, dcm_AB, r_com, model.side_m)
+
+
+def hull_touches_c(model: Model, params: PhysParams, r, q_BN, q_AN, m):
+    """True where the hull touches the asteroid (component form, as :func:`hull_level_c`): the
+    ellipsoid's ``f_min <= 1`` (:mod:`.contact`), or, for a mesh body, a face meeting the cube or the
+    cube's centre inside the body (:func:`.mesh.box_touches_mesh`)."""
+    if model.mesh is None:
+        return hull_level_c(model, params, r, q_BN, q_AN, m) <= 1.0
+    C_NA, C_NB = C.dcm(q_AN), C.dcm(q_BN)
+    dcm_AB = jnp.stack(
+        [
+            jnp.stack([C_NA[0][i] * C_NB[0][j] + C_NA[1][i] * C_NB[1][j] + C_NA[2][i] * C_NB[2][j] for j in range(3)])
+            for i in range(3)
+        ]
+    )
+    r_com = com_offset_B(model, params, m)
+    centre = jnp.stack(r) - dcm_AB @ r_com
+    poly = model.mesh_tables(params, jnp.result_type(params.mu))
+    s = params.shape_scale
+    tri = jnp.moveaxis(poly.face_v, 0, 1)  # (F, 3, 3) at unit size
+    # in units of the body's size: the cube's half side is (side / 2) / s
+    return mesh.box_touches_mesh(tri, poly, centre / s, dcm_AB, 0.5 * model.side_m / s)
+
+
+def hull_touches(model: Model, params: PhysParams, r_A, q_BN, q_AN, m):
+    """Array form of :func:`hull_touches_c` (r_A (3,), quaternions (4,), m ())."""
+    return hull_touches_c(model, params, C.unstack(r_A), C.unstack(q_BN), C.unstack(q_AN), m)
 
 
 def hull_level(model: Model, params: PhysParams, r_A, q_BN, q_AN, m):
