@@ -296,3 +296,32 @@ def test_itokawa_sites_lie_on_the_mesh_with_clear_aim_points():
         aim = site + env.config.task.target_offset_m * nrm
         assert float(polyhedron.solid_angle_sum(poly, None, aim)) < 1e-6  # the aim point is outside
     assert float(np.mean(np.asarray(p.site_reachable))) > 0.99
+
+
+@pytest.mark.parametrize("preset", ["itokawa", "eros-shaped", "irregular"])
+def test_near_faces_cover_every_face_a_hull_can_touch(preset):
+    # the contact test gives the full separating-axis test to the NEAR_FACES faces nearest the hull;
+    # exact while fewer faces come within the hull's circumradius (half-diagonal + centre-of-mass
+    # offset) of its centre: checked at 2,000 points within 3 m of the surface of the smallest bodies
+    import asteroid_gnc
+    from asteroid_gnc import scenario
+    from asteroid_gnc.config import make_config
+    from asteroid_gnc.env import Env
+
+    asteroid_gnc.enable_x64()
+    lo = make_config(preset).asteroid.shape_size_range_m
+    over = {} if lo is None else {"asteroid__shape_size_range_m": (lo[0], lo[0])}
+    env = Env(make_config(preset, **over))
+    cfg = env.config
+    radius = 0.5 * 3**0.5 * cfg.spacecraft.side_m + 3**0.5 * cfg.spacecraft.com_offset_max_m
+    rng = np.random.default_rng(0)
+    worst = 0
+    for k in range(4):
+        p = env.sample_params(jax.random.PRNGKey(k))
+        tri = scenario.mesh_faces_A(cfg, p)
+        f = rng.integers(tri.shape[0], size=500)
+        nrm = np.asarray(mesh.face_normals(tri))[f]
+        pts = np.asarray(tri.mean(axis=1))[f] + nrm * rng.uniform(0.0, 3.0, (500, 1))
+        counts = jax.vmap(lambda x: mesh.near_face_count(tri, x, radius))(jnp.asarray(pts))
+        worst = max(worst, int(jnp.max(counts)))
+    assert worst < mesh.NEAR_FACES

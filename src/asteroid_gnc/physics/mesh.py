@@ -107,8 +107,9 @@ class MeshBank:
 
 @functools.lru_cache(maxsize=8)
 def _bank_tables(bank: MeshBank, dtype: str) -> polyhedron.Polyhedron:
-    polys = [polyhedron.prepare(v, bank.faces, jnp.dtype(dtype)) for v in bank.vertices]
-    return jax.tree.map(lambda *a: np.stack([np.asarray(x) for x in a]), *polys)
+    with jax.ensure_compile_time_eval():  # concrete NumPy tables even when first asked for inside a trace
+        polys = [polyhedron.prepare(v, bank.faces, jnp.dtype(dtype)) for v in bank.vertices]
+        return jax.tree.map(lambda *a: np.stack([np.asarray(x) for x in a]), *polys)
 
 
 def make_bank(name: str, meshes: list[tuple[np.ndarray, np.ndarray]]) -> MeshBank:
@@ -211,10 +212,33 @@ def box_touches_triangles(tri_A, centre_A, dcm_AB, half_m):
     return ~sep
 
 
-def box_touches_mesh(tri_A, poly: polyhedron.Polyhedron, centre_A, dcm_AB, half_m):
+#: faces given the full separating-axis test per contact check: the nearest by bounding sphere
+NEAR_FACES = 32
+
+
+def near_face_count(tri_A, point_A, radius_m):
+    """How many faces' bounding spheres (centroid, farthest vertex) come within ``radius_m`` of
+    ``point_A``: the faces that can touch a hull of that circumradius there."""
+    cen = jnp.mean(tri_A, axis=1)
+    rad = jnp.max(jnp.linalg.norm(tri_A - cen[:, None, :], axis=-1), axis=-1)
+    return jnp.sum(jnp.linalg.norm(cen - point_A, axis=-1) - rad <= radius_m)
+
+
+def box_touches_mesh(tri_A, poly: polyhedron.Polyhedron, centre_A, dcm_AB, half_m, near: int = NEAR_FACES):
     """True where the solid cube touches the solid body: a face meets the cube
     (:func:`box_touches_triangles`) or the cube's centre is inside (solid-angle sum > 2 pi of the
-    tables ``poly``, the same mesh)."""
+    tables ``poly``, the same mesh).
+
+    Only the ``near`` faces whose bounding spheres come nearest the cube's circumsphere get the full
+    test; the others cannot touch the cube as long as fewer than ``near`` faces come within its
+    circumradius (:func:`near_face_count`, at most a few for the shipped presets, see tests)."""
+    F = tri_A.shape[0]
+    if F > near:
+        cen = jnp.mean(tri_A, axis=1)
+        rad = jnp.max(jnp.linalg.norm(tri_A - cen[:, None, :], axis=-1), axis=-1)
+        gap = jnp.linalg.norm(cen - centre_A, axis=-1) - rad
+        _, idx = jax.lax.top_k(-gap, near)
+        tri_A = tri_A[idx]
     faces_hit = jnp.any(box_touches_triangles(tri_A, centre_A, dcm_AB, half_m))
     _, _, _, _, w = polyhedron._block_terms(poly, centre_A[None, :])
     return faces_hit | (w[0] > 2.0 * np.pi)
