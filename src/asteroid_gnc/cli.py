@@ -197,10 +197,11 @@ def cmd_evaluate(args) -> int:
         title += f"\nbackend ray: {res['shards']} shards on {res['workers']} workers"
     print(format_table(s, title))
     if args.figures:
-        from .evaluation import record_episode
-        from .figures import plot_histograms, plot_trajectory
+        from .evaluation import record_episodes
+        from .figures import plot_asteroid_3d, plot_histograms, plot_trajectory
 
-        rec = record_episode(env, policy, seed=args.seed, episode=0)
+        recs = record_episodes(env, policy, seed=args.seed, episodes=range(min(8, args.episodes)))
+        rec = recs[0]
         p1 = plot_trajectory(
             rec,
             os.path.join(args.figures, "trajectory.png"),
@@ -211,7 +212,13 @@ def cmd_evaluate(args) -> int:
             os.path.join(args.figures, "histograms.png"),
             f"{args.policy} on {cfg.preset}: {args.episodes} episodes",
         )
-        print(f"figures: {p1}, {p2}")
+        p3 = plot_asteroid_3d(
+            rec,
+            recs[1:],
+            os.path.join(args.figures, "asteroid3d.png"),
+            f"{args.policy} on {cfg.preset}: episodes 0-{len(recs) - 1} of seed {args.seed}",
+        )
+        print(f"figures: {p1}, {p2}, {p3}")
     if args.csv:
         from .evaluation import write_csv
 
@@ -677,7 +684,7 @@ def main(argv=None) -> int:
     e.add_argument("--set", action="append", metavar="FIELD=VALUE", help="config override (repeatable)")
     e.add_argument("--json", metavar="PATH", help="write the summary as JSON")
     e.add_argument("--csv", metavar="PATH", help="write one row per episode (outcome and sampled parameters)")
-    e.add_argument("--figures", metavar="DIR", help="write trajectory.png and histograms.png")
+    e.add_argument("--figures", metavar="DIR", help="write trajectory.png, histograms.png and asteroid3d.png (the 3-D view: the body, its site and the first 8 approaches)")
     e.add_argument("--quiet", action="store_true", help="no progress bar")
     _backend_args(e)
     t = sub.add_parser("train", help="train a recurrent PPO policy (checkpoints, logs, resume)")

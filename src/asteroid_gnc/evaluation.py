@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import rollout
+from . import rollout, scenario
 from .env import CAUSES, LANDED, Env
 from .navigation import navigation_floor_m
 from .outcome import METRICS
@@ -140,6 +140,9 @@ def record_episodes(env: Env, policy, seed: int = 0, episodes: Iterable[int] = (
         o = {k: v[:n, j] for k, v in hist.items() if k != "done_before"}
         o["site_A"] = np.asarray(params.site_A[j])
         o["axes_m"] = np.asarray(params.phys.axes_m[j])
+        if env.config.asteroid.mesh:  # the body's mesh in A [m], for the 3-D view
+            pj = jax.tree.map(lambda a: a[j], params)
+            o["mesh_faces_A"] = np.asarray(scenario.mesh_faces_A(env.config, pj))
         o["normal_A"] = np.asarray(params.normal_A[j])
         o["cause"] = CAUSES[int(state.cause[j])]
         o["good_landing"] = bool(good[j])

@@ -203,20 +203,33 @@ def plot_training(run_dir: str, out_dir: str | None = None) -> list[str]:
     return [p1]
 
 
-def _draw_scene(ax, axes_m, site_A, traj_A, title=""):
-    """Ellipsoid x^2/a^2 + y^2/b^2 + z^2/c^2 = 1 [m], the landing site and a path, asteroid frame."""
+def _draw_scene(ax, axes_m, site_A, traj_A, title="", faces_A=None):
+    """Ellipsoid x^2/a^2 + y^2/b^2 + z^2/c^2 = 1 [m] (or the mesh ``faces_A`` (F, 3, 3) [m] of a mesh
+    body), the landing site and a path, asteroid frame."""
     a, b, c = (float(x) for x in axes_m)
-    u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 40), np.linspace(0, np.pi, 20))
-    ax.plot_surface(
-        a * np.cos(u) * np.sin(v),
-        b * np.sin(u) * np.sin(v),
-        c * np.cos(v),
-        color="tan",
-        alpha=0.35,
-        linewidth=0.2,
-        edgecolor="sienna",
-        shade=True,
-    )
+    if faces_A is not None:
+        from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+        light = np.array([0.4, -0.5, 0.77])
+        nrm = np.cross(faces_A[:, 1] - faces_A[:, 0], faces_A[:, 2] - faces_A[:, 0])
+        nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+        shade = 0.35 + 0.65 * np.clip(nrm @ (light / np.linalg.norm(light)), 0.0, 1.0)
+        base = np.array([0.82, 0.71, 0.55])
+        ax.add_collection3d(
+            Poly3DCollection(faces_A, facecolors=np.outer(shade, base), edgecolors="none", alpha=0.55, linewidths=0)
+        )
+    else:
+        u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 40), np.linspace(0, np.pi, 20))
+        ax.plot_surface(
+            a * np.cos(u) * np.sin(v),
+            b * np.sin(u) * np.sin(v),
+            c * np.cos(v),
+            color="tan",
+            alpha=0.35,
+            linewidth=0.2,
+            edgecolor="sienna",
+            shade=True,
+        )
     ax.scatter(*site_A, color="red", s=25, label="landing site", depthshade=False)
     if traj_A is not None and len(traj_A):
         ax.plot(traj_A[:, 0], traj_A[:, 1], traj_A[:, 2], color="tab:blue", lw=1.2, label="spacecraft path")
@@ -251,7 +264,10 @@ def plot_asteroid_3d(rec: dict, others: list[dict], path: str, title: str = "") 
         rec["axes_m"],
         rec["site_A"],
         rec["r_A"],
-        f"episode 0: {rec['cause']}, axes {np.round(rec['axes_m']).astype(int)} m",
+        f"episode 0: {rec['cause']}, "
+        + ("semi-extents" if "mesh_faces_A" in rec else "axes")
+        + f" {np.round(rec['axes_m']).astype(int)} m",
+        rec.get("mesh_faces_A"),
     )
     ax.legend(fontsize=7, loc="upper left")
     ax2 = fig.add_subplot(1, 2, 2)
