@@ -11,16 +11,26 @@ gives the latency of one jitted step call from Python. Steps run inside ``lax.sc
 The contact_cost line compares the environment with and without the hull-surface contact test
 (``task.surface_contact``) in one process, as a ratio.
 
+The mesh_cost lines give the env-step rate on the mesh bodies (polyhedral gravity at every RK4 stage,
+the hull against the mesh at every RK4 step), float32, beside the ellipsoid's (preset ``aim-point``)
+measured in the same process::
+
+  mesh_cost case=<c> preset=<p> faces=<F> env_steps_per_s=<x> ellipsoid_env_steps_per_s=<y> ratio=<x/y> ...
+
+Cases (``--mesh-cases``, default all): ``irregular-l2`` (320 faces, the irregular surrogate),
+``irregular`` (1,280), ``itokawa-1000`` (the Itokawa surrogate), ``itokawa`` (4,998), ``eros-1708``
+(the eros-shaped surrogate), ``eros-shaped`` (7,790); ``none`` leaves them out.
+
 Usage: python bench/env_throughput.py [--quick] [--sizes 1 256 4096] [--reps R] [--chunk 50]
     [--gravity ellipsoid point] [--dtype float32 float64] [--points 4096] [--gravity-reps 200]
-    [--contact-runs 2] [--contact-n 4096]
+    [--contact-runs 2] [--contact-n 4096] [--mesh-cases CASE ...] [--mesh-n 256]
 
 ``--quick`` is ``--sizes 4096``. ``--reps`` is the number of timed chunks per case (default 2 at N = 1,
 else 4); ``--contact-runs 0`` leaves out the contact_cost line. Also printed, per ellipsoid form and
 dtype: ``gravity_cost form=<prolate|general> dtype=<d> N=<n> ns_per_point=<x>``, the closed-form
 ellipsoid field alone (``--points`` points, ``--gravity-reps`` calls). A smoke run:
 ``--sizes 4 --reps 1 --chunk 2 --gravity point --dtype float32 --points 16 --gravity-reps 1
---contact-runs 1 --contact-n 4``.
+--contact-runs 1 --contact-n 4 --mesh-cases irregular-l2 --mesh-n 4``.
 """
 
 import argparse
@@ -101,6 +111,31 @@ def throughput(preset, grav, dtype, n, reps, chunk=50, **overrides):
     return rate
 
 
+MESH_CASES = {  # name: (preset, overrides)
+    "irregular-l2": ("irregular", {"asteroid__irregular_level": 2}),
+    "irregular": ("irregular", {}),
+    "itokawa-1000": ("itokawa", {"asteroid__shape": "itokawa_1000"}),
+    "itokawa": ("itokawa", {}),
+    "eros-1708": ("eros-shaped", {"asteroid__shape": "eros_1708"}),
+    "eros-shaped": ("eros-shaped", {}),
+}
+
+
+def mesh_cost(cases, n, reps, chunk):
+    from asteroid_gnc import scenario
+
+    base = throughput("aim-point", "ellipsoid", "float32", n, reps, chunk)
+    for name in cases:
+        preset, over = MESH_CASES[name]
+        rate = throughput(preset, "ellipsoid", "float32", n, reps, chunk, **over)
+        faces = scenario.mesh_bank(Env(preset, dtype="float32", **over).config).n_faces
+        print(
+            f"mesh_cost case={name} preset={preset} faces={faces} env_steps_per_s={rate:.0f} "
+            f"ellipsoid_env_steps_per_s={base:.0f} ratio={rate / base:.3f} (float32, N={n}, one process)",
+            flush=True,
+        )
+
+
 def gravity_cost(dtype, form, n=4096, reps=200):
     dt = jnp.dtype(dtype)
     rng = np.random.default_rng(0)
@@ -128,6 +163,8 @@ def main(argv=None):
     ap.add_argument("--gravity-reps", type=int, default=200, help="timed gravity_cost calls")
     ap.add_argument("--contact-runs", type=int, default=2, help="alternating runs of contact_cost (0: none)")
     ap.add_argument("--contact-n", type=int, default=4096, help="batch size of contact_cost")
+    ap.add_argument("--mesh-cases", nargs="+", default=list(MESH_CASES), choices=[*MESH_CASES, "none"])
+    ap.add_argument("--mesh-n", type=int, default=256, help="batch size of mesh_cost")
     a = ap.parse_args(argv)
     print(
         f"# jax {jax.__version__}, backend {jax.default_backend()}, {jax.local_device_count()} devices, {os.cpu_count()} cpus",
@@ -150,6 +187,9 @@ def main(argv=None):
             f"(float32, N={a.contact_n}, medians of {a.contact_runs} alternating runs each)",
             flush=True,
         )
+    cases = [c for c in a.mesh_cases if c != "none"]
+    if cases:
+        mesh_cost(cases, a.mesh_n, a.reps or 4, a.chunk)
     sizes = a.sizes or ((4096,) if a.quick else (1, 256, 4096))
     for grav in a.gravity:
         for dtype in a.dtype:

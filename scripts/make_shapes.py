@@ -12,11 +12,13 @@ package reads only its own copies at run time. For each mesh:
 4. Itokawa only: decimate 49,152 faces to ``--itokawa-faces`` (default 5,000) by quadric-error edge
    collapse (Garland & Heckbert 1997, the Fast-Quadric-Mesh-Simplification library through the
    ``fast-simplification`` package, extra ``.[shapes]``), re-check, re-centre, and measure the decimated
-   mesh's gravity against the full mesh's over a shell 1.1-2 bounding radii (random directions);
+   mesh's gravity against the full mesh's over a shell 1.1-2 bounding radii (random directions); also
+   to ``--surrogate-faces`` (default 1,000): ``itokawa_<F>``, the surrogate the shape recipes train on;
 5. write ``<name>.npz`` (vertices_m float64 (V, 3), faces int32 (F, 3), counter-clockwise seen from outside)
    and one ``shapes.json`` with each file's source, credit, licence, processing and mass properties.
 
-Usage: python scripts/make_shapes.py [--source DIR] [--out DIR] [--itokawa-faces N] [--check-points N]
+Usage: python scripts/make_shapes.py [--source DIR] [--out DIR] [--itokawa-faces N] [--surrogate-faces N]
+       [--check-points N]
 """
 
 from __future__ import annotations
@@ -198,6 +200,12 @@ def main(argv=None):
     ap.add_argument("--source", default=os.path.join(ROOT, "..", "shared", "data", "shapes"))
     ap.add_argument("--out", default=os.path.join(ROOT, "src", "asteroid_gnc", "data", "shapes"))
     ap.add_argument("--itokawa-faces", type=int, default=5000)
+    ap.add_argument(
+        "--surrogate-faces",
+        type=int,
+        default=1000,
+        help="also write Itokawa decimated to this many faces: the training surrogate of the exact model",
+    )
     ap.add_argument("--check-points", type=int, default=512)
     a = ap.parse_args(argv)
     os.makedirs(a.out, exist_ok=True)
@@ -221,6 +229,7 @@ def main(argv=None):
         if name == "itokawa":
             full = (v, f)
             extra["full_mesh"] = mass_properties(v, f, rho)
+            surrogate = decimate(v, f, a.surrogate_faces)
             vd, fd = decimate(v, f, a.itokawa_faces)
             steps.append(
                 f"decimated {len(f)} -> {len(fd)} faces by quadric-error edge collapse (fast-simplification "
@@ -252,6 +261,29 @@ def main(argv=None):
         print(f"{out_name}: {len(v)} vertices, {len(f)} faces, {os.path.getsize(path)} bytes", flush=True)
         for s in steps:
             print("  " + s, flush=True)
+        if name == "itokawa":  # the training surrogate: the same model decimated further
+            vs, fs = surrogate
+            s_steps = steps[:3] + [
+                f"decimated {len(full[1])} -> {len(fs)} faces by quadric-error edge collapse (fast-simplification "
+                f"0.2, Fast-Quadric-Mesh-Simplification, aggressiveness 7): a surrogate for training"
+            ]
+            vs, fs, s_steps = check_and_centre(vs, fs, s_steps)
+            s_name = f"itokawa_{len(fs)}"
+            err = gravity_error(*full, vs, fs, rho, a.check_points)
+            s_path = os.path.join(a.out, s_name + ".npz")
+            np.savez_compressed(s_path, vertices_m=vs.astype(np.float64), faces=fs.astype(np.int32))
+            meta["shapes"][s_name] = {
+                "file": s_name + ".npz",
+                "sha256": sha256(s_path),
+                "bytes": os.path.getsize(s_path),
+                "source_file": f"shared/data/shapes/{fname}",
+                "source_sha256": sha256(src),
+                "credit": CREDIT.format(path=bsk_path, mission=mission),
+                "processing": s_steps,
+                **mass_properties(vs, fs, rho),
+                "gravity_error_vs_full_mesh": err,
+            }
+            print(f"{s_name}: {len(vs)} vertices, {len(fs)} faces, {os.path.getsize(s_path)} bytes", flush=True)
     with open(os.path.join(a.out, "shapes.json"), "w") as fh:
         json.dump(meta, fh, indent=1)
         fh.write("\n")

@@ -54,10 +54,19 @@ CASES = {
             "1",
             "--contact-n",
             "4",
+            "--mesh-cases",
+            "irregular-l2",
+            "--mesh-n",
+            "4",
         ],  # fmt: skip
         [
             (rf"gravity_cost form=(prolate|general) dtype=float32 N=16 ns_per_point={NUM} \(one device\)", 2),
             (r"env_throughput preset=paper gravity=(ellipsoid|point) dtype=float32 N=4.* env_steps_per_s=\d+ ", 3),
+            (
+                rf"mesh_cost case=irregular-l2 preset=irregular faces=320 env_steps_per_s=\d+ "
+                rf"ellipsoid_env_steps_per_s=\d+ ratio={NUM} ",
+                1,
+            ),
             (rf"contact_cost env_steps_per_s_with=\d+ without=\d+ ratio={NUM} ", 1),
         ],
     ),
