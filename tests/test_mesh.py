@@ -325,3 +325,25 @@ def test_near_faces_cover_every_face_a_hull_can_touch(preset):
         counts = jax.vmap(lambda x: mesh.near_face_count(tri, x, radius))(jnp.asarray(pts))
         worst = max(worst, int(jnp.max(counts)))
     assert worst < mesh.NEAR_FACES
+
+
+def test_mesh_config_errors_are_clear():
+    from asteroid_gnc.config import make_config
+
+    with pytest.raises(ValueError, match="asteroid.shape.*allowed.*irregular.*itokawa_4998"):
+        make_config("paper", asteroid__shape="bennu")
+    with pytest.raises(ValueError, match="shape_size_range_m.*required"):
+        make_config("paper", asteroid__shape="irregular")
+    with pytest.raises(ValueError, match="irregular_bodies"):
+        make_config("irregular", asteroid__irregular_bodies=0)
+    with pytest.raises(ValueError, match="approach_axis"):
+        make_config("paper", initial__approach_axis="up")
+
+
+def test_fields_lists_the_shape_presets(capsys):
+    from asteroid_gnc.cli import main
+
+    assert main(["fields", "--preset", "eros-shaped"]) == 0
+    out = capsys.readouterr().out
+    assert all(p in out.splitlines()[0] for p in ("itokawa", "eros-shaped", "irregular"))
+    assert "asteroid.shape = 'eros_7790'" in out

@@ -251,8 +251,10 @@ def cmd_evaluate(args) -> int:
                     "floor_feasible_episodes",
                     "good_landing_aim_of_feasible_pct",
                     "good_landing_aim_of_feasible_ci95",
+                    "site_rejected_pct",
+                    "site_unreachable_episodes",
                 )
-                if k in s  # the floor keys: virtual-seeker modes only
+                if k in s  # the floor keys: virtual-seeker modes only; the site keys: mesh bodies only
             },
             "backend": args.backend,
             "wall_s": res["wall_s"],
@@ -420,6 +422,9 @@ def cmd_fields(args) -> int:
     def line(left: str, doc: str) -> str:
         return f"  {left.ljust(w)}  {doc}" if len(left) <= w else f"  {left}\n  {' ' * w}  {doc}"
 
+    from .config import PRESETS
+
+    print(f"Presets (--preset): {', '.join(PRESETS)}\n")
     print(f"Environment (evaluate, demo, train: --set SECTION.FIELD=VALUE; values of preset {args.preset}):")
     for n, v, d in rows:
         print(line(f"{n} = {v!r}", d))

@@ -108,13 +108,9 @@ class AsteroidConfig:
     spin_model: str = "torque_free"  # "torque_free" (physical) or "paper" (Sawai formula)
     gravity_model: str = "ellipsoid"  # "ellipsoid" or "point_mass"
     srp_max_ms2: float = 100e-6  # SRP acceleration, each inertial axis U(+-max) [m/s^2] (Table 4)
-    shape: str = "ellipsoid"  # "ellipsoid" (Table 4), a shipped shape model (physics.shapes.names()) or
-    #                           "irregular" (a bank of random bodies); a mesh body's gravity is the
-    #                           polyhedron's and its surface the mesh (physics.mesh)
-    shape_size_range_m: tuple | None = None  # mesh body: longest semi-extent ~ U(min, max) [m] (None: a
-    #                                          shape model's true size; required for "irregular")
-    spin_axis: str = "nutation"  # "nutation": w0 at the drawn nutation from the body x axis (Table 4);
-    #                              "short": principal-axis rotation about the body z axis (greatest inertia)
+    shape: str = "ellipsoid"  # "ellipsoid" (Table 4), a shape model (physics.shapes.names()) or "irregular"
+    shape_size_range_m: tuple | None = None  # mesh body: longest semi-extent ~ U(min, max) [m] (None: true size)
+    spin_axis: str = "nutation"  # "nutation": w0 at the drawn nutation from x (Table 4); "short": about z
     irregular_bodies: int = 64  # "irregular": bodies in the bank, one drawn per episode
     irregular_seed: int = 0  # "irregular": seed of the bank (a held-out bank: another seed)
     irregular_level: int = 3  # "irregular": icosphere level of each body (3: 1,280 faces)
@@ -277,9 +273,7 @@ class InitialConditionConfig:
     body_rate_max_rads: float = 0.05  # each body rate U(+-max) [rad/s]
     open_loop_burn_s: float = 10.0  # burn before the first observation [s]
     open_loop_thrusters: tuple = (11, 12)  # 1-based thrusters fired in the burn (+Z face: push -Z)
-    approach_axis: str = "radial"  # the offset angle's axis: "radial" (Table 3: the radial line through
-    #                                the site) or "normal" (the site's outward normal; with a mesh body the
-    #                                start is also redrawn, up to 8 times, until it sees the target)
+    approach_axis: str = "radial"  # offset cone's axis: "radial" (Table 3) or "normal" (the site's normal)
 
     def __post_init__(self):
         s = "initial"

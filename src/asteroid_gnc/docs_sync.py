@@ -484,7 +484,59 @@ def basilisk_table(root: str = ROOT) -> str:
     )
 
 
-GENERATORS = {"policy-contract": policy_contract, "policy-training": policy_training, "basilisk": basilisk_table}
+#: the shape presets and the episodes each was flown on, for docs/results.md: ``reports/shapes/aim-<preset>.json``
+SHAPE_RUNS = (("irregular", 1000), ("itokawa", 500), ("eros-shaped", 500))
+
+
+def _shape_cmd(preset: str, episodes: int) -> str:
+    stem = f"reports/shapes/aim-{preset}"
+    return (
+        f"asteroid-gnc evaluate --policy aim --preset {preset} --episodes {episodes} --seed 0 --act greedy "
+        f"--json {stem}.json --csv {stem}.csv --figures {stem}"
+    )
+
+
+def shapes_table(root: str = ROOT) -> str:
+    """The shipped ``aim`` (trained on ellipsoids) flown on each mesh-body preset, read from the
+    ``evaluate --json`` files in ``reports/shapes/``: both criteria, the share of episodes feasible by the
+    navigation floor and a reachable site, the rate among them, failures, sites, fuel."""
+    rows, cmds = [], []
+    for preset, episodes in SHAPE_RUNS:
+        cmd = _shape_cmd(preset, episodes)
+        rel = f"reports/shapes/aim-{preset}.json"
+        path = os.path.join(root, rel)
+        if not os.path.isfile(path):
+            raise SyncError(f"{rel} is missing: {cmd}")
+        with open(path, encoding="utf-8") as f:
+            s = json.load(f)
+        if (s["policy"], s["preset"], s["episodes"], s["seed"], s["dtype"]) != ("aim", preset, episodes, 0, "float64"):
+            raise SyncError(f"{rel} is not the output of {cmd}")
+        fails = ", ".join(f"{k} {v}" for k, v in s["failures_aim"].items()) or "none"
+        rows.append(
+            f"| `{preset}` | {episodes} | {_ci(s, 'good_landing_aim')} | {_ci(s, 'good_landing')} "
+            f"| {s['floor_feasible_pct']:.2f} | {_ci(s, 'good_landing_aim_of_feasible')} | {fails} "
+            f"| {s.get('causes', {}).get('contact', 0)} | {s['site_rejected_pct']:.2f} / {s['site_unreachable_episodes']} "
+            f"| {s['miss_aim_point_cm']['mean']:.1f} | {s['fuel_kg']['mean']:.3f} |"
+        )
+        cmds.append(cmd)
+    return (
+        "The shipped `aim` (trained on ellipsoids only) flown greedily, float64, on the mesh-body presets, "
+        "exact polyhedral gravity and hull-mesh contact; seed 0.\n\n"
+        "| preset | episodes | good landing % (aim) [95 % CI] | good landing % (paper) [95 % CI] "
+        "| feasible % (floor and site) | aim, of feasible % [95 % CI] | failures (aim) | contact "
+        "| sites rejected % / unreachable episodes | miss cm mean | fuel kg mean |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n\n"
+        "Written by `python -m asteroid_gnc.docs_sync` from the files in `reports/shapes/`, each written by:"
+        "\n\n```\n" + "\n".join(cmds) + "\n```"
+    )
+
+
+GENERATORS = {
+    "policy-contract": policy_contract,
+    "policy-training": policy_training,
+    "basilisk": basilisk_table,
+    "shapes": shapes_table,
+}
 
 
 def main(argv: list[str] | None = None) -> int:
