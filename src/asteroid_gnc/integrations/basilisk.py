@@ -120,14 +120,15 @@ def write_obj(path: str, vertices_m: np.ndarray, faces: np.ndarray) -> None:
             f.write(f"f {a} {b} {c}\n")
 
 
-def polyhedral_model(axes_m, mu_m3s2: float, level: int = 3):
+def polyhedral_model(axes_m, mu_m3s2: float, level: int = 3, mesh=None):
     """Basilisk's ``PolyhedralGravityModel`` of the tessellated ellipsoid (:func:`ellipsoid_mesh`, set as its
     vertices [m] and 1-based facets, as Basilisk's shape-file reader does), initialized with GM = ``mu_m3s2``
-    [m^3/s^2] (its density follows from the polyhedron's volume)."""
+    [m^3/s^2] (its density follows from the polyhedron's volume). ``mesh`` = (vertices [m], faces 0-based):
+    that polyhedron instead (a mesh body's own, the one our simulator flies)."""
     require_basilisk()
     from Basilisk.simulation import polyhedralGravityModel
 
-    vertices, faces = ellipsoid_mesh(axes_m, level)
+    vertices, faces = ellipsoid_mesh(axes_m, level) if mesh is None else (np.asarray(mesh[0]), np.asarray(mesh[1]))
     model = polyhedralGravityModel.PolyhedralGravityModel()
     model.xyzVertex = vertices.tolist()
     model.orderFacet = (faces + 1).tolist()
@@ -312,8 +313,14 @@ class BasiliskEpisode:
         body.planetName = "asteroid"
         body.mu = spec.mu_m3s2
         body.isCentralBody = True
-        if gravity == "polyhedral":
-            body.gravityModel = polyhedral_model(spec.axes_m, spec.mu_m3s2, mesh_level)
+        if gravity == "polyhedral":  # a mesh body: its own polyhedron; an ellipsoid: its tessellation
+            mesh = None
+            if env.config.asteroid.mesh:
+                from .. import scenario
+
+                bank = scenario.mesh_bank(env.config)
+                mesh = (bank.vertices[int(params.phys.shape_index)] * float(params.phys.shape_scale), bank.faces)
+            body.gravityModel = polyhedral_model(spec.axes_m, spec.mu_m3s2, mesh_level, mesh)
         self._planet_msg = messaging.SpicePlanetStateMsg()
         body.planetBodyInMsg.subscribeTo(self._planet_msg)
         sc.gravField.gravBodies = spacecraft.GravBodyVector([body])

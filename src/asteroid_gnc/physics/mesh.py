@@ -42,7 +42,7 @@ import numpy as np
 
 from . import polyhedron, shapes
 
-#: faces of a bank body above which the site and contact functions work in blocks
+#: a segment closer to parallel with a face than this (relative |det|) does not cross it
 _EPS_PARALLEL = 1e-12
 
 
