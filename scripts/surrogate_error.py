@@ -61,9 +61,7 @@ def measure(preset: str, points: int, seed: int = 0) -> dict:
     h = np.exp(rng.uniform(np.log(2.0), np.log(1000.0), points))
     theta = np.deg2rad(rng.uniform(0.0, 45.0, points))
     phi = rng.uniform(-np.pi, np.pi, points)
-    dirs = np.asarray(
-        jax.vmap(scenario.cone_direction)(params.normal_A, jnp.asarray(theta), jnp.asarray(phi))
-    )
+    dirs = np.asarray(jax.vmap(scenario.cone_direction)(params.normal_A, jnp.asarray(theta), jnp.asarray(phi)))
     pts = np.asarray(params.site_A) + h[:, None] * dirs
     idx = np.asarray(params.phys.shape_index)
     scale = np.asarray(params.phys.shape_scale)

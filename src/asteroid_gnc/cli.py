@@ -689,7 +689,11 @@ def main(argv=None) -> int:
     e.add_argument("--set", action="append", metavar="FIELD=VALUE", help="config override (repeatable)")
     e.add_argument("--json", metavar="PATH", help="write the summary as JSON")
     e.add_argument("--csv", metavar="PATH", help="write one row per episode (outcome and sampled parameters)")
-    e.add_argument("--figures", metavar="DIR", help="write trajectory.png, histograms.png and asteroid3d.png (the 3-D view: the body, its site and the first 8 approaches)")
+    e.add_argument(
+        "--figures",
+        metavar="DIR",
+        help="write trajectory.png, histograms.png and asteroid3d.png (the 3-D view: the body, its site and the first 8 approaches)",
+    )
     e.add_argument("--quiet", action="store_true", help="no progress bar")
     _backend_args(e)
     t = sub.add_parser("train", help="train a recurrent PPO policy (checkpoints, logs, resume)")
