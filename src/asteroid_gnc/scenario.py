@@ -285,7 +285,7 @@ def sample_initial_state(
         target = params.site_A + params.target_rel_A
         k = jnp.arange(8, dtype=dt)
         dirs = jax.vmap(lambda kk: cone_direction(r_at, theta * (1.0 - kk / 8.0), phi + kk * (np.pi / 4)))(k)
-        clear = jax.vmap(lambda u: ~mesh.segment_hits_mesh(tri, params.site_A + rng * u, target))(dirs)
+        clear = jax.lax.map(lambda u: ~mesh.segment_hits_mesh(tri, params.site_A + rng * u, target), dirs)
         r_ts = dirs[jnp.where(jnp.any(clear), jnp.argmax(clear), 7)]
     else:
         r_ts = cone_direction(r_at, theta, phi)

@@ -284,7 +284,8 @@ def sample_site(uniform, tri_A, area, n_candidates: int, reach_m):
     s1 = jnp.sqrt(r1)
     pts = (1.0 - s1)[:, None] * t[:, 0] + (s1 * (1.0 - r2))[:, None] * t[:, 1] + (s1 * r2)[:, None] * t[:, 2]
     nrm = face_normals(t)
-    clear = jax.vmap(lambda p, n: ~segment_hits_mesh(tri_A, p + 0.5 * n, p + reach_m * n))(pts, nrm)
+    # one candidate at a time (lax.map): a vmap would hold (candidates x faces) work arrays per episode
+    clear = jax.lax.map(lambda pn: ~segment_hits_mesh(tri_A, pn[0] + 0.5 * pn[1], pn[0] + reach_m * pn[1]), (pts, nrm))
     first = jnp.argmax(clear)
     reachable = jnp.any(clear)
     idx = jnp.where(reachable, first, n_candidates - 1)
