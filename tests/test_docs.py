@@ -111,3 +111,33 @@ def test_the_readme_is_a_landing_page():
     assert first_code.startswith("./scripts/run.sh") and "./scripts/test.sh" in first_code
     with open(os.path.join(ds.ROOT, ".ci", "run"), encoding="utf-8") as f:
         assert "./scripts/test.sh --all" in f.read()
+
+
+def test_the_shapes_table_reads_the_evaluate_files_and_refuses_others(tmp_path):
+    import json
+
+    from asteroid_gnc import docs_sync as D
+
+    os.makedirs(tmp_path / "reports" / "shapes")
+    stat = {"mean": 40.0, "std": 1.0, "max": 60.0, "n": 1}
+    for preset, episodes in D.SHAPE_RUNS:
+        doc = {
+            "policy": "aim", "preset": preset, "episodes": episodes, "seed": 0, "dtype": "float64",
+            "good_landing_pct": 99.5, "good_landing_ci95": [98.0, 99.9], "good_landing_aim_pct": 99.0,
+            "good_landing_aim_ci95": [97.0, 99.8], "floor_feasible_pct": 100.0,
+            "good_landing_aim_of_feasible_pct": 99.0, "good_landing_aim_of_feasible_ci95": [97.0, 99.8],
+            "failures_aim": {"position": 2}, "causes": {"landed": episodes - 1, "contact": 1},
+            "miss_aim_point_cm": stat, "fuel_kg": {"mean": 0.7, "std": 0.1, "max": 0.9, "n": 1},
+            "site_rejected_pct": 1.25, "site_unreachable_episodes": 0,
+        }  # fmt: skip
+        with open(tmp_path / "reports" / "shapes" / f"aim-{preset}.json", "w") as f:
+            json.dump(doc, f)
+    text = D.shapes_table(str(tmp_path))
+    assert text.count("| `") == len(D.SHAPE_RUNS)
+    assert "| 99.00 [97.00, 99.80] |" in text and "| position 2 | 1 | 1.25 / 0 |" in text
+    path = tmp_path / "reports" / "shapes" / "aim-itokawa.json"
+    doc = json.loads(path.read_text())
+    doc["episodes"] = 7
+    path.write_text(json.dumps(doc))
+    with pytest.raises(D.SyncError, match="not the output of asteroid-gnc evaluate --policy aim --preset itokawa"):
+        D.shapes_table(str(tmp_path))

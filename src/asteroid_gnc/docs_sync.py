@@ -485,7 +485,7 @@ def basilisk_table(root: str = ROOT) -> str:
 
 
 #: the shape presets and the episodes each was flown on, for docs/results.md: ``reports/shapes/aim-<preset>.json``
-SHAPE_RUNS = (("irregular", 1000), ("itokawa", 500), ("eros-shaped", 500))
+SHAPE_RUNS = (("irregular", 1000), ("itokawa", 200), ("eros-shaped", 200))
 
 
 def _shape_cmd(preset: str, episodes: int) -> str:
@@ -512,10 +512,12 @@ def shapes_table(root: str = ROOT) -> str:
         if (s["policy"], s["preset"], s["episodes"], s["seed"], s["dtype"]) != ("aim", preset, episodes, 0, "float64"):
             raise SyncError(f"{rel} is not the output of {cmd}")
         fails = ", ".join(f"{k} {v}" for k, v in s["failures_aim"].items()) or "none"
+        # the site keys: in files written since evaluate --json carries them
+        sites = f"{s['site_rejected_pct']:.2f} / {s['site_unreachable_episodes']}" if "site_rejected_pct" in s else "-"
         rows.append(
             f"| `{preset}` | {episodes} | {_ci(s, 'good_landing_aim')} | {_ci(s, 'good_landing')} "
             f"| {s['floor_feasible_pct']:.2f} | {_ci(s, 'good_landing_aim_of_feasible')} | {fails} "
-            f"| {s.get('causes', {}).get('contact', 0)} | {s['site_rejected_pct']:.2f} / {s['site_unreachable_episodes']} "
+            f"| {s.get('causes', {}).get('contact', 0)} | {sites} "
             f"| {s['miss_aim_point_cm']['mean']:.1f} | {s['fuel_kg']['mean']:.3f} |"
         )
         cmds.append(cmd)
