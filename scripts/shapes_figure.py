@@ -55,7 +55,9 @@ def main(argv=None):
         ax.set_xticks(list(x), [lbl for lbl, _ in docs], fontsize=8)
         ax.grid(alpha=0.3, axis="y")
     fig.tight_layout()
-    path = save_figure(plt, fig, a.out, "aim, trained on ellipsoids, flown on ellipsoids and on mesh bodies (seed 0, greedy, float64)")
+    path = save_figure(
+        plt, fig, a.out, "aim, trained on ellipsoids, flown on ellipsoids and on mesh bodies (seed 0, greedy, float64)"
+    )
     print(path)
 
 
