@@ -45,6 +45,8 @@ def _params(
         m0=f(475.0),
         com0_B=f(com0),
         thrust_max_N=f(np.ones(12)),
+        shape_index=jnp.zeros((), jnp.int32),  # the ellipsoid: no mesh body
+        shape_scale=f(1.0),
     )
 
 
