@@ -31,6 +31,7 @@ RECORDS = (
     ("aim-nominal.log.jsonl.gz", 1, 0.0, "the recorded `aim-nominal` run (its first stage)"),
     ("aim-seed1-stuck.log.jsonl.gz", 1, 0.0, "`train --recipe aim --seed 1`, first stage"),
     ("aim-seed2-stuck.log.jsonl.gz", 2, 0.0, "`train --recipe aim --seed 2`, first stage (stopped at 16 M)"),
+    ("aim-entropy-seed0.log.jsonl.gz", 0, 0.01, "the `aim` recipe with the bonus in its first stage"),
     *((f"aim-stage1-entropy-seed{s}.log.jsonl.gz", s, 0.01, "first stage alone") for s in (1, 2, 3, 4, 5)),
 )
 LANDED_MIN = 10
