@@ -44,7 +44,11 @@ def main(argv=None):
     hi = [d["good_landing_aim_ci95"][1] - d["good_landing_aim_pct"] for _, d in docs]
     axs[0].errorbar(x, rate, yerr=[lo, hi], fmt="o", color="tab:blue", capsize=4)
     axs[0].axhline(99.0, color="grey", lw=0.8, ls="--")
-    axs[0].set(ylabel="good landing, criterion aim [%]", title="good landing (Wilson 95 % interval)", ylim=(95, 100.2))
+    axs[0].set(
+        ylabel="good landing, criterion aim [%]",
+        title="good landing (Wilson 95 % interval)",
+        ylim=(min(94.0, min(d["good_landing_aim_ci95"][0] for _, d in docs) - 0.5), 100.2),
+    )
     for i, (_, d) in enumerate(docs):
         axs[0].annotate(f"n={d['episodes']}", (i, rate[i]), textcoords="offset points", xytext=(8, -4), fontsize=7)
     axs[1].bar(x, [d["miss_aim_point_cm"]["mean"] for _, d in docs], color="tab:green")
