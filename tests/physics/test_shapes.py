@@ -15,14 +15,15 @@ from asteroid_gnc.physics import gravity, shapes
 from asteroid_gnc.physics import polyhedron as P
 
 
-def test_catalogue_lists_the_three_models_with_provenance():
-    assert set(shapes.names()) == {"itokawa_4998", "eros_1708", "eros_7790"}
+def test_catalogue_lists_the_models_with_provenance():
+    # three models, and Itokawa's training surrogate (decimated further from the same file)
+    assert set(shapes.names()) == {"itokawa_4998", "itokawa_1000", "eros_1708", "eros_7790"}
     for name in shapes.names():
         meta = shapes.catalogue()[name]
         assert "public domain" in meta["credit"] and meta["source_sha256"] and meta["processing"]
 
 
-@pytest.mark.parametrize("name", ["itokawa_4998", "eros_1708", "eros_7790"])
+@pytest.mark.parametrize("name", ["itokawa_4998", "itokawa_1000", "eros_1708", "eros_7790"])
 def test_mesh_is_closed_outward_and_centred(name):
     v, f = shapes.load(name)
     assert v.dtype == np.float64 and f.dtype == np.int32 and not v.flags.writeable
