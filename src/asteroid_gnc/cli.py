@@ -405,6 +405,13 @@ def cmd_train(args) -> int:
     return 0
 
 
+def _recipe_names() -> list[str]:
+    """The shipped recipes' names (``recipes/*.toml``), for --help."""
+    from .recipe import recipe_names
+
+    return recipe_names()
+
+
 def cmd_fields(args) -> int:
     """Every field --set accepts: the environment's (value in --preset) and the trainer's (PPOConfig)."""
     import dataclasses
@@ -704,7 +711,8 @@ def main(argv=None) -> int:
         default=None,
         metavar="NAME|FILE.toml",
         help="run a whole training recipe (stages, validation, the policy file that ships); shipped: "
-        "compact, paper, small-lander. The same command resumes a stopped run",
+        + ", ".join(_recipe_names())
+        + ". The same command resumes a stopped run",
     )
     t.add_argument(
         "--ship",
