@@ -195,6 +195,24 @@ def sha256(path):
     return hashlib.sha256(open(path, "rb").read()).hexdigest()
 
 
+def write_entry(out, name, v, f, src, fname, bsk_path, mission, steps, rho, extra) -> dict:
+    """Write ``<out>/<name>.npz`` and return its ``shapes.json`` entry (file, hashes, credit, processing,
+    mass properties, ``extra``)."""
+    path = os.path.join(out, name + ".npz")
+    np.savez_compressed(path, vertices_m=v.astype(np.float64), faces=f.astype(np.int32))
+    return {
+        "file": name + ".npz",
+        "sha256": sha256(path),
+        "bytes": os.path.getsize(path),
+        "source_file": f"shared/data/shapes/{fname}",
+        "source_sha256": sha256(src),
+        "credit": CREDIT.format(path=bsk_path, mission=mission),
+        "processing": steps,
+        **mass_properties(v, f, rho),
+        **extra,
+    }
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--source", default=os.path.join(ROOT, "..", "shared", "data", "shapes"))
@@ -245,19 +263,8 @@ def main(argv=None):
                 f"{err['points']} points at 1.1-2 bounding radii: relative error max {err['relative_error_max']}, "
                 f"rms {err['relative_error_rms']}"
             )
+        meta["shapes"][out_name] = write_entry(a.out, out_name, v, f, src, fname, bsk_path, mission, steps, rho, extra)
         path = os.path.join(a.out, out_name + ".npz")
-        np.savez_compressed(path, vertices_m=v.astype(np.float64), faces=f.astype(np.int32))
-        meta["shapes"][out_name] = {
-            "file": out_name + ".npz",
-            "sha256": sha256(path),
-            "bytes": os.path.getsize(path),
-            "source_file": f"shared/data/shapes/{fname}",
-            "source_sha256": sha256(src),
-            "credit": CREDIT.format(path=bsk_path, mission=mission),
-            "processing": steps,
-            **mass_properties(v, f, rho),
-            **extra,
-        }
         print(f"{out_name}: {len(v)} vertices, {len(f)} faces, {os.path.getsize(path)} bytes", flush=True)
         for s in steps:
             print("  " + s, flush=True)
@@ -270,19 +277,11 @@ def main(argv=None):
             vs, fs, s_steps = check_and_centre(vs, fs, s_steps)
             s_name = f"itokawa_{len(fs)}"
             err = gravity_error(*full, vs, fs, rho, a.check_points)
+            extra = {"gravity_error_vs_full_mesh": err}
+            meta["shapes"][s_name] = write_entry(
+                a.out, s_name, vs, fs, src, fname, bsk_path, mission, s_steps, rho, extra
+            )
             s_path = os.path.join(a.out, s_name + ".npz")
-            np.savez_compressed(s_path, vertices_m=vs.astype(np.float64), faces=fs.astype(np.int32))
-            meta["shapes"][s_name] = {
-                "file": s_name + ".npz",
-                "sha256": sha256(s_path),
-                "bytes": os.path.getsize(s_path),
-                "source_file": f"shared/data/shapes/{fname}",
-                "source_sha256": sha256(src),
-                "credit": CREDIT.format(path=bsk_path, mission=mission),
-                "processing": s_steps,
-                **mass_properties(vs, fs, rho),
-                "gravity_error_vs_full_mesh": err,
-            }
             print(f"{s_name}: {len(vs)} vertices, {len(fs)} faces, {os.path.getsize(s_path)} bytes", flush=True)
     with open(os.path.join(a.out, "shapes.json"), "w") as fh:
         json.dump(meta, fh, indent=1)

@@ -319,13 +319,18 @@ def com_offset_B(model: Model, params: PhysParams, m):
     ]
 
 
-def hull_level_c(model: Model, params: PhysParams, r, q_BN, q_AN, m):
-    """Component form of :func:`hull_level` (r, quaternions as tuples; m an array)."""
+def _dcm_AB_c(q_BN, q_AN):
+    """C_AB = C_NA^T C_NB (the body axes in A, as columns), component form: 3 row tuples."""
     C_NA, C_NB = C.dcm(q_AN), C.dcm(q_BN)
-    dcm_AB = tuple(
+    return tuple(
         tuple(C_NA[0][i] * C_NB[0][j] + C_NA[1][i] * C_NB[1][j] + C_NA[2][i] * C_NB[2][j] for j in range(3))
         for i in range(3)
     )
+
+
+def hull_level_c(model: Model, params: PhysParams, r, q_BN, q_AN, m):
+    """Component form of :func:`hull_level` (r, quaternions as tuples; m an array)."""
+    dcm_AB = _dcm_AB_c(q_BN, q_AN)
     burnt = params.m0 - m
     inv_m = 1.0 / m
     r_com = tuple((params.m0 * params.com0_B[..., i] - burnt * model.tank_m[i]) * inv_m for i in range(3))
@@ -338,13 +343,7 @@ def hull_touches_c(model: Model, params: PhysParams, r, q_BN, q_AN, m):
     cube's centre inside the body (:func:`.mesh.box_touches_mesh`)."""
     if model.mesh is None:
         return hull_level_c(model, params, r, q_BN, q_AN, m) <= 1.0
-    C_NA, C_NB = C.dcm(q_AN), C.dcm(q_BN)
-    dcm_AB = jnp.stack(
-        [
-            jnp.stack([C_NA[0][i] * C_NB[0][j] + C_NA[1][i] * C_NB[1][j] + C_NA[2][i] * C_NB[2][j] for j in range(3)])
-            for i in range(3)
-        ]
-    )
+    dcm_AB = jnp.stack([jnp.stack(row) for row in _dcm_AB_c(q_BN, q_AN)])
     r_com = com_offset_B(model, params, m)
     centre = jnp.stack(r) - dcm_AB @ r_com
     poly = model.mesh_tables(params, jnp.result_type(params.mu))
