@@ -428,6 +428,16 @@ def _basilisk_cmd(name: str) -> str:
     )
 
 
+def _report_json(root: str, rel: str, cmd: str) -> dict:
+    """The JSON report ``rel`` (relative to ``root``); SyncError naming ``cmd``, the command that writes
+    it, when it is missing."""
+    path = os.path.join(root, rel)
+    if not os.path.isfile(path):
+        raise SyncError(f"{rel} is missing: {cmd}")
+    with open(path, encoding="utf-8") as f:
+        return json.load(f)
+
+
 def basilisk_table(root: str = ROOT) -> str:
     """The shipped policies flown in Basilisk beside asteroid_gnc on the same episodes: both criteria,
     failures by the policy's own criterion, terminal position and speed, fuel, and the per-episode
@@ -437,11 +447,7 @@ def basilisk_table(root: str = ROOT) -> str:
     for name in BASILISK_POLICIES:
         cmd = _basilisk_cmd(name)
         rel = f"reports/basilisk/{name}.json"
-        path = os.path.join(root, rel)
-        if not os.path.isfile(path):
-            raise SyncError(f"{rel} is missing: {cmd}")
-        with open(path, encoding="utf-8") as f:
-            doc = json.load(f)
+        doc = _report_json(root, rel, cmd)
         if (doc["policy"], doc["episodes"], doc["seed"]) != (name, 200, 0):
             raise SyncError(f"{rel} is not the output of {cmd}")
         crit = doc["criterion"]
@@ -504,11 +510,7 @@ def shapes_table(root: str = ROOT) -> str:
     for preset, episodes in SHAPE_RUNS:
         cmd = _shape_cmd(preset, episodes)
         rel = f"reports/shapes/aim-{preset}.json"
-        path = os.path.join(root, rel)
-        if not os.path.isfile(path):
-            raise SyncError(f"{rel} is missing: {cmd}")
-        with open(path, encoding="utf-8") as f:
-            s = json.load(f)
+        s = _report_json(root, rel, cmd)
         if (s["policy"], s["preset"], s["episodes"], s["seed"], s["dtype"]) != ("aim", preset, episodes, 0, "float64"):
             raise SyncError(f"{rel} is not the output of {cmd}")
         fails = ", ".join(f"{k} {v}" for k, v in s["failures_aim"].items()) or "none"

@@ -349,8 +349,11 @@ def hull_touches_c(model: Model, params: PhysParams, r, q_BN, q_AN, m):
     poly = model.mesh_tables(params, jnp.result_type(params.mu))
     s = params.shape_scale
     tri = jnp.moveaxis(poly.face_v, 0, 1)  # (F, 3, 3) at unit size
+    dt = poly.face_n.dtype
+    i = 0 if model.mesh.size == 1 else params.shape_index
+    spheres = (jnp.asarray(model.mesh.face_centre, dt)[i], jnp.asarray(model.mesh.face_radius, dt)[i])
     # in units of the body's size: the cube's half side is (side / 2) / s
-    return mesh.box_touches_mesh(tri, poly, centre / s, dcm_AB, 0.5 * model.side_m / s)
+    return mesh.box_touches_mesh(tri, poly, centre / s, dcm_AB, 0.5 * model.side_m / s, spheres=spheres)
 
 
 def hull_touches(model: Model, params: PhysParams, r_A, q_BN, q_AN, m):

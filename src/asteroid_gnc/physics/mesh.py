@@ -85,6 +85,8 @@ class MeshBank:
     area: np.ndarray
     unit_m: np.ndarray
     digest: str
+    face_centre: np.ndarray  # (B, F, 3) face centroids (unit size)
+    face_radius: np.ndarray  # (B, F) distance from each centroid to its farthest vertex (unit size)
 
     def __hash__(self):
         return hash(self.digest)
@@ -138,7 +140,12 @@ def make_bank(name: str, meshes: list[tuple[np.ndarray, np.ndarray]]) -> MeshBan
     arrays = [V, np.stack(vols), np.stack(js), np.stack(ext), np.stack(areas), np.asarray(units)]
     for a in arrays + [faces]:
         a.setflags(write=False)
-    return MeshBank(name, V, faces, arrays[1], arrays[2], arrays[3], arrays[4], arrays[5], digest=digest)
+    tri = V[:, faces]  # (B, F, 3, 3)
+    cen = tri.mean(axis=2)
+    rad = np.max(np.linalg.norm(tri - cen[:, :, None, :], axis=-1), axis=-1)
+    for a in (cen, rad):
+        a.setflags(write=False)
+    return MeshBank(name, V, faces, *arrays[1:], digest=digest, face_centre=cen, face_radius=rad)
 
 
 def _sphere_monomials(d: np.ndarray, degree: int) -> np.ndarray:
@@ -216,26 +223,34 @@ def box_touches_triangles(tri_A, centre_A, dcm_AB, half_m):
 NEAR_FACES = 32
 
 
+def _bounding_spheres(tri_A):
+    """(centroids (F, 3), radii (F,)) of the faces' bounding spheres: centroid, farthest vertex."""
+    cen = jnp.mean(tri_A, axis=1)
+    return cen, jnp.max(jnp.linalg.norm(tri_A - cen[:, None, :], axis=-1), axis=-1)
+
+
 def near_face_count(tri_A, point_A, radius_m):
     """How many faces' bounding spheres (centroid, farthest vertex) come within ``radius_m`` of
     ``point_A``: the faces that can touch a hull of that circumradius there."""
-    cen = jnp.mean(tri_A, axis=1)
-    rad = jnp.max(jnp.linalg.norm(tri_A - cen[:, None, :], axis=-1), axis=-1)
+    cen, rad = _bounding_spheres(tri_A)
     return jnp.sum(jnp.linalg.norm(cen - point_A, axis=-1) - rad <= radius_m)
 
 
-def box_touches_mesh(tri_A, poly: polyhedron.Polyhedron, centre_A, dcm_AB, half_m, near: int = NEAR_FACES):
+def box_touches_mesh(
+    tri_A, poly: polyhedron.Polyhedron, centre_A, dcm_AB, half_m, near: int = NEAR_FACES, spheres=None
+):
     """True where the solid cube touches the solid body: a face meets the cube
     (:func:`box_touches_triangles`) or the cube's centre is inside (solid-angle sum > 2 pi of the
     tables ``poly``, the same mesh).
 
     Only the ``near`` faces whose bounding spheres come nearest the cube's circumsphere get the full
     test; the others cannot touch the cube as long as fewer than ``near`` faces come within its
-    circumradius (:func:`near_face_count`, at most a few for the shipped presets, see tests)."""
+    circumradius (:func:`near_face_count`, at most a few for the shipped presets, see tests).
+    ``spheres``: the faces' bounding spheres (centroids, radii) if known (a bank holds them), else
+    computed here."""
     F = tri_A.shape[0]
     if F > near:
-        cen = jnp.mean(tri_A, axis=1)
-        rad = jnp.max(jnp.linalg.norm(tri_A - cen[:, None, :], axis=-1), axis=-1)
+        cen, rad = _bounding_spheres(tri_A) if spheres is None else spheres
         gap = jnp.linalg.norm(cen - centre_A, axis=-1) - rad
         _, idx = jax.lax.top_k(-gap, near)
         tri_A = tri_A[idx]
