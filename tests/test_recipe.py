@@ -108,6 +108,9 @@ def test_shipped_recipes_load_and_stay_within_their_budgets():
             "previous stage",
         ),
         ("name = [", "not valid TOML"),
+        (TINY.replace('seed = 3', 'seed = 3\ninit_from = "tiny"'), "its own output"),
+        (TINY.replace('seed = 3', 'seed = 3\ninit_from = "no-such-policy.npz"'), "neither a shipped policy"),
+        (TINY.replace('seed = 3', 'seed = 3\ninit_from = 3'), "init_from = 3: expected"),
         (TINY.replace('name = "tiny"', 'name = "../x"'), "letters, digits"),
         (TINY.replace('preset = "paper"\nseed = 2', 'preset = "hover"\nseed = 2'), "no stage trains in"),
         # fields of the wrong type: one line naming the key and what is allowed
@@ -245,3 +248,22 @@ def test_a_recipe_run_folder_in_use_is_refused_at_once(tmp_path, tiny):
     finally:
         held.release()
     assert not os.path.exists(os.path.join(run, "recipe.json"))  # nothing was started
+
+
+def test_a_recipe_can_start_from_a_policy_file(tmp_path):
+    """init_from: the first stage starts from a policy file (a shipped name or a path), which may
+    then be sharpened in that stage; the provenance records the file and its hash, and a run folder
+    belongs to the file it started from."""
+    text = TINY.replace('seed = 3', 'seed = 3\ninit_from = "compact"').replace(
+        'name = "main"\ntotal_env_steps = 960', 'name = "main"\ntotal_env_steps = 960\nppo = { value_warmup_updates = 1 }'
+    )
+    p = tmp_path / "ft.toml"
+    p.write_text(text)
+    rec = R.load_recipe(str(p))
+    assert rec.init_from == ck.shipped_path("compact")
+    meta = R.run_recipe(rec, str(tmp_path / "run"), progress=False, log=lambda m: None, tensorboard=False)
+    sha = R._sha256_file(ck.shipped_path("compact"))
+    assert meta["provenance"]["init_from"] == {"path": ck.shipped_path("compact"), "sha256": sha}
+    st1 = json.load(open(tmp_path / "run" / "1-main" / "policy.json"))
+    assert st1["init_from"]["path"] == ck.shipped_path("compact") and st1["init_from"]["from_policy_file"]
+    assert json.load(open(tmp_path / "run" / "recipe.json"))["init_sha256"] == sha

@@ -334,6 +334,10 @@ class TaskConfig:
     #                                 SEEKER_FRAMES: the body frame at the start ("inertial", as the paper's
     #                                 stabilized seeker) or that frame carried along by the asteroid's
     #                                 rotation as believed on board ("asteroid")
+    range_scale_estimate: bool = False  # aim_point, hover: estimate the LIDAR range scale 1 + b on board from
+    #                                     the response to the thrust and divide the range by it (range_scale.py)
+    range_scale_se_max: float = 0.01  # ... the estimate is used once its standard error is below this
+    range_scale_freeze_m: float = 60.0  # ... and no longer updated within this range of the beacon [m]
     hover_height_range_m: tuple = (10.0, 300.0)  # hover: each hovering point this far from the site [m]
     hover_cone_deg: float = 45.0  # hover: each hovering point within this angle of the site's normal [deg]
 
@@ -346,6 +350,16 @@ class TaskConfig:
         _check_range(s, "hover_height_range_m", self.hover_height_range_m, lo=1.0, hi=5000.0)
         _check_num(s, "hover_cone_deg", self.hover_cone_deg, lo=0.0, hi=80.0)
         _check_choice(s, "seeker_frame", self.seeker_frame, SEEKER_FRAMES)
+        _check_bool(s, "range_scale_estimate", self.range_scale_estimate)
+        _check_num(s, "range_scale_se_max", self.range_scale_se_max, lo=0.0, hi=0.5, strict_lo=True)
+        _check_num(s, "range_scale_freeze_m", self.range_scale_freeze_m, lo=0.0, hi=10000.0)
+        if self.range_scale_estimate and self.target == "site":
+            raise _err(
+                s,
+                "range_scale_estimate",
+                self.range_scale_estimate,
+                "the range-scale estimate corrects the virtual seeker: it needs task.target = 'aim_point' or 'hover'",
+            )
         if self.seeker_frame != "inertial" and self.target == "site":
             raise _err(
                 s,
@@ -433,6 +447,13 @@ class EnvConfig:
                 "open_loop_thrusters",
                 self.initial.open_loop_thrusters,
                 f"1-based thruster numbers in 1..{k}",
+            )
+        if self.task.range_scale_estimate and self.sim.dtype != "float64":
+            raise _err(
+                "task",
+                "range_scale_estimate",
+                True,
+                f"its least-squares normal equations need sim.dtype = 'float64' (got {self.sim.dtype!r})",
             )
         reach = 0.5 * 3**0.5 * self.spacecraft.side_m + 3**0.5 * self.spacecraft.com_offset_max_m
         if self.task.surface_contact and self.task.target_offset_m <= reach:

@@ -12,7 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import measurement, outcome, scenario
+from . import measurement, outcome, range_scale, scenario
 from .config import EnvConfig, make_config
 from .physics import dynamics, vec
 from .physics import quaternion as quat
@@ -61,6 +61,7 @@ class EnvState(NamedTuple):
     min_range: jax.Array  # running minimum of the true range [m]
     done: jax.Array  # bool, episode over (terminated or truncated)
     cause: jax.Array  # int32 index into CAUSES
+    nav: range_scale.RangeScaleState | None = None  # the on-board range-scale estimate (task.range_scale_estimate)
 
 
 class Env:
@@ -185,6 +186,22 @@ class Env:
         scale = jnp.where(need > left, left / jnp.maximum(need, 1e-30), 1.0)
         return cmd, thrust * scale
 
+    def _range_scale_update(self, nav, cmd, x_before: PhysState, params: EpisodeParams, period, t, mz):
+        """:func:`.range_scale.update` over the step just flown: the known acceleration is the commanded
+        thrust at its nominal value (``spacecraft.thrust_N``; a failed thruster's loss is not known on
+        board) along the thrusters' directions at the attitude the step started with, over the mass
+        then, plus the point-mass gravity of the body's GM at the position estimated then."""
+        S = self.config.spacecraft
+        F_B = (cmd * S.thrust_N)[:, None] * jnp.asarray(self.model.directions, self.dtype)  # (12, 3)
+        a_N = F_B @ quat.to_dcm(x_before.q_BN).T / x_before.m
+        beacon_before = measurement.believed_beacon_N(self.config, x_before, params, t - period)
+        g_N = range_scale.point_mass_gravity_N(params.phys.mu, beacon_before + nav.p_N / nav.scale)
+        T = self.config.task
+        return range_scale.update(
+            nav, a_N, g_N, period, t, mz.beacon_rel_N, mz.beacon_N, mz.angle_bias_N,
+            self.config.sensors.angle_noise_rad, T.range_scale_se_max, T.range_scale_freeze_m,
+        )  # fmt: skip
+
     def _landed_c(self, r, params: EpisodeParams):
         """Landing condition on the component-form position r = (x, y, z) [m]."""
         d = self.config.task.target_offset_m
@@ -293,7 +310,12 @@ class Env:
         finite = _all_finite(x) & _all_finite(x0)
         x = jax.tree.map(lambda new, old: jnp.where(finite, new, old), x, x0)
         t = jnp.where(finite, t, t0)
-        meas = measurement.measure(self.config, None, x, q_BN0, q_PN, params, t, (z[2], z[3])).meas
+        mz = measurement.measure(self.config, None, x, q_BN0, q_PN, params, t, (z[2], z[3]))
+        meas, nav = mz.meas, None
+        if self.config.task.range_scale_estimate:
+            noise = self.config.sensors.angle_noise_rad
+            w = range_scale.weight(mz.beacon_rel_N, noise)
+            nav = range_scale.init(t, mz.beacon_rel_N, mz.beacon_N, mz.angle_bias_N, w)
         period0 = I.open_loop_burn_s if I.open_loop_burn_s > 0 else self.config.sim.guidance_period_s
         obs = self._obs(meas, meas0, period0, x, q_BN0, params, t)
         tgt = params.site_A + params.target_rel_A
@@ -308,6 +330,7 @@ class Env:
             min_range=jnp.minimum(rng, vec.norm(tgt - x0.r_A)),
             done=~finite,
             cause=jnp.where(finite, RUNNING, NUMERICAL).astype(jnp.int32),
+            nav=nav,
         )
         return state, obs
 
@@ -326,9 +349,12 @@ class Env:
         x = jax.tree.map(lambda new, old: jnp.where(finite, new, old), x, state.phys)
         t = jnp.where(finite, t, state.t)
         touch, landed = why == 2, why == 1  # the reason the propagation froze (no recomputation)
-        truth, angles_P, meas, seen, height = measurement.measure(
-            self.config, key, x, state.q_BN0, state.q_PN, params, t
-        )
+        mz = measurement.measure(self.config, key, x, state.q_BN0, state.q_PN, params, t)
+        nav = state.nav
+        if nav is not None:  # the range scale re-estimated with this reading, then the seeker re-read with it
+            nav = self._range_scale_update(nav, cmd, state.phys, params, period, t, mz)
+            mz = measurement.measure(self.config, key, x, state.q_BN0, state.q_PN, params, t, range_scale=nav.scale)
+        truth, angles_P, meas, seen, height = mz[:5]
         if self.virtual:  # arrival decided on board: on or past the target's plane, near the target
             landed = (height <= 0.0) & (meas[2] <= T.capture_radius_m)
         obs = self._obs(meas, state.prev_meas, period, x, state.q_BN0, params, t)
@@ -359,6 +385,7 @@ class Env:
             min_range=jnp.minimum(state.min_range, target_range),
             done=terminated | truncated,
             cause=cause,
+            nav=nav,
         )
         # an episode already over stays as it was
         was = state.done

@@ -30,6 +30,7 @@ from .config import EnvConfig, TaskConfig
 from .physics import quaternion as quat
 from .physics import vec
 from .physics.dynamics import PhysState
+from .range_scale import angle_bias_column_N
 from .scenario import EpisodeParams
 
 #: task modes whose policy flies the virtual seeker
@@ -56,6 +57,10 @@ class Measurement(NamedTuple):
     meas: jax.Array  # (3,) the policy's seeker: theta_u, theta_v in S [rad], r = range - range offset [m]
     seen: sensors.SeekerTruth | navigation.VirtualSeeker  # the true geometry of the policy's seeker
     height: jax.Array | None  # on-board height past the target's arrival plane [m] (None in mode site)
+    beacon_rel_N: jax.Array | None = None  # (3,) spacecraft relative to the beacon as measured, before any
+    #                                        range-scale correction, in N [m] (None in mode site)
+    beacon_N: jax.Array | None = None  # (3,) the beacon relative to the asteroid's centre in N, as believed [m]
+    angle_bias_N: jax.Array | None = None  # (3,) how the angle bias moves beacon_rel_N (range_scale.angle_bias_column_N)
 
 
 def measure(
@@ -67,6 +72,7 @@ def measure(
     params: EpisodeParams,
     t: jax.Array,
     noise: tuple[jax.Array, jax.Array] | None = None,
+    range_scale: jax.Array | None = None,
 ) -> Measurement:
     """The seekers at state x, time t [s]: the real seeker on the beacon (platform attitude q_PN,
     bias and angle noise drawn from ``key`` or given as the N(0, 1) pair ``noise``) and the policy's.
@@ -75,7 +81,8 @@ def measure(
     aim_point and hover: the virtual seeker on ``params.target_rel_A`` with L_N = o_N + rho C_NP
     lambda_P (o_N = C_NA R(phi) o_A, phi the asteroid knowledge error at t), r = |L|; ``height`` =
     -L_N . (C_NA R(phi) a_A), a_A the arrival plane's normal (``params.arrive_axis_A``): <= 0 on or
-    past the plane as believed on board."""
+    past the plane as believed on board. ``range_scale``: the on-board estimate of the LIDAR's scale
+    1 + b (:mod:`.range_scale`), the measured range divided by it (None: 1)."""
     virtual = is_virtual(config.task)
     dcm_SN = quat.to_dcm(q_BN0).T
     dcm_NP = quat.to_dcm(q_PN)
@@ -94,11 +101,23 @@ def measure(
     if config.task.seeker_frame == "asteroid":  # S turned along by the asteroid since t = 0 (where A = N), as believed
         dcm_SN_true = navigation.asteroid_carried_frame(dcm_SN, dcm_NA)
         dcm_SN = frame_SN(config, q_BN0, x, params, t)
-    vs = navigation.virtual_seeker(tu, tv, rng, dcm_NP, offset_N, dcm_SN)
+    rng_used = rng if range_scale is None else rng / range_scale
+    vs = navigation.virtual_seeker(tu, tv, rng_used, dcm_NP, offset_N, dcm_SN)
     meas = jnp.stack([vs.theta_u, vs.theta_v, vs.range_m - range_offset_m(config.task)])
     true_v = navigation.angles_of(vec.matvec(dcm_NA, params.site_A + rel - x.r_A), dcm_SN_true)
     height = -vec.dot(vs.los_N, navigation.believed_offset_N(dcm_NA, phi, params.arrive_axis_A))
-    return Measurement(truth, jnp.stack([tu, tv]), meas, true_v, height)
+    beacon_rel_N = -rng[..., None] * vec.matvec(dcm_NP, navigation.los_from_angles(tu, tv))
+    beacon_N = navigation.believed_offset_N(dcm_NA, phi, params.site_A)
+    q_N = angle_bias_column_N(rng, tu, tv, dcm_NP)
+    return Measurement(truth, jnp.stack([tu, tv]), meas, true_v, height, beacon_rel_N, beacon_N, q_N)
+
+
+def believed_beacon_N(config: EnvConfig, x: PhysState, params: EpisodeParams, t: jax.Array) -> jax.Array:
+    """The beacon relative to the asteroid's centre in N as believed on board at state x, time t [s]:
+    C_NA R(phi) r_site_A (the uploaded attitude with its knowledge error, as :func:`measure`)."""
+    dcm_NA = quat.to_dcm(x.q_AN)
+    phi = navigation.knowledge_error_A(params.att_err_A, params.spin_err, t, x.w_A)
+    return navigation.believed_offset_N(dcm_NA, phi, params.site_A)
 
 
 def t_go_v_ref(config: EnvConfig, r_adj: jax.Array, v_c: jax.Array) -> tuple[jax.Array, jax.Array]:

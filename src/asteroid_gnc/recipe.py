@@ -55,7 +55,7 @@ if TYPE_CHECKING:
     from .learning.config import PPOConfig
 
 HERE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "recipes")
-_TOP = {"name", "description", "arch", "preset", "seed", "ppo", "env", "stage", "validation"}
+_TOP = {"name", "description", "arch", "preset", "seed", "init_from", "ppo", "env", "stage", "validation"}
 _STAGE = {"name", "total_env_steps", "ppo", "env"}
 _VALID = {"preset", "seed", "episodes", "set"}
 #: PPO fields a recipe must not set: the recipe owns them (arch, preset, seed, budget per stage)
@@ -91,6 +91,7 @@ class Recipe:
     validation: dict
     source: str  # the file's text (kept in the policy's provenance)
     path: str
+    init_from: str = ""  # the first stage starts from this policy file ("": from scratch)
 
     @property
     def sha256(self) -> str:
@@ -232,8 +233,16 @@ def load_recipe(name_or_path: str) -> Recipe:
     seed = d.get("seed", 0)
     if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
         raise RecipeError(f"{path}: seed = {seed!r}: expected a non-negative integer")
+    init_from = d.get("init_from", "")
+    if not isinstance(init_from, str):
+        raise RecipeError(f"{path}: init_from = {init_from!r}: expected a shipped policy's name or a policy file's path")
+    if init_from:
+        if init_from == str(d["name"]):
+            raise RecipeError(f"{path}: init_from = {init_from!r} is the policy this recipe makes: the recipe would start from its own output")
+        init_from = _resolve_init(path, init_from)
     rec = Recipe(
         name=str(d["name"]),
+        init_from=init_from,
         description=str(d.get("description", "")),
         arch=d["arch"],
         preset=d["preset"],
@@ -254,7 +263,7 @@ def load_recipe(name_or_path: str) -> Recipe:
     try:
         for i in range(len(rec.stages)):
             cfg, env = rec.stage_config(i)
-            if i == 0 and cfg.init_sharpen != 1.0:
+            if i == 0 and cfg.init_sharpen != 1.0 and not rec.init_from:
                 raise RecipeError(
                     f"{path}: stage 1 has init_sharpen = {cfg.init_sharpen}: sharpening needs a previous stage"
                 )
@@ -267,6 +276,33 @@ def load_recipe(name_or_path: str) -> Recipe:
     if mode not in modes:
         raise RecipeError(f"{path}: no stage trains in the validation preset's task mode {mode!r}: nothing to validate")
     return rec
+
+
+def _resolve_init(recipe_path: str, name_or_path: str) -> str:
+    """The policy file a recipe's ``init_from`` names: a shipped policy's name, or a path (relative
+    paths from the recipe file's folder, then the working directory); checked as a policy file."""
+    from .learning import checkpoint as ck
+
+    if name_or_path in ck.shipped_names():
+        found = ck.shipped_path(name_or_path)
+    else:
+        here = os.path.join(os.path.dirname(os.path.abspath(recipe_path)), name_or_path)
+        found = here if os.path.isfile(here) else os.path.abspath(name_or_path)
+    if not os.path.isfile(found):
+        raise RecipeError(
+            f"{recipe_path}: init_from = {name_or_path!r}: neither a shipped policy ({', '.join(ck.shipped_names())}) nor a file"
+        )
+    try:
+        arrays, meta = ck.load_arrays(found, kind="policy")
+        ck.check_policy(found, arrays, meta)
+    except ck.CheckpointError as e:
+        raise RecipeError(f"{recipe_path}: init_from: {e}") from None
+    return found
+
+
+def _sha256_file(path: str) -> str:
+    with open(path, "rb") as f:
+        return hashlib.sha256(f.read()).hexdigest()[:16]
 
 
 def validation_config(recipe: Recipe):
@@ -405,6 +441,8 @@ def _run_recipe(recipe, run_dir, seed, progress, log, tensorboard) -> dict:
     seed = recipe.seed if seed is None else seed
     marker = os.path.join(run_dir, "recipe.json")
     ident = {"recipe": recipe.name, "recipe_sha256": recipe.sha256, "seed": seed}
+    if recipe.init_from:  # a run belongs to the policy file it started from too
+        ident["init_sha256"] = _sha256_file(recipe.init_from)
     if os.path.isfile(marker):
         with open(marker) as f:
             old = json.load(f)
@@ -420,7 +458,7 @@ def _run_recipe(recipe, run_dir, seed, progress, log, tensorboard) -> dict:
         ck.atomic_write_bytes(
             marker, (json.dumps(dict(ident, commit=started_at, source=recipe.source), indent=1) + "\n").encode()
         )
-    prev_ckpt = None
+    prev_ckpt = recipe.init_from or None
     for i, st in enumerate(recipe.stages):
         cfg, env_over = recipe.stage_config(i, seed)
         sdir = stage_dir(run_dir, i, st)
@@ -484,6 +522,11 @@ def _run_recipe(recipe, run_dir, seed, progress, log, tensorboard) -> dict:
             "commit": started_at,
             "commit_at_selection": _commit(),
             "seed": seed,
+            **(
+                {"init_from": {"path": recipe.init_from, "sha256": _sha256_file(recipe.init_from)}}
+                if recipe.init_from
+                else {}
+            ),
             "chosen": chosen,
             "selected_by": f"greedy validation, preset {v['preset']}"
             + (f" with {json.dumps(v['set'], sort_keys=True)}" if v.get("set") else "")

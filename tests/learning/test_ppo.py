@@ -533,3 +533,51 @@ def test_checkpoint_and_policy_files_are_written_atomically(tmp_path, monkeypatc
     arrays, meta = ck.load_arrays(path, kind="checkpoint")
     np.testing.assert_array_equal(arrays["x"], np.arange(3.0))
     assert os.listdir(tmp_path) == ["checkpoint.npz"]
+
+
+def test_init_from_a_policy_file_loads_its_policy_and_holds_it_during_the_value_warmup(tmp_path):
+    """--init-from a policy file (no value network, no optimizer state in it): the run's policy
+    network, log-std and normaliser are the file's exactly; the value network is this run's fresh
+    one; for value_warmup_updates updates only the value network moves, then the policy does too.
+    A policy file of another action distribution is refused, naming the setting."""
+    from asteroid_gnc.learning import checkpoint as ckm
+    from asteroid_gnc.learning.train import Trainer
+
+    src = _trainer(tmp_path / "src", 8 * 60, dist="bernoulli")
+    src.run()
+    pol_path = str(tmp_path / "src" / "policy.npz")
+    pol, _ = ckm.load_arrays(pol_path, kind="policy")
+    cfg = PPOConfig(**dict(SMALL, dist="bernoulli", total_env_steps=3 * 8 * 60, value_warmup_updates=2))
+    tr = Trainer(str(tmp_path / "ft"), cfg, progress=False, tensorboard=False, init_from=pol_path)
+    fresh = ckm.tree_to_arrays(tr.learner.host_params(tr.learner.init_state())[0])
+
+    def now():
+        params, stats = tr.learner.host_params(tr.state)
+        return ckm.tree_to_arrays(params), stats
+
+    p, stats = now()
+    for k, a in p.items():
+        want = pol[k[1:]] if k[1:] in pol else fresh[k]  # ".policy.l1.weight" <- "policy.l1.weight"
+        np.testing.assert_array_equal(a, want, err_msg=k)
+    assert not any(k.startswith(".value") for k in (x[1:] for x in p) if k in pol)
+    np.testing.assert_array_equal(np.asarray(stats.mean), pol["obs_mean"])
+    np.testing.assert_array_equal(np.asarray(stats.count), pol["obs_count"])
+    for i in range(3):
+        tr.state, _ = tr.learner.update(tr.state)
+        p, _ = now()
+        policy_moved = any(not np.array_equal(p[k], pol[k[1:]]) for k in p if k[1:] in pol)
+        value_moved = any(not np.array_equal(p[k], fresh[k]) for k in p if k.startswith(".value"))
+        assert value_moved
+        assert policy_moved == (i >= 2), f"update {i + 1}: policy moved = {policy_moved}"
+    assert tr.meta()["init_from"]["from_policy_file"] and tr.meta()["init_from"]["env_steps"] == 8 * 60
+    tr.close()
+    with pytest.raises(ckm.CheckpointError, match="dist 'bernoulli', this run's is 'gaussian'"):
+        Trainer(
+            str(tmp_path / "g"),
+            PPOConfig(**dict(SMALL, total_env_steps=8 * 60)),
+            progress=False,
+            tensorboard=False,
+            init_from=pol_path,
+        )
+    with pytest.raises(ValueError, match="value_warmup_updates"):
+        PPOConfig(value_warmup_updates=-1)

@@ -86,6 +86,10 @@ class PPOConfig:
     training (Bernoulli: logits x k, i.e. temperature 1/k; Gaussian: std / k, so P(fire) = Phi(k mu / std)).
     The greedy policy (sign of the output) is unchanged; the sampled one moves toward it, so the next
     stage learns to land with less dithering. 1: off."""
+    value_warmup_updates: int = 0
+    """Updates at the start of a run in which only the value network learns (the policy network and
+    its Adam state held): with ``--init-from`` a policy file, whose value network is fresh, the first
+    advantages would otherwise be the returns less an untrained value. 0: off."""
     init_std: float = 1.0
     """Initial exploration standard deviation of the Gaussian (fire where the sample > 0)."""
     std_cap_final: float = 0.0
@@ -193,6 +197,9 @@ class PPOConfig:
                 raise bad(n, "must be in [0, 1]")
         if not num(self.entropy_coef):
             raise bad("entropy_coef", "must be a finite number")
+        if not (isinstance(self.value_warmup_updates, int) and not isinstance(self.value_warmup_updates, bool)
+                and self.value_warmup_updates >= 0):
+            raise bad("value_warmup_updates", "must be an integer >= 0")
         if not (num(self.init_sharpen) and self.init_sharpen >= 1):
             raise bad("init_sharpen", "must be a finite number >= 1 (1: off)")
         if not (num(self.std_cap_final) and self.std_cap_final >= 0):

@@ -388,6 +388,11 @@ class Learner:
             up_v, opt_v2 = self.opt_value.update(g_v, opt_v, p_v)
             new = _capped(_join(params, optax.apply_updates(p_p, up_p), optax.apply_updates(p_v, up_v)), log_cap)
             keep = lambda a, b: jax.tree.map(lambda x, y: jnp.where(stopped, x, y), a, b)  # noqa: E731
+            if cfg.value_warmup_updates:  # the policy held: only the value network learns
+                hold = ts.updates < cfg.value_warmup_updates
+                held = lambda a, b: jax.tree.map(lambda x, y: jnp.where(hold, x, y), a, b)  # noqa: E731
+                new_p, new_v = _parts(new)
+                new, opt_p2 = _join(new, held(p_p, new_p), new_v), held(opt_p, opt_p2)
             params, opt_p, opt_v = keep(params, new), keep(opt_p, opt_p2), keep(opt_v, opt_v2)
             return (params, opt_p, opt_v, stopped), dict(aux, applied=~stopped)
 

@@ -34,6 +34,7 @@ import numpy as np
 from ..env import CAUSES, OBSERVATION_FIELDS
 from ..outcome import GOOD_LANDING_KEY
 from . import checkpoint as ck
+from . import normalizer as nz
 from .config import PPOConfig, config_hash
 from .networks import count_params, policy_sizes
 from .ppo import Learner, TrainState, shared_learner
@@ -319,8 +320,14 @@ class Trainer:
 
     def _init_from(self, path: str):
         """Start from another run's networks, optimizer states and normaliser (fresh episodes,
-        counters and clip): a second training stage under a new config."""
-        arrays, meta = ck.load_arrays(path, kind="checkpoint")
+        counters and clip): a second training stage under a new config. A policy file (a shipped
+        policy or a run's ``policy.npz``/``best.npz``) gives the policy network and normaliser only:
+        see :meth:`_init_from_policy`."""
+        arrays, meta = ck.load_arrays(path)
+        if meta.get("kind") == "policy":
+            return self._init_from_policy(path, arrays, meta)
+        if meta.get("kind") != "checkpoint":
+            raise ck.CheckpointError(f"{path}: is a {meta.get('kind')!r} file, expected a checkpoint or a policy file")
         if meta.get("arch") != self.cfg.arch:
             raise ck.CheckpointError(f"{path}: architecture {meta.get('arch')!r}, this run's is {self.cfg.arch!r}")
         if meta.get("n_devices") != self.learner.n_devices:
@@ -348,6 +355,38 @@ class Trainer:
             **{k: meta[k] for k in ("updates", "env_steps", "episodes", "wall_s")},
             "parent_init_from": meta.get("init_from"),
         }
+
+    def _init_from_policy(self, path: str, arrays: dict, meta: dict):
+        """Start from a policy file: its policy network, log-std and observation normaliser; the
+        value network and both Adam states fresh (from this run's seed). A fresh value network's
+        advantages are noise, so pair this with ``ppo.value_warmup_updates`` (the policy held while
+        the value network learns the loaded policy's returns)."""
+        spec, w = ck.check_policy(path, arrays, meta)
+        for k in ("arch", "dist", "normalize_obs"):
+            if spec[k] != getattr(self.cfg, k):
+                raise ck.CheckpointError(f"{path}: {k} {spec[k]!r}, this run's is {getattr(self.cfg, k)!r}")
+        st = self.state
+        mine = ck.tree_to_arrays(st.params)  # with the leading device axis
+        loaded = {}
+        for name, a in mine.items():
+            key = name[1:]  # ".policy.l1.weight" -> "policy.l1.weight"
+            loaded[name] = np.broadcast_to(w[key], a.shape).astype(a.dtype) if key in w else a
+        params = ck.arrays_to_tree(loaded, st.params, path)
+        n_dev = st.obs_stats.count.shape[0]
+        stats = nz.RunningStats(
+            *(np.broadcast_to(w[f"obs_{f}"], (n_dev,) + np.shape(w[f"obs_{f}"])).astype(np.float32)
+              for f in ("count", "mean", "m2"))
+        )  # fmt: skip
+        if self.cfg.init_sharpen != 1.0:
+            params = sharpen(params, self.cfg.dist, self.cfg.init_sharpen)
+        self.state = st._replace(params=params, obs_stats=stats)
+        self.init_info = {
+            "path": path,
+            **{k: int(meta.get(k, 0)) if k != "wall_s" else float(meta.get(k, 0.0))
+               for k in ("updates", "env_steps", "episodes", "wall_s")},
+            "parent_init_from": meta.get("init_from"),
+            "from_policy_file": True,
+        }  # fmt: skip
 
     def save_checkpoint(self) -> None:
         ck.save_arrays(self.ckpt_path, ck.tree_to_arrays(self.state), self.meta())

@@ -1,0 +1,198 @@
+"""On-board estimate of the LIDAR range scale from the spacecraft's response to its own thrust.
+
+The virtual seeker (:mod:`.navigation`) knows the spacecraft's position relative to the beacon as
+p_meas = (1 + b) p: the LIDAR range bias b scales it, and no amount of seeker geometry can tell the
+scale (the navigation floor, :func:`.navigation.navigation_floor_m`). What the spacecraft does know
+is what it pushed with: the on/off commands, the nominal thrust per thruster, its attitude and its
+mass (fuel accounting). In the inertial frame N (origin at the asteroid's centre of mass) the
+spacecraft moves as
+
+    r_N(t) = r_0 + v_0 t + 1/2 a_srp t^2 + D(t),   D(t) = double integral of (a_thrust + g)
+
+(a_srp constant in N over an approach; g the point-mass gravity of the body's known GM at the
+estimated position), while the beacon, fixed on the asteroid, is at beacon_N(t) = C_NA R(phi) r_site_A
+(the uploaded attitude, as the virtual seeker believes it). So the measurement is linear in the
+unknowns:
+
+    p_meas(t) = x + y t + z t^2 + alpha q(t) + s (D(t) - beacon_N(t)) + noise,
+    x = s r_0,  y = s v_0,  z = s a_srp / 2,  s = 1 + b,  alpha = a,
+
+eleven unknowns (q: how the seeker's angle bias a, which scales the angles off the platform's
+boresight by 1 + a, moves the measured position, to first order: :func:`angle_bias_column_N`), solved by weighted least squares over every guidance step so far (weights from the
+seeker's angle noise, sigma = sigma_angle |p| + 5 cm). The first nine absorb what is not modelled
+as constant, linear or quadratic in time; s is fixed by the thrust's known displacement D, hundreds
+of metres over an approach. Once s is known to ``task.range_scale_se_max`` (its standard error from
+the normal equations), the virtual seeker divides the LIDAR range by it. Updating stops below
+``task.range_scale_freeze_m`` of the beacon, where the body's real gravity departs from the point
+mass most. A failed thruster pushes less than its nominal thrust: the estimate then leans toward
+the failed direction's scale. So the estimator carries a bank of thirteen hypotheses: no failure,
+or thruster i pushing f_i of its nominal thrust, which adds one unknown beta_i = -s (1 - f_i) times
+D_i(t) (thruster i's own known displacement). Each is a least-squares fit of its own; the failure
+hypothesis with the smallest weighted residual wins if its f_i lies in [0.3, 1] and it lowers the
+residual by more than ``FAILURE_CHI2`` (measured: docs/results.md, "Beating the navigation floor").
+
+The normal equations are float64: the columns span metres to ~1e7 s^2 (``task.range_scale_estimate``
+needs ``sim.dtype = "float64"``). Units inside: km and ks, for conditioning.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from . import navigation
+from .physics import vec
+
+N_BASE = 11  # x (3), y (3), z (3), alpha, s
+N_THRUSTERS = 12
+N_COLUMNS = N_BASE + N_THRUSTERS  # ... and one D_i column per thruster (the failure hypotheses)
+I_SCALE = 10  # the column of s
+KM = 1000.0  # m per unit inside (positions in km, times in ks)
+FAILURE_CHI2 = 16.0  # a failure hypothesis must lower the weighted residual by this much (4 sigma)
+FAILURE_SCALE_MIN = 0.3  # ... and give its thruster at least this fraction of the nominal thrust
+
+
+class RangeScaleState(NamedTuple):
+    info: jax.Array  # (23, 23) weighted normal matrix, sum of w a a^T
+    rhs: jax.Array  # (23,) sum of w a y
+    yy: jax.Array  # () sum of w y^2
+    d_N: jax.Array  # (12, 3) D_i(t): thruster i's known displacement since t_ref, at its nominal thrust [m]
+    v_N: jax.Array  # (12, 3) dD_i/dt [m/s]
+    dg_N: jax.Array  # (3,) the point-mass gravity's displacement since t_ref [m]
+    vg_N: jax.Array  # (3,) its rate [m/s]
+    p_N: jax.Array  # (3,) last measured spacecraft position relative to the beacon, unscaled [m]
+    t_ref: jax.Array  # () time origin [s]
+    scale: jax.Array  # () estimate of s = 1 + b in use (1 until it is known well enough)
+    failed: jax.Array  # () int32: the thruster the chosen hypothesis holds failed (-1: none)
+    frozen: jax.Array  # () bool: no more updates (within the freeze range of the beacon)
+
+
+def rows(t_s, p_meas_N, d_N, dg_N, beacon_N, q_N) -> tuple[jax.Array, jax.Array]:
+    """The three measurement rows (3, 23) and values (3,) of one reading at time t (km and ks inside):
+    p_meas_j = x_j + y_j t + z_j t^2 + alpha q_j + s w_j + sum_i beta_i D_ij, w = sum_i D_i + D_g - beacon_N."""
+    tau = t_s / KM
+    eye = jnp.eye(3, dtype=p_meas_N.dtype)
+    w = jnp.sum(d_N, axis=0) + dg_N - beacon_N
+    a = jnp.concatenate([eye, eye * tau, eye * tau * tau, q_N[:, None], w[:, None], d_N.T], axis=1) / jnp.asarray(
+        [1.0] * 9 + [KM] * (2 + N_THRUSTERS), p_meas_N.dtype
+    )
+    return a, p_meas_N / KM
+
+
+def angle_bias_column_N(range_m: jax.Array, theta_u: jax.Array, theta_v: jax.Array, dcm_NP: jax.Array) -> jax.Array:
+    """q = -rho C_NP (d lambda / d theta) theta [m], at the measured angles: angles scaled by 1 + a
+    (the seeker's angle bias) move the measured position by a q to first order in a."""
+    _, dlam = jax.jvp(navigation.los_from_angles, (theta_u, theta_v), (theta_u, theta_v))
+    return -range_m * vec.matvec(dcm_NP, dlam)
+
+
+def init(t_s: jax.Array, p_meas_N: jax.Array, beacon_N: jax.Array, q_N: jax.Array, weight: jax.Array) -> RangeScaleState:
+    """The estimator after its first reading at time t [s] (every D = 0 there)."""
+    dt = p_meas_N.dtype
+    st = RangeScaleState(
+        info=jnp.zeros((N_COLUMNS, N_COLUMNS), dt),
+        rhs=jnp.zeros(N_COLUMNS, dt),
+        yy=jnp.zeros((), dt),
+        d_N=jnp.zeros((N_THRUSTERS, 3), dt),
+        v_N=jnp.zeros((N_THRUSTERS, 3), dt),
+        dg_N=jnp.zeros(3, dt),
+        vg_N=jnp.zeros(3, dt),
+        p_N=p_meas_N,
+        t_ref=jnp.asarray(t_s, dt),
+        scale=jnp.ones((), dt),
+        failed=jnp.asarray(-1, jnp.int32),
+        frozen=jnp.zeros((), bool),
+    )
+    return _add(st, jnp.asarray(t_s, dt), p_meas_N, beacon_N, q_N, weight)
+
+
+def _add(st: RangeScaleState, t_s, p_meas_N, beacon_N, q_N, weight) -> RangeScaleState:
+    a, y = rows(t_s - st.t_ref, p_meas_N, st.d_N, st.dg_N, beacon_N, q_N)
+    w = jnp.where(st.frozen, 0.0, weight * KM * KM)  # weight per m^2 -> per km^2
+    return st._replace(
+        info=st.info + w * (a.T @ a), rhs=st.rhs + w * (a.T @ y), yy=st.yy + w * (y @ y), p_N=p_meas_N
+    )
+
+
+def weight(p_meas_N: jax.Array, angle_noise_rad: float) -> jax.Array:
+    """1 / sigma^2 [1/m^2] of one reading, sigma = sigma_angle |p| + 0.05 m per axis."""
+    return 1.0 / (angle_noise_rad * vec.norm(p_meas_N) + 0.05) ** 2
+
+
+def point_mass_gravity_N(mu_m3s2: jax.Array, r_N: jax.Array) -> jax.Array:
+    """-mu r / |r|^3 [m/s^2]."""
+    r = vec.norm(r_N)
+    return -mu_m3s2 * r_N / jnp.maximum(r, 1.0) ** 3
+
+
+def update(
+    st: RangeScaleState,
+    a_thrusters_N: jax.Array,
+    g_N: jax.Array,
+    period_s: float,
+    t_s: jax.Array,
+    p_meas_N: jax.Array,
+    beacon_N: jax.Array,
+    q_N: jax.Array,
+    angle_noise_rad: float,
+    se_max: float,
+    freeze_m: float,
+) -> RangeScaleState:
+    """One guidance step: every D advanced over ``period_s`` under its known acceleration (held over
+    the step: D += V h + a h^2 / 2, V += a h; ``a_thrusters_N`` (12, 3) each thruster's commanded
+    acceleration at its nominal thrust [m/s^2], ``g_N`` the point-mass gravity), the new reading
+    added, s re-solved (:func:`solve`). The estimate in use changes only when its standard error is
+    under ``se_max``; a reading within ``freeze_m`` of the beacon (as measured, unscaled) freezes
+    the estimator."""
+    h = jnp.asarray(period_s, st.dg_N.dtype)
+    st = st._replace(
+        d_N=st.d_N + st.v_N * h + 0.5 * a_thrusters_N * h * h,
+        v_N=st.v_N + a_thrusters_N * h,
+        dg_N=st.dg_N + st.vg_N * h + 0.5 * g_N * h * h,
+        vg_N=st.vg_N + g_N * h,
+    )
+    st = _add(st, t_s, p_meas_N, beacon_N, q_N, weight(p_meas_N, angle_noise_rad))
+    s, se, failed = solve(st)
+    ok = (se < se_max) & jnp.isfinite(s) & (s > 0.5) & (s < 1.5) & ~st.frozen
+    frozen = st.frozen | (vec.norm(p_meas_N) < freeze_m)
+    return st._replace(
+        scale=jnp.where(ok, s, st.scale), failed=jnp.where(ok, failed, st.failed), frozen=frozen
+    )
+
+
+def solve(st: RangeScaleState) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """(s, its standard error, the failed thruster or -1) by the hypothesis bank: the no-failure fit
+    on the eleven base columns, and for each thruster i the fit with its D_i column added; the
+    failure fit with the smallest residual whose thrust fraction f_i = 1 + beta_i / s lies in
+    [FAILURE_SCALE_MIN, 1] is taken if it lowers the residual by more than FAILURE_CHI2.
+
+    One inverse for all thirteen: with M the base normal matrix (C = M^-1, solution u, residual R),
+    m_i the cross terms of column i, d_i its diagonal and r_i its right-hand side, the bordered
+    system gives sigma_i = d_i - m_i^T C m_i, beta_i = (r_i - m_i^T u) / sigma_i, the base solution
+    u - C m_i beta_i, the residual R - sigma_i beta_i^2 and var(s) = C_ss + (C m_i)_s^2 / sigma_i
+    (a tiny ridge keeps the first readings, which do not yet fix every unknown, solvable)."""
+    dt = st.info.dtype
+    m0 = st.info[:N_BASE, :N_BASE]
+    m0 = m0 + 1e-12 * (jnp.trace(m0) / N_BASE + 1e-12) * jnp.eye(N_BASE, dtype=dt)
+    c = jnp.linalg.inv(m0)
+    u = c @ st.rhs[:N_BASE]
+    r0 = st.yy - u @ st.rhs[:N_BASE]
+    mi = st.info[:N_BASE, N_BASE:]  # (11, 12)
+    di = jnp.diagonal(st.info)[N_BASE:]
+    cm = c @ mi  # (11, 12)
+    sigma = di - jnp.sum(mi * cm, axis=0)
+    sigma_ok = sigma > 1e-12 * (di + 1e-30)
+    sg = jnp.where(sigma_ok, sigma, 1.0)
+    beta = (st.rhs[N_BASE:] - mi.T @ u) / sg
+    s_i = u[I_SCALE] - cm[I_SCALE] * beta
+    res = r0 - sg * beta * beta
+    f_i = 1.0 + beta / s_i
+    valid = sigma_ok & (f_i >= FAILURE_SCALE_MIN) & (f_i <= 1.0) & jnp.isfinite(res)
+    res_v = jnp.where(valid, res, jnp.inf)
+    best = jnp.argmin(res_v)
+    use = r0 - res_v[best] > FAILURE_CHI2
+    s = jnp.where(use, s_i[best], u[I_SCALE])
+    var = jnp.where(use, c[I_SCALE, I_SCALE] + cm[I_SCALE, best] ** 2 / sg[best], c[I_SCALE, I_SCALE])
+    return s, jnp.sqrt(jnp.maximum(var, 0.0)), jnp.where(use, best, -1).astype(jnp.int32)
