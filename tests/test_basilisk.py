@@ -76,12 +76,16 @@ def test_first_command_difference():
 
 def test_basilisk_command_refuses_bad_input(tmp_path, capsys):
     """One-line errors and exit 2 before any work: a policy that is not a trained policy file, a Basilisk
-    step that does not divide ours, an output path that is a folder."""
+    step that does not divide ours, an output path that is a folder, a config override that is malformed,
+    unknown or asks for float32."""
     cases = [
         (["--policy", "drdv"], "shipped policy name"),
         (["--bsk-dt", "0.7"], "must divide"),
         (["--json", str(tmp_path)], "is a folder"),
         (["--episodes", "0"], "out of range"),
+        (["--set", "sim.dtype=float32"], "float64 only"),
+        (["--set", "task.no_such_field=1"], "no_such_field"),
+        (["--set", "task.range_scale_estimate"], "FIELD=VALUE"),
     ]
     for extra, words in cases:
         try:

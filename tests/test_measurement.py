@@ -76,3 +76,25 @@ def test_hover_platform_starts_on_the_beacon():
     truth = sensors.seeker_truth(s.phys.r_A, s.phys.q_AN, p.site_A, quat.to_dcm(s.q_PN).T)
     assert bool(truth.in_front) and max(abs(float(truth.theta_u)), abs(float(truth.theta_v))) < 0.2
     assert measurement.initial_platform(make_config("paper"), s.q_BN0, s.phys, p) is s.q_BN0
+
+
+def test_believed_attitude_is_the_true_one_without_bias_and_off_by_the_bias_with_it():
+    """believed_attitude_BN = q_S (x) dq_meas / |dq_meas|: without attitude bias the true q_BN (one
+    attitude up to sign, to 1e-12), and it reproduces the policy's measured dq; with the paper's bias
+    it is off by a small, non-zero angle, bounded by the bias through |dq (1 + b) - dq| <= max|b|."""
+    env = Env("aim-point", **{"task.seeker_frame": "asteroid"})
+    cfg = env.config
+    p, s = _start(env, 7)
+    x = s.phys._replace(q_BN=quat.normalize(s.phys.q_BN + jnp.asarray([0.0, 0.05, -0.03, 0.02])))
+    t = s.t + 120.0
+    unbiased = p._replace(q_bias=jnp.zeros(4))
+    q0 = measurement.believed_attitude_BN(cfg, x, s.q_BN0, unbiased, t)
+    assert abs(abs(float(jnp.dot(q0, x.q_BN))) - 1.0) < 1e-12
+    qb = measurement.believed_attitude_BN(cfg, x, s.q_BN0, p, t)
+    dq_meas, _ = measurement.measure_attitude(cfg, x, s.q_BN0, p, t)
+    q_S = quat.from_dcm(measurement.frame_SN(cfg, s.q_BN0, x, p, t).T)
+    back = quat.multiply(quat.conjugate(q_S), qb)
+    np.testing.assert_allclose(np.abs(np.asarray(back)), np.abs(np.asarray(quat.normalize(dq_meas))), atol=1e-12)
+    angle = 2.0 * math.acos(min(1.0, abs(float(jnp.dot(qb, x.q_BN)))))
+    bound = 4.0 * float(jnp.max(jnp.abs(p.q_bias)))  # 2 asin(|dq b| / |dq|) <= 2 * 2 max|b|, for small b
+    assert float(jnp.max(jnp.abs(p.q_bias))) > 0 and 0.0 < angle <= bound, (angle, bound)

@@ -108,9 +108,9 @@ def test_shipped_recipes_load_and_stay_within_their_budgets():
             "previous stage",
         ),
         ("name = [", "not valid TOML"),
-        (TINY.replace('seed = 3', 'seed = 3\ninit_from = "tiny"'), "its own output"),
-        (TINY.replace('seed = 3', 'seed = 3\ninit_from = "no-such-policy.npz"'), "neither a shipped policy"),
-        (TINY.replace('seed = 3', 'seed = 3\ninit_from = 3'), "init_from = 3: expected"),
+        (TINY.replace("seed = 3", 'seed = 3\ninit_from = "tiny"'), "its own output"),
+        (TINY.replace("seed = 3", 'seed = 3\ninit_from = "no-such-policy.npz"'), "neither a shipped policy"),
+        (TINY.replace("seed = 3", "seed = 3\ninit_from = 3"), "init_from = 3: expected"),
         (TINY.replace('name = "tiny"', 'name = "../x"'), "letters, digits"),
         (TINY.replace('preset = "paper"\nseed = 2', 'preset = "hover"\nseed = 2'), "no stage trains in"),
         # fields of the wrong type: one line naming the key and what is allowed
@@ -254,8 +254,9 @@ def test_a_recipe_can_start_from_a_policy_file(tmp_path):
     """init_from: the first stage starts from a policy file (a shipped name or a path), which may
     then be sharpened in that stage; the provenance records the file and its hash, and a run folder
     belongs to the file it started from."""
-    text = TINY.replace('seed = 3', 'seed = 3\ninit_from = "compact"').replace(
-        'name = "main"\ntotal_env_steps = 960', 'name = "main"\ntotal_env_steps = 960\nppo = { value_warmup_updates = 1 }'
+    text = TINY.replace("seed = 3", 'seed = 3\ninit_from = "compact"').replace(
+        'name = "main"\ntotal_env_steps = 960',
+        'name = "main"\ntotal_env_steps = 960\nppo = { value_warmup_updates = 1 }',
     )
     p = tmp_path / "ft.toml"
     p.write_text(text)

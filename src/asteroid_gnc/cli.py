@@ -569,7 +569,13 @@ def cmd_basilisk(args) -> int:
                 f"--policy {args.policy}: expected a shipped policy name ({', '.join(shipped_names())}) or a "
                 "policy .npz (Basilisk flies it through PolicyRuntime)"
             )
-        cfg = flight_config(args.policy, args.preset, {"sim.dtype": "float64"})
+        from .overrides import qualified_name
+
+        sets = {qualified_name(k): v for k, v in _parse_sets(args.set).items()}
+        if sets.get("sim.dtype", "float64") != "float64":
+            raise ValueError("--set sim.dtype: Basilisk's states are float64; the comparison flies float64 only")
+        sets["sim.dtype"] = "float64"
+        cfg = flight_config(args.policy, args.preset, sets)
         k = round(cfg.sim.dt_s / args.bsk_dt)
         if not (args.bsk_dt > 0 and k >= 1 and abs(k * args.bsk_dt - cfg.sim.dt_s) < 1e-9):
             raise ValueError(f"--bsk-dt {args.bsk_dt}: must divide the integration step sim.dt_s = {cfg.sim.dt_s} s")
@@ -787,6 +793,7 @@ def main(argv=None) -> int:
     bk.add_argument("--preset", default="paper")
     bk.add_argument("--episodes", type=_int_arg(1, EPISODES_MAX), default=20)
     bk.add_argument("--seed", type=_int_arg(0, SEED_MAX), default=0)
+    bk.add_argument("--set", action="append", metavar="FIELD=VALUE", help="config override (repeatable)")
     bk.add_argument("--bsk-dt", type=float, default=1.0, metavar="S", help="Basilisk's RK4 step [s] (default 1)")
     bk.add_argument("--mesh-level", type=_int_arg(0, 5), default=3, help="icosphere subdivision of the asteroid (3)")
     bk.add_argument("--json", metavar="PATH", help="write both summaries (evaluate's keys) and the agreement")

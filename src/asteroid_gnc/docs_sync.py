@@ -69,7 +69,10 @@ POLICY_EVALUATIONS = (
 )
 
 #: commands that write the optional sources, for the note of a block whose source is not written yet
-WRITERS = {"reports/campaigns/robustness/": "asteroid-gnc campaign robustness --out reports/campaigns/robustness"}
+WRITERS = {
+    "reports/campaigns/robustness/": "asteroid-gnc campaign robustness --out reports/campaigns/robustness",
+    "reports/campaigns/range-scale/": "asteroid-gnc campaign range-scale --out reports/campaigns/range-scale",
+}
 
 
 class SyncError(ValueError):
@@ -416,15 +419,21 @@ def policy_training(root: str = ROOT) -> str:
 
 #: name -> function(root) -> Markdown, for blocks ``<!-- include generated:NAME -->``
 
-#: the policies flown in Basilisk for docs/results.md: ``reports/basilisk/<policy>.json``, each written by
-#: :func:`_basilisk_cmd`
-BASILISK_POLICIES = ("aim", "compact")
+#: the policies flown in Basilisk for docs/results.md: (policy, report stem, config overrides), each
+#: report ``reports/basilisk/<stem>.json`` written by :func:`_basilisk_cmd`
+BASILISK_RUNS = (
+    ("aim", "aim", {}),
+    ("compact", "compact", {}),
+    ("aim", "aim-range-scale", {"task.range_scale_estimate": True}),
+)
 
 
-def _basilisk_cmd(name: str) -> str:
+def _basilisk_cmd(name: str, stem: str | None = None, sets: dict | None = None) -> str:
+    stem = stem or name
+    opts = "".join(f" --set {k}={str(v).lower() if isinstance(v, bool) else v}" for k, v in (sets or {}).items())
     return (
-        f"asteroid-gnc basilisk --policy {name} --episodes 200 --seed 0 "
-        f"--json reports/basilisk/{name}.json --csv reports/basilisk/{name}.csv"
+        f"asteroid-gnc basilisk --policy {name} --episodes 200 --seed 0{opts} "
+        f"--json reports/basilisk/{stem}.json --csv reports/basilisk/{stem}.csv"
     )
 
 
@@ -444,20 +453,24 @@ def basilisk_table(root: str = ROOT) -> str:
     agreement of the two simulators; read from the ``asteroid-gnc basilisk --json`` files in
     ``reports/basilisk/``."""
     rows, agree, cmds = [], [], []
-    for name in BASILISK_POLICIES:
-        cmd = _basilisk_cmd(name)
-        rel = f"reports/basilisk/{name}.json"
+    for name, stem, sets in BASILISK_RUNS:
+        cmd = _basilisk_cmd(name, stem, sets)
+        rel = f"reports/basilisk/{stem}.json"
         doc = _report_json(root, rel, cmd)
-        if (doc["policy"], doc["episodes"], doc["seed"]) != (name, 200, 0):
+        ov = doc["basilisk"]["overrides"]
+        if (doc["policy"], doc["episodes"], doc["seed"]) != (name, 200, 0) or any(
+            ov.get(k) != v for k, v in sets.items()
+        ):
             raise SyncError(f"{rel} is not the output of {cmd}")
+        label = f"`{name}`" + "".join(f" + `{k}={str(v).lower()}`" for k, v in sets.items())
         crit = doc["criterion"]
-        for sim, label in (("basilisk", "Basilisk"), ("asteroid_gnc", "asteroid_gnc")):
+        for sim, sim_label in (("basilisk", "Basilisk"), ("asteroid_gnc", "asteroid_gnc")):
             s = doc[sim]
             fails = s[f"failures_{crit}"]
             fl = ", ".join(f"{k} {v}" for k, v in fails.items()) or "none"
             pos, vel, fuel = s["terminal_position_cm"], s["terminal_velocity_cms"], s["fuel_kg"]
             rows.append(
-                f"| `{name}` ({crit}) | {label} | {_ci(s, 'good_landing')} | {_ci(s, 'good_landing_aim')} | {fl} "
+                f"| {label} ({crit}) | {sim_label} | {_ci(s, 'good_landing')} | {_ci(s, 'good_landing_aim')} | {fl} "
                 f"| {pos['mean']:.1f} / {pos['max']:.1f} | {vel['mean']:.1f} / {vel['max']:.1f} | {fuel['mean']:.3f} |"
             )
         a = doc["agreement"]
@@ -465,7 +478,7 @@ def basilisk_table(root: str = ROOT) -> str:
         first = a["first_command_difference_step"]
         first_txt = f"{first['median']:.0f} (min {first['min']:.0f})" if first else "-"
         agree.append(
-            f"| `{name}` | {a['episodes']} | {dr['median']:.3f} / {dr['p90']:.3f} / {dr['max']:.3f} "
+            f"| {label} | {a['episodes']} | {dr['median']:.3f} / {dr['p90']:.3f} / {dr['max']:.3f} "
             f"| {a['fuel_difference_kg']['mean']:+.4f} | {a['same_cause']} | {a[f'same_verdict_{crit}']} "
             f"| {first_txt} |"
         )

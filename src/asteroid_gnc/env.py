@@ -186,20 +186,23 @@ class Env:
         scale = jnp.where(need > left, left / jnp.maximum(need, 1e-30), 1.0)
         return cmd, thrust * scale
 
-    def _range_scale_update(self, nav, cmd, x_before: PhysState, params: EpisodeParams, period, t, mz):
+    def _range_scale_update(self, nav, cmd, x_before: PhysState, q_BN0, params: EpisodeParams, period, t, mz):
         """:func:`.range_scale.update` over the step just flown: the known acceleration is the commanded
         thrust at its nominal value (``spacecraft.thrust_N``; a failed thruster's loss is not known on
-        board) along the thrusters' directions at the attitude the step started with, over the mass
-        then, plus the point-mass gravity of the body's GM at the position estimated then."""
+        board) along the thrusters' directions at the attitude believed on board when the step started
+        (:func:`.measurement.believed_attitude_BN`, biased like the policy's observation, with the
+        sensitivity to that bias: :func:`.range_scale.thrust_accelerations_N`), over the mass then, plus
+        the point-mass gravity of the body's GM at the position estimated then."""
         S = self.config.spacecraft
         F_B = (cmd * S.thrust_N)[:, None] * jnp.asarray(self.model.directions, self.dtype)  # (12, 3)
-        a_N = F_B @ quat.to_dcm(x_before.q_BN).T / x_before.m
+        q_S, dq_meas, _ = measurement.attitude_frame_and_change(self.config, x_before, q_BN0, params, t - period)
+        a_N, a_bias_N = range_scale.thrust_accelerations_N(F_B, q_S, dq_meas, x_before.m)
         beacon_before = measurement.believed_beacon_N(self.config, x_before, params, t - period)
         g_N = range_scale.point_mass_gravity_N(params.phys.mu, beacon_before + nav.p_N / nav.scale)
         T = self.config.task
         return range_scale.update(
             nav, a_N, g_N, period, t, mz.beacon_rel_N, mz.beacon_N, mz.angle_bias_N,
-            self.config.sensors.angle_noise_rad, T.range_scale_se_max, T.range_scale_freeze_m,
+            self.config.sensors.angle_noise_rad, T.range_scale_se_max, T.range_scale_freeze_m, a_bias_N,
         )  # fmt: skip
 
     def _landed_c(self, r, params: EpisodeParams):
@@ -230,13 +233,17 @@ class Env:
             self.model, params.phys, t, x, thrust, self.config.sim.dt_s, n, stop=lambda xc: self._stop_c(xc, params)
         )
 
-    def _obs(self, meas, prev_meas, period_s, x, q_BN0, params, t):
+    def _obs(self, meas, prev_meas, period_s, x, q_BN0, params, t, meas_for_rates=None):
         """The observation (Eq. obs) from this and the previous seeker reading ``period_s`` [s] apart:
         angles, their finite-difference rates, v_error = v_ref - v_c and t_go
         (:func:`.measurement.t_go_v_ref`), dq and w (:func:`.measurement.measure_attitude`), each
-        divided by :data:`OBS_SCALE`, NaN to 0 and clipped at :data:`OBS_CLIP`."""
-        rates = (meas[:2] - prev_meas[:2]) / period_s
-        v_c = -(meas[2] - prev_meas[2]) / period_s
+        divided by :data:`OBS_SCALE`, NaN to 0 and clipped at :data:`OBS_CLIP`. ``meas_for_rates``:
+        this reading as read with the previous reading's range scale (the rates then difference two
+        readings of one scale, so a change of the on-board estimate is not seen as motion); ``meas``
+        if None."""
+        cur = meas if meas_for_rates is None else meas_for_rates
+        rates = (cur[:2] - prev_meas[:2]) / period_s
+        v_c = -(cur[2] - prev_meas[2]) / period_s
         t_go, v_ref = measurement.t_go_v_ref(self.config, meas[2], v_c)
         dq, w = measurement.measure_attitude(self.config, x, q_BN0, params, t)
         raw = jnp.concatenate([meas[:2], rates, jnp.stack([v_ref - v_c, t_go]), dq, w])
@@ -349,15 +356,17 @@ class Env:
         x = jax.tree.map(lambda new, old: jnp.where(finite, new, old), x, state.phys)
         t = jnp.where(finite, t, state.t)
         touch, landed = why == 2, why == 1  # the reason the propagation froze (no recomputation)
-        mz = measurement.measure(self.config, key, x, state.q_BN0, state.q_PN, params, t)
         nav = state.nav
+        scale_before = None if nav is None else nav.scale
+        mz = measurement.measure(self.config, key, x, state.q_BN0, state.q_PN, params, t, range_scale=scale_before)
+        meas_for_rates = mz.meas
         if nav is not None:  # the range scale re-estimated with this reading, then the seeker re-read with it
-            nav = self._range_scale_update(nav, cmd, state.phys, params, period, t, mz)
+            nav = self._range_scale_update(nav, cmd, state.phys, state.q_BN0, params, period, t, mz)
             mz = measurement.measure(self.config, key, x, state.q_BN0, state.q_PN, params, t, range_scale=nav.scale)
         truth, angles_P, meas, seen, height = mz[:5]
         if self.virtual:  # arrival decided on board: on or past the target's plane, near the target
             landed = (height <= 0.0) & (meas[2] <= T.capture_radius_m)
-        obs = self._obs(meas, state.prev_meas, period, x, state.q_BN0, params, t)
+        obs = self._obs(meas, state.prev_meas, period, x, state.q_BN0, params, t, meas_for_rates)
         m = self.metrics(x, params)
         rate_bad = m["max_rate_rads"] > T.max_rate_rads
         for_bad = (jnp.maximum(jnp.abs(truth.theta_u), jnp.abs(truth.theta_v)) > self._half_for) | ~truth.in_front

@@ -258,6 +258,14 @@ def _episode_columns(env: Env, state: EnvState, params: EpisodeParams, ret: jax.
             "param/nav_floor_m": navigation_floor_m(p.att_err_A, p.target_rel_A, p.r_bias, p.a_bias, dcm_AP),
             "param/nav_floor_range_m": navigation_floor_m(p.att_err_A, p.target_rel_A, p.r_bias),
         }
+    if state.nav is not None:  # the on-board range-scale estimate at the end (task.range_scale_estimate)
+        floor.update(
+            {
+                "nav/range_scale": state.nav.scale,
+                "nav/range_scale_error": state.nav.scale - (1.0 + p.r_bias),
+                "nav/failed_thruster": state.nav.failed + 1,
+            }
+        )
     if env.config.asteroid.mesh:  # which body, its size, and whether its site could be reached
         floor.update(
             {
@@ -407,11 +415,14 @@ def numerics_campaign(
 
 
 def per_episode_columns(results: dict) -> list[str]:
-    """Column names of the per-episode table (outcome first, then the sampled parameters)."""
+    """Column names of the per-episode table (outcome first, then the sampled parameters, then what
+    the on-board range-scale estimate ended with, where it flew: ``nav/range_scale``, its error
+    against the drawn 1 + b, and the thruster it held failed, 1-based, 0 for none)."""
     return (
         ["episode", "cause", "good_landing", "good_landing_aim", "steps", "t_s", "return"]
         + list(METRICS)
         + sorted(k for k in results if k.startswith("param/"))
+        + sorted(k for k in results if k.startswith("nav/"))
     )
 
 

@@ -60,7 +60,9 @@ class Measurement(NamedTuple):
     beacon_rel_N: jax.Array | None = None  # (3,) spacecraft relative to the beacon as measured, before any
     #                                        range-scale correction, in N [m] (None in mode site)
     beacon_N: jax.Array | None = None  # (3,) the beacon relative to the asteroid's centre in N, as believed [m]
-    angle_bias_N: jax.Array | None = None  # (3,) how the angle bias moves beacon_rel_N (range_scale.angle_bias_column_N)
+    angle_bias_N: jax.Array | None = (
+        None  # (3,) how the angle bias moves beacon_rel_N (range_scale.angle_bias_column_N)
+    )
 
 
 def measure(
@@ -140,20 +142,38 @@ def frame_SN(config: EnvConfig, q_BN0: jax.Array, x: PhysState, params: EpisodeP
     return navigation.asteroid_carried_frame(dcm_S0N, quat.to_dcm(x.q_AN), params.att_err_A, phi)
 
 
+def attitude_frame_and_change(
+    config: EnvConfig, x: PhysState, q_BN0: jax.Array, params: EpisodeParams, t: jax.Array
+) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """(q_S, dq, w): the frame S the attitude is measured from (the attitude at the start, or with
+    ``task.seeker_frame = "asteroid"`` that frame carried along by the asteroid as believed on
+    board, :func:`frame_SN`), the biased attitude change dq (4,) of the body relative to S and the
+    biased body rate (3,) [rad/s] (:func:`.sensors.measure_attitude`)."""
+    carried = config.task.seeker_frame == "asteroid"
+    q_S = quat.from_dcm(frame_SN(config, q_BN0, x, params, t).T) if carried else q_BN0
+    dq, w = sensors.measure_attitude(x.q_BN, q_S, x.w_B, params.q_bias, params.w_bias)
+    return q_S, dq, w
+
+
 def measure_attitude(
     config: EnvConfig, x: PhysState, q_BN0: jax.Array, params: EpisodeParams, t: jax.Array
 ) -> tuple[jax.Array, jax.Array]:
     """Biased attitude change dq (4,) of the body relative to frame S, and biased body rate (3,)
-    [rad/s] (:func:`.sensors.measure_attitude`). S is the attitude at the start, or with
-    ``task.seeker_frame = "asteroid"`` that frame carried along by the asteroid as believed on
-    board (:func:`frame_SN`), dq then of one sign (scalar >= 0: q and -q are one attitude). The
-    rate stays the inertial body rate."""
-    carried = config.task.seeker_frame == "asteroid"
-    q_S = quat.from_dcm(frame_SN(config, q_BN0, x, params, t).T) if carried else q_BN0
-    dq, w = sensors.measure_attitude(x.q_BN, q_S, x.w_B, params.q_bias, params.w_bias)
-    if carried:
+    [rad/s] (:func:`attitude_frame_and_change`), dq of one sign with ``task.seeker_frame =
+    "asteroid"`` (scalar >= 0: q and -q are one attitude). The rate stays the inertial body rate."""
+    _, dq, w = attitude_frame_and_change(config, x, q_BN0, params, t)
+    if config.task.seeker_frame == "asteroid":
         dq = jnp.where(dq[..., :1] < 0, -dq, dq)
     return dq, w
+
+
+def believed_attitude_BN(
+    config: EnvConfig, x: PhysState, q_BN0: jax.Array, params: EpisodeParams, t: jax.Array
+) -> jax.Array:
+    """The body attitude q_BN as believed on board: q_S (x) dq / |dq| (:func:`attitude_frame_and_change`);
+    the true q_BN (up to sign) when the attitude bias is zero."""
+    q_S, dq, _ = attitude_frame_and_change(config, x, q_BN0, params, t)
+    return quat.multiply(q_S, quat.normalize(dq))
 
 
 def initial_platform(config: EnvConfig, q_BN0: jax.Array, x0: PhysState, params: EpisodeParams) -> jax.Array:

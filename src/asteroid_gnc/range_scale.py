@@ -3,8 +3,8 @@
 The virtual seeker (:mod:`.navigation`) knows the spacecraft's position relative to the beacon as
 p_meas = (1 + b) p: the LIDAR range bias b scales it, and no amount of seeker geometry can tell the
 scale (the navigation floor, :func:`.navigation.navigation_floor_m`). What the spacecraft does know
-is what it pushed with: the on/off commands, the nominal thrust per thruster, its attitude and its
-mass (fuel accounting). In the inertial frame N (origin at the asteroid's centre of mass) the
+is what it pushed with: the on/off commands, the nominal thrust per thruster, its attitude as it
+measures it (biased like the policy's observation) and its mass (fuel accounting). In the inertial frame N (origin at the asteroid's centre of mass) the
 spacecraft moves as
 
     r_N(t) = r_0 + v_0 t + 1/2 a_srp t^2 + D(t),   D(t) = double integral of (a_thrust + g)
@@ -14,15 +14,23 @@ estimated position), while the beacon, fixed on the asteroid, is at beacon_N(t) 
 (the uploaded attitude, as the virtual seeker believes it). So the measurement is linear in the
 unknowns:
 
-    p_meas(t) = x + y t + z t^2 + alpha q(t) + s (D(t) - beacon_N(t)) + noise,
-    x = s r_0,  y = s v_0,  z = s a_srp / 2,  s = 1 + b,  alpha = a,
+    p_meas(t) = x + y t + z t^2 + alpha q(t) + sum_k c_k E_k(t) + s (D(t) - beacon_N(t)) + noise,
+    x = s r_0,  y = s v_0,  z = s a_srp / 2,  s = 1 + b,  alpha = a,  c_k = s b_att,k,
 
-eleven unknowns (q: how the seeker's angle bias a, which scales the angles off the platform's
-boresight by 1 + a, moves the measured position, to first order: :func:`angle_bias_column_N`), solved by weighted least squares over every guidance step so far (weights from the
-seeker's angle noise, sigma = sigma_angle |p| + 5 cm). The first nine absorb what is not modelled
-as constant, linear or quadratic in time; s is fixed by the thrust's known displacement D, hundreds
+fifteen unknowns, solved by weighted least squares over every guidance step so far (weights from the
+seeker's angle noise, sigma = sigma_angle |p| + 5 cm). q is how the seeker's angle bias a, which
+scales the angles off the platform's boresight by 1 + a, moves the measured position, to first order
+(:func:`angle_bias_column_N`). D uses the attitude believed on board, whose measured change from the
+reference frame is scaled componentwise by 1 + b_att (the attitude bias, up to 0.1: thrust directions
+off by up to ~7 deg); E_k is the double integral of the thrust acceleration's derivative with respect to
+b_att,k (:func:`thrust_accelerations_N`), so the c_k take up the bias to first order. The first nine
+unknowns absorb what is not modelled as constant, linear or quadratic in time; s is fixed by the thrust's known displacement D, hundreds
 of metres over an approach. Once s is known to ``task.range_scale_se_max`` (its standard error from
-the normal equations), the virtual seeker divides the LIDAR range by it. Updating stops below
+the normal equations), the virtual seeker divides the LIDAR range by it; the estimate in use moves
+toward the latest solution by at most ``SCALE_STEP_MAX`` per guidance step (from 1 at the start),
+so the seeker the policy flies never jumps when the hypothesis bank changes its choice (unlimited,
+such jumps of several percent sent the policy chasing a moving target at fast spins). The policy's
+range rate differences two readings of one scale (:meth:`.env.Env.step`). Updating stops below
 ``task.range_scale_freeze_m`` of the beacon, where the body's real gravity departs from the point
 mass most. A failed thruster pushes less than its nominal thrust: the estimate then leans toward
 the failed direction's scale. So the estimator carries a bank of thirteen hypotheses: no failure,
@@ -43,23 +51,28 @@ import jax
 import jax.numpy as jnp
 
 from . import navigation
+from .physics import quaternion as quat
 from .physics import vec
 
-N_BASE = 11  # x (3), y (3), z (3), alpha, s
+N_ATTITUDE = 4  # the attitude bias's components (one per quaternion component of the measured change)
+N_BASE = 10 + N_ATTITUDE + 1  # x (3), y (3), z (3), alpha, c (4), s
 N_THRUSTERS = 12
 N_COLUMNS = N_BASE + N_THRUSTERS  # ... and one D_i column per thruster (the failure hypotheses)
-I_SCALE = 10  # the column of s
+I_SCALE = N_BASE - 1  # the column of s
 KM = 1000.0  # m per unit inside (positions in km, times in ks)
 FAILURE_CHI2 = 16.0  # a failure hypothesis must lower the weighted residual by this much (4 sigma)
+SCALE_STEP_MAX = 0.002  # once in use, the estimate moves by at most this much per guidance step
 FAILURE_SCALE_MIN = 0.3  # ... and give its thruster at least this fraction of the nominal thrust
 
 
 class RangeScaleState(NamedTuple):
-    info: jax.Array  # (23, 23) weighted normal matrix, sum of w a a^T
-    rhs: jax.Array  # (23,) sum of w a y
+    info: jax.Array  # (27, 27) weighted normal matrix, sum of w a a^T
+    rhs: jax.Array  # (27,) sum of w a y
     yy: jax.Array  # () sum of w y^2
     d_N: jax.Array  # (12, 3) D_i(t): thruster i's known displacement since t_ref, at its nominal thrust [m]
     v_N: jax.Array  # (12, 3) dD_i/dt [m/s]
+    e_N: jax.Array  # (4, 3) E_k(t): the displacement per unit attitude bias b_k since t_ref [m]
+    ve_N: jax.Array  # (4, 3) dE_k/dt [m/s]
     dg_N: jax.Array  # (3,) the point-mass gravity's displacement since t_ref [m]
     vg_N: jax.Array  # (3,) its rate [m/s]
     p_N: jax.Array  # (3,) last measured spacecraft position relative to the beacon, unscaled [m]
@@ -69,16 +82,35 @@ class RangeScaleState(NamedTuple):
     frozen: jax.Array  # () bool: no more updates (within the freeze range of the beacon)
 
 
-def rows(t_s, p_meas_N, d_N, dg_N, beacon_N, q_N) -> tuple[jax.Array, jax.Array]:
-    """The three measurement rows (3, 23) and values (3,) of one reading at time t (km and ks inside):
-    p_meas_j = x_j + y_j t + z_j t^2 + alpha q_j + s w_j + sum_i beta_i D_ij, w = sum_i D_i + D_g - beacon_N."""
+def rows(t_s, p_meas_N, d_N, dg_N, beacon_N, q_N, e_N) -> tuple[jax.Array, jax.Array]:
+    """The three measurement rows (3, 27) and values (3,) of one reading at time t (km and ks inside):
+    p_meas_j = x_j + y_j t + z_j t^2 + alpha q_j + sum_k c_k E_kj + s w_j + sum_i beta_i D_ij,
+    w = sum_i D_i + D_g - beacon_N."""
     tau = t_s / KM
     eye = jnp.eye(3, dtype=p_meas_N.dtype)
     w = jnp.sum(d_N, axis=0) + dg_N - beacon_N
-    a = jnp.concatenate([eye, eye * tau, eye * tau * tau, q_N[:, None], w[:, None], d_N.T], axis=1) / jnp.asarray(
-        [1.0] * 9 + [KM] * (2 + N_THRUSTERS), p_meas_N.dtype
-    )
+    cols = [eye, eye * tau, eye * tau * tau, q_N[:, None], e_N.T, w[:, None], d_N.T]
+    a = jnp.concatenate(cols, axis=1) / jnp.asarray([1.0] * 9 + [KM] * (N_COLUMNS - 9), p_meas_N.dtype)
     return a, p_meas_N / KM
+
+
+def thrust_accelerations_N(
+    f_B: jax.Array, q_SN: jax.Array, dq_meas: jax.Array, mass_kg: jax.Array
+) -> tuple[jax.Array, jax.Array]:
+    """The known thrust accelerations at the attitude believed on board, and their sensitivity to the
+    attitude bias. With the measured change dq_meas = dq (1 + b) (componentwise, b the attitude bias)
+    the believed attitude is q_S (x) dq_meas / |dq_meas| and the true one q_S (x) dq_meas / (1 + b),
+    normalised. Returns a_i = C_NB(believed) f_i / m (12, 3) [m/s^2], f_B (12, 3) each thruster's
+    force [N] in the body frame, and G (4, 3) = d/db_k of sum_i C_NB(q_S (x) dq_meas (1 - b)) f_i / m
+    at b = 0: to first order the true total acceleration is sum_i a_i + sum_k b_k G_k."""
+
+    def total(b):
+        dq = quat.normalize(dq_meas * (1.0 - b))
+        return jnp.sum(f_B, axis=0) @ quat.to_dcm(quat.multiply(q_SN, dq)).T / mass_kg
+
+    a = f_B @ quat.to_dcm(quat.multiply(q_SN, quat.normalize(dq_meas))).T / mass_kg
+    g = jax.jacfwd(total)(jnp.zeros(N_ATTITUDE, dq_meas.dtype)).T  # (4, 3)
+    return a, g
 
 
 def angle_bias_column_N(range_m: jax.Array, theta_u: jax.Array, theta_v: jax.Array, dcm_NP: jax.Array) -> jax.Array:
@@ -88,7 +120,9 @@ def angle_bias_column_N(range_m: jax.Array, theta_u: jax.Array, theta_v: jax.Arr
     return -range_m * vec.matvec(dcm_NP, dlam)
 
 
-def init(t_s: jax.Array, p_meas_N: jax.Array, beacon_N: jax.Array, q_N: jax.Array, weight: jax.Array) -> RangeScaleState:
+def init(
+    t_s: jax.Array, p_meas_N: jax.Array, beacon_N: jax.Array, q_N: jax.Array, weight: jax.Array
+) -> RangeScaleState:
     """The estimator after its first reading at time t [s] (every D = 0 there)."""
     dt = p_meas_N.dtype
     st = RangeScaleState(
@@ -97,6 +131,8 @@ def init(t_s: jax.Array, p_meas_N: jax.Array, beacon_N: jax.Array, q_N: jax.Arra
         yy=jnp.zeros((), dt),
         d_N=jnp.zeros((N_THRUSTERS, 3), dt),
         v_N=jnp.zeros((N_THRUSTERS, 3), dt),
+        e_N=jnp.zeros((N_ATTITUDE, 3), dt),
+        ve_N=jnp.zeros((N_ATTITUDE, 3), dt),
         dg_N=jnp.zeros(3, dt),
         vg_N=jnp.zeros(3, dt),
         p_N=p_meas_N,
@@ -109,11 +145,9 @@ def init(t_s: jax.Array, p_meas_N: jax.Array, beacon_N: jax.Array, q_N: jax.Arra
 
 
 def _add(st: RangeScaleState, t_s, p_meas_N, beacon_N, q_N, weight) -> RangeScaleState:
-    a, y = rows(t_s - st.t_ref, p_meas_N, st.d_N, st.dg_N, beacon_N, q_N)
+    a, y = rows(t_s - st.t_ref, p_meas_N, st.d_N, st.dg_N, beacon_N, q_N, st.e_N)
     w = jnp.where(st.frozen, 0.0, weight * KM * KM)  # weight per m^2 -> per km^2
-    return st._replace(
-        info=st.info + w * (a.T @ a), rhs=st.rhs + w * (a.T @ y), yy=st.yy + w * (y @ y), p_N=p_meas_N
-    )
+    return st._replace(info=st.info + w * (a.T @ a), rhs=st.rhs + w * (a.T @ y), yy=st.yy + w * (y @ y), p_N=p_meas_N)
 
 
 def weight(p_meas_N: jax.Array, angle_noise_rad: float) -> jax.Array:
@@ -139,15 +173,20 @@ def update(
     angle_noise_rad: float,
     se_max: float,
     freeze_m: float,
+    a_bias_N: jax.Array | None = None,
 ) -> RangeScaleState:
     """One guidance step: every D advanced over ``period_s`` under its known acceleration (held over
     the step: D += V h + a h^2 / 2, V += a h; ``a_thrusters_N`` (12, 3) each thruster's commanded
-    acceleration at its nominal thrust [m/s^2], ``g_N`` the point-mass gravity), the new reading
+    acceleration at its nominal thrust [m/s^2], ``g_N`` the point-mass gravity, ``a_bias_N`` (4, 3)
+    the acceleration per unit attitude bias, :func:`thrust_accelerations_N`; zero if None), the new reading
     added, s re-solved (:func:`solve`). The estimate in use changes only when its standard error is
-    under ``se_max``; a reading within ``freeze_m`` of the beacon (as measured, unscaled) freezes
+    under ``se_max``, and then by at most ``SCALE_STEP_MAX`` toward it; a reading within ``freeze_m`` of the beacon (as measured, unscaled) freezes
     the estimator."""
     h = jnp.asarray(period_s, st.dg_N.dtype)
+    a_bias_N = jnp.zeros_like(st.e_N) if a_bias_N is None else a_bias_N
     st = st._replace(
+        e_N=st.e_N + st.ve_N * h + 0.5 * a_bias_N * h * h,
+        ve_N=st.ve_N + a_bias_N * h,
         d_N=st.d_N + st.v_N * h + 0.5 * a_thrusters_N * h * h,
         v_N=st.v_N + a_thrusters_N * h,
         dg_N=st.dg_N + st.vg_N * h + 0.5 * g_N * h * h,
@@ -157,14 +196,32 @@ def update(
     s, se, failed = solve(st)
     ok = (se < se_max) & jnp.isfinite(s) & (s > 0.5) & (s < 1.5) & ~st.frozen
     frozen = st.frozen | (vec.norm(p_meas_N) < freeze_m)
-    return st._replace(
-        scale=jnp.where(ok, s, st.scale), failed=jnp.where(ok, failed, st.failed), frozen=frozen
-    )
+    step = SCALE_STEP_MAX
+    s_new = jnp.clip(s, st.scale - step, st.scale + step)
+    return st._replace(scale=jnp.where(ok, s_new, st.scale), failed=jnp.where(ok, failed, st.failed), frozen=frozen)
+
+
+def spd_inverse(m: jax.Array) -> jax.Array:
+    """Inverse of a symmetric positive-definite matrix by Gauss-Jordan elimination on its unit-diagonal
+    scaling D M D (D = diag(M)^-1/2; no pivoting needed for SPD), unrolled in plain array operations.
+    Not ``jnp.linalg.inv``: its LAPACK call, batched inside ``pmap`` on two CPU devices, deadlocked
+    the Monte Carlo's block runner at 250 episodes per device (jax 0.10.2)."""
+    n = m.shape[-1]
+    d = 1.0 / jnp.sqrt(jnp.maximum(jnp.diagonal(m), 1e-300))
+    a = m * d[:, None] * d[None, :]
+    inv = jnp.eye(n, dtype=m.dtype)
+    for k in range(n):
+        piv = a[k, k]
+        row_a, row_i = a[k] / piv, inv[k] / piv
+        f = a[:, k].at[k].set(0.0)
+        a = (a - f[:, None] * row_a[None, :]).at[k].set(row_a)
+        inv = (inv - f[:, None] * row_i[None, :]).at[k].set(row_i)
+    return inv * d[:, None] * d[None, :]
 
 
 def solve(st: RangeScaleState) -> tuple[jax.Array, jax.Array, jax.Array]:
     """(s, its standard error, the failed thruster or -1) by the hypothesis bank: the no-failure fit
-    on the eleven base columns, and for each thruster i the fit with its D_i column added; the
+    on the fifteen base columns, and for each thruster i the fit with its D_i column added; the
     failure fit with the smallest residual whose thrust fraction f_i = 1 + beta_i / s lies in
     [FAILURE_SCALE_MIN, 1] is taken if it lowers the residual by more than FAILURE_CHI2.
 
@@ -176,12 +233,12 @@ def solve(st: RangeScaleState) -> tuple[jax.Array, jax.Array, jax.Array]:
     dt = st.info.dtype
     m0 = st.info[:N_BASE, :N_BASE]
     m0 = m0 + 1e-12 * (jnp.trace(m0) / N_BASE + 1e-12) * jnp.eye(N_BASE, dtype=dt)
-    c = jnp.linalg.inv(m0)
+    c = spd_inverse(m0)
     u = c @ st.rhs[:N_BASE]
     r0 = st.yy - u @ st.rhs[:N_BASE]
-    mi = st.info[:N_BASE, N_BASE:]  # (11, 12)
+    mi = st.info[:N_BASE, N_BASE:]  # (15, 12)
     di = jnp.diagonal(st.info)[N_BASE:]
-    cm = c @ mi  # (11, 12)
+    cm = c @ mi  # (15, 12)
     sigma = di - jnp.sum(mi * cm, axis=0)
     sigma_ok = sigma > 1e-12 * (di + 1e-30)
     sg = jnp.where(sigma_ok, sigma, 1.0)

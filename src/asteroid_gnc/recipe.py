@@ -235,10 +235,14 @@ def load_recipe(name_or_path: str) -> Recipe:
         raise RecipeError(f"{path}: seed = {seed!r}: expected a non-negative integer")
     init_from = d.get("init_from", "")
     if not isinstance(init_from, str):
-        raise RecipeError(f"{path}: init_from = {init_from!r}: expected a shipped policy's name or a policy file's path")
+        raise RecipeError(
+            f"{path}: init_from = {init_from!r}: expected a shipped policy's name or a policy file's path"
+        )
     if init_from:
         if init_from == str(d["name"]):
-            raise RecipeError(f"{path}: init_from = {init_from!r} is the policy this recipe makes: the recipe would start from its own output")
+            raise RecipeError(
+                f"{path}: init_from = {init_from!r} is the policy this recipe makes: the recipe would start from its own output"
+            )
         init_from = _resolve_init(path, init_from)
     rec = Recipe(
         name=str(d["name"]),

@@ -197,8 +197,11 @@ class PPOConfig:
                 raise bad(n, "must be in [0, 1]")
         if not num(self.entropy_coef):
             raise bad("entropy_coef", "must be a finite number")
-        if not (isinstance(self.value_warmup_updates, int) and not isinstance(self.value_warmup_updates, bool)
-                and self.value_warmup_updates >= 0):
+        if not (
+            isinstance(self.value_warmup_updates, int)
+            and not isinstance(self.value_warmup_updates, bool)
+            and self.value_warmup_updates >= 0
+        ):
             raise bad("value_warmup_updates", "must be an integer >= 0")
         if not (num(self.init_sharpen) and self.init_sharpen >= 1):
             raise bad("init_sharpen", "must be a finite number >= 1 (1: off)")
