@@ -55,6 +55,14 @@ def test_shipped_campaigns_load_and_expand():
     assert sc.episodes == 7 and len(sc.cells) == 9 and len(set(c.overrides for c in sc.cells)) == 9
     cs = load_campaign("classical-stress")
     assert len(cs.cells) == 16 and cs.cols == ("drdv", "zemzev", "drdv-seeker", "zemzev-seeker")
+    # range-scale: the robustness campaign's aim-point cases, each with the on-board estimate on
+    rs, rb = load_campaign("range-scale"), load_campaign("robustness")
+    assert rs.cols == ("aim",) and rs.seed == rb.seed and rs.rows == tuple(r for r in rb.rows if r in rs.rows)
+    assert len(rs.rows) == 9 and all(dict(c.overrides).get("task.range_scale_estimate") is True for c in rs.cells)
+    by_row = {c.row: dict(c.overrides) for c in rb.cells if c.policy == "aim"}
+    for c in rs.cells:
+        rest = {k: v for k, v in dict(c.overrides).items() if k != "task.range_scale_estimate"}
+        assert rest == by_row[c.row], c.row
 
 
 def test_a_case_may_name_its_own_policies_and_act():
