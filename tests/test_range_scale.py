@@ -13,7 +13,7 @@ from asteroid_gnc import range_scale as R
 asteroid_gnc.enable_x64()
 
 
-ATT_BIAS = np.array([0.04, -0.03, 0.05, -0.02])  # the attitude bias b_att of the synthetic readings
+ATT_BIAS = np.array([-0.03, 0.05, -0.02])  # the attitude bias b_k - b_0 (k = 1..3) of the synthetic readings
 
 
 def _synthetic(s, alpha, failed=None, frac=1.0, steps=150, seed=0, noise_m=0.0):
@@ -50,9 +50,9 @@ def _synthetic(s, alpha, failed=None, frac=1.0, steps=150, seed=0, noise_m=0.0):
         true_scale = np.ones(12)
         if failed is not None:
             true_scale[failed] = frac
-        phase = 1e-3 * t + np.arange(4)[:, None] * np.array([0.7, 1.9, 2.3])
+        phase = 1e-3 * t + np.arange(3)[:, None] * np.array([0.7, 1.9, 2.3])
         g_att = 4e-3 * np.stack([np.sin(phase[:, 0]), np.cos(phase[:, 1]), np.sin(phase[:, 2] + 0.4)], axis=1)
-        g_att = g_att * (cmd.sum() / 12.0)  # (4, 3): as large as a thrust direction off by a radian per unit bias
+        g_att = g_att * (cmd.sum() / 12.0)  # (3, 3): as large as a thrust direction off by a radian per unit bias
         a = np.sum(np.asarray(a_k) * true_scale[:, None], axis=0) + ATT_BIAS @ g_att + g
         d_true = d_true + v_true * h + 0.5 * a * h * h
         v_true = v_true + a * h

@@ -15,15 +15,16 @@ estimated position), while the beacon, fixed on the asteroid, is at beacon_N(t) 
 unknowns:
 
     p_meas(t) = x + y t + z t^2 + alpha q(t) + sum_k c_k E_k(t) + s (D(t) - beacon_N(t)) + noise,
-    x = s r_0,  y = s v_0,  z = s a_srp / 2,  s = 1 + b,  alpha = a,  c_k = s b_att,k,
+    x = s r_0,  y = s v_0,  z = s a_srp / 2,  s = 1 + b,  alpha = a,  c_k = s (b_att,k - b_att,0),
 
-fifteen unknowns, solved by weighted least squares over every guidance step so far (weights from the
+fourteen unknowns, solved by weighted least squares over every guidance step so far (weights from the
 seeker's angle noise, sigma = sigma_angle |p| + 5 cm). q is how the seeker's angle bias a, which
 scales the angles off the platform's boresight by 1 + a, moves the measured position, to first order
 (:func:`angle_bias_column_N`). D uses the attitude believed on board, whose measured change from the
 reference frame is scaled componentwise by 1 + b_att (the attitude bias, up to 0.1: thrust directions
 off by up to ~7 deg); E_k is the double integral of the thrust acceleration's derivative with respect to
-b_att,k (:func:`thrust_accelerations_N`), so the c_k take up the bias to first order. The first nine
+b_att,k - b_att,0 (:func:`thrust_accelerations_N`; a common scaling of the four components is undone by
+the normalisation, so three act), and the c_k take up the bias to first order. The first nine
 unknowns absorb what is not modelled as constant, linear or quadratic in time; s is fixed by the thrust's known displacement D, hundreds
 of metres over an approach. Once s is known to ``task.range_scale_se_max`` (its standard error from
 the normal equations), the virtual seeker divides the LIDAR range by it; the estimate in use moves
@@ -40,7 +41,14 @@ hypothesis with the smallest weighted residual wins if its f_i lies in [0.3, 1] 
 residual by more than ``FAILURE_CHI2`` (measured: docs/results.md, "Beating the navigation floor").
 
 The normal equations are float64: the columns span metres to ~1e7 s^2 (``task.range_scale_estimate``
-needs ``sim.dtype = "float64"``). Units inside: km and ks, for conditioning.
+needs ``sim.dtype = "float64"``). Units inside: km and ks, for conditioning. Every product and solve is
+spelled out in element-wise operations and sums over a fixed axis (no ``@``, no ``jnp.linalg``): XLA's
+CPU dot kernels round differently with the batch and the device layout, and the policy's on/off
+decisions carry such differences into different flights, where an episode must be the same episode
+whatever the batch, in process or on Ray workers (:mod:`.distributed`). Even so, the programs XLA
+builds for two host devices and for one can differ in the last bits of the solution; so the estimate
+the seeker uses is rounded to 2^-20 (:data:`SCALE_GRID`), and two such runs fly the same episodes except
+where a solution falls within those last bits of a rounding boundary.
 """
 
 from __future__ import annotations
@@ -54,25 +62,26 @@ from . import navigation
 from .physics import quaternion as quat
 from .physics import vec
 
-N_ATTITUDE = 4  # the attitude bias's components (one per quaternion component of the measured change)
-N_BASE = 10 + N_ATTITUDE + 1  # x (3), y (3), z (3), alpha, c (4), s
+N_ATTITUDE = 3  # the attitude bias's vector components relative to its scalar one (b_k - b_0, k = 1..3)
+N_BASE = 10 + N_ATTITUDE + 1  # x (3), y (3), z (3), alpha, c (3), s
 N_THRUSTERS = 12
 N_COLUMNS = N_BASE + N_THRUSTERS  # ... and one D_i column per thruster (the failure hypotheses)
 I_SCALE = N_BASE - 1  # the column of s
 KM = 1000.0  # m per unit inside (positions in km, times in ks)
 FAILURE_CHI2 = 16.0  # a failure hypothesis must lower the weighted residual by this much (4 sigma)
 SCALE_STEP_MAX = 0.002  # once in use, the estimate moves by at most this much per guidance step
+SCALE_GRID = 2.0**20  # the estimate in use is rounded to 1 / SCALE_GRID (~1e-6: 10 um at 10 m)
 FAILURE_SCALE_MIN = 0.3  # ... and give its thruster at least this fraction of the nominal thrust
 
 
 class RangeScaleState(NamedTuple):
-    info: jax.Array  # (27, 27) weighted normal matrix, sum of w a a^T
-    rhs: jax.Array  # (27,) sum of w a y
+    info: jax.Array  # (26, 26) weighted normal matrix, sum of w a a^T
+    rhs: jax.Array  # (26,) sum of w a y
     yy: jax.Array  # () sum of w y^2
     d_N: jax.Array  # (12, 3) D_i(t): thruster i's known displacement since t_ref, at its nominal thrust [m]
     v_N: jax.Array  # (12, 3) dD_i/dt [m/s]
-    e_N: jax.Array  # (4, 3) E_k(t): the displacement per unit attitude bias b_k since t_ref [m]
-    ve_N: jax.Array  # (4, 3) dE_k/dt [m/s]
+    e_N: jax.Array  # (3, 3) E_k(t): the displacement per unit attitude bias b_k - b_0 since t_ref [m]
+    ve_N: jax.Array  # (3, 3) dE_k/dt [m/s]
     dg_N: jax.Array  # (3,) the point-mass gravity's displacement since t_ref [m]
     vg_N: jax.Array  # (3,) its rate [m/s]
     p_N: jax.Array  # (3,) last measured spacecraft position relative to the beacon, unscaled [m]
@@ -83,7 +92,7 @@ class RangeScaleState(NamedTuple):
 
 
 def rows(t_s, p_meas_N, d_N, dg_N, beacon_N, q_N, e_N) -> tuple[jax.Array, jax.Array]:
-    """The three measurement rows (3, 27) and values (3,) of one reading at time t (km and ks inside):
+    """The three measurement rows (3, 26) and values (3,) of one reading at time t (km and ks inside):
     p_meas_j = x_j + y_j t + z_j t^2 + alpha q_j + sum_k c_k E_kj + s w_j + sum_i beta_i D_ij,
     w = sum_i D_i + D_g - beacon_N."""
     tau = t_s / KM
@@ -101,15 +110,18 @@ def thrust_accelerations_N(
     attitude bias. With the measured change dq_meas = dq (1 + b) (componentwise, b the attitude bias)
     the believed attitude is q_S (x) dq_meas / |dq_meas| and the true one q_S (x) dq_meas / (1 + b),
     normalised. Returns a_i = C_NB(believed) f_i / m (12, 3) [m/s^2], f_B (12, 3) each thruster's
-    force [N] in the body frame, and G (4, 3) = d/db_k of sum_i C_NB(q_S (x) dq_meas (1 - b)) f_i / m
-    at b = 0: to first order the true total acceleration is sum_i a_i + sum_k b_k G_k."""
+    force [N] in the body frame, and G (3, 3) = d/db_k of sum_i C_NB(q_S (x) dq_meas (1 - b)) f_i / m
+    at b = 0, b = (0, b_1, b_2, b_3): to first order the true total acceleration is
+    sum_i a_i + sum_k (b_k - b_0) G_k. Only the differences b_k - b_0 act: scaling all four components
+    alike is undone by the normalisation, and a fourth column would make the fit singular."""
 
-    def total(b):
+    def total(b3):
+        b = jnp.concatenate([jnp.zeros(1, b3.dtype), b3])
         dq = quat.normalize(dq_meas * (1.0 - b))
-        return jnp.sum(f_B, axis=0) @ quat.to_dcm(quat.multiply(q_SN, dq)).T / mass_kg
+        return vec.matvec(quat.to_dcm(quat.multiply(q_SN, dq)), jnp.sum(f_B, axis=0)) / mass_kg
 
-    a = f_B @ quat.to_dcm(quat.multiply(q_SN, quat.normalize(dq_meas))).T / mass_kg
-    g = jax.jacfwd(total)(jnp.zeros(N_ATTITUDE, dq_meas.dtype)).T  # (4, 3)
+    a = vec.matvec(quat.to_dcm(quat.multiply(q_SN, quat.normalize(dq_meas)))[None], f_B) / mass_kg
+    g = jax.jacfwd(total)(jnp.zeros(N_ATTITUDE, dq_meas.dtype)).T  # (3, 3)
     return a, g
 
 
@@ -147,7 +159,9 @@ def init(
 def _add(st: RangeScaleState, t_s, p_meas_N, beacon_N, q_N, weight) -> RangeScaleState:
     a, y = rows(t_s - st.t_ref, p_meas_N, st.d_N, st.dg_N, beacon_N, q_N, st.e_N)
     w = jnp.where(st.frozen, 0.0, weight * KM * KM)  # weight per m^2 -> per km^2
-    return st._replace(info=st.info + w * (a.T @ a), rhs=st.rhs + w * (a.T @ y), yy=st.yy + w * (y @ y), p_N=p_meas_N)
+    ata = jnp.sum(a[:, :, None] * a[:, None, :], axis=0)  # a^T a, a^T y, y^T y: element-wise sums, no dot
+    aty = jnp.sum(a * y[:, None], axis=0)  # (see the module's note on reproducibility)
+    return st._replace(info=st.info + w * ata, rhs=st.rhs + w * aty, yy=st.yy + w * jnp.sum(y * y), p_N=p_meas_N)
 
 
 def weight(p_meas_N: jax.Array, angle_noise_rad: float) -> jax.Array:
@@ -177,7 +191,7 @@ def update(
 ) -> RangeScaleState:
     """One guidance step: every D advanced over ``period_s`` under its known acceleration (held over
     the step: D += V h + a h^2 / 2, V += a h; ``a_thrusters_N`` (12, 3) each thruster's commanded
-    acceleration at its nominal thrust [m/s^2], ``g_N`` the point-mass gravity, ``a_bias_N`` (4, 3)
+    acceleration at its nominal thrust [m/s^2], ``g_N`` the point-mass gravity, ``a_bias_N`` (3, 3)
     the acceleration per unit attitude bias, :func:`thrust_accelerations_N`; zero if None), the new reading
     added, s re-solved (:func:`solve`). The estimate in use changes only when its standard error is
     under ``se_max``, and then by at most ``SCALE_STEP_MAX`` toward it; a reading within ``freeze_m`` of the beacon (as measured, unscaled) freezes
@@ -197,7 +211,7 @@ def update(
     ok = (se < se_max) & jnp.isfinite(s) & (s > 0.5) & (s < 1.5) & ~st.frozen
     frozen = st.frozen | (vec.norm(p_meas_N) < freeze_m)
     step = SCALE_STEP_MAX
-    s_new = jnp.clip(s, st.scale - step, st.scale + step)
+    s_new = jnp.round(jnp.clip(s, st.scale - step, st.scale + step) * SCALE_GRID) / SCALE_GRID
     return st._replace(scale=jnp.where(ok, s_new, st.scale), failed=jnp.where(ok, failed, st.failed), frozen=frozen)
 
 
@@ -221,7 +235,7 @@ def spd_inverse(m: jax.Array) -> jax.Array:
 
 def solve(st: RangeScaleState) -> tuple[jax.Array, jax.Array, jax.Array]:
     """(s, its standard error, the failed thruster or -1) by the hypothesis bank: the no-failure fit
-    on the fifteen base columns, and for each thruster i the fit with its D_i column added; the
+    on the fourteen base columns, and for each thruster i the fit with its D_i column added; the
     failure fit with the smallest residual whose thrust fraction f_i = 1 + beta_i / s lies in
     [FAILURE_SCALE_MIN, 1] is taken if it lowers the residual by more than FAILURE_CHI2.
 
@@ -234,15 +248,15 @@ def solve(st: RangeScaleState) -> tuple[jax.Array, jax.Array, jax.Array]:
     m0 = st.info[:N_BASE, :N_BASE]
     m0 = m0 + 1e-12 * (jnp.trace(m0) / N_BASE + 1e-12) * jnp.eye(N_BASE, dtype=dt)
     c = spd_inverse(m0)
-    u = c @ st.rhs[:N_BASE]
-    r0 = st.yy - u @ st.rhs[:N_BASE]
-    mi = st.info[:N_BASE, N_BASE:]  # (15, 12)
+    u = jnp.sum(c * st.rhs[None, :N_BASE], axis=1)
+    r0 = st.yy - jnp.sum(u * st.rhs[:N_BASE])
+    mi = st.info[:N_BASE, N_BASE:]  # (14, 12)
     di = jnp.diagonal(st.info)[N_BASE:]
-    cm = c @ mi  # (15, 12)
+    cm = jnp.sum(c[:, :, None] * mi[None, :, :], axis=1)  # C m_i, (14, 12)
     sigma = di - jnp.sum(mi * cm, axis=0)
     sigma_ok = sigma > 1e-12 * (di + 1e-30)
     sg = jnp.where(sigma_ok, sigma, 1.0)
-    beta = (st.rhs[N_BASE:] - mi.T @ u) / sg
+    beta = (st.rhs[N_BASE:] - jnp.sum(mi * u[:, None], axis=0)) / sg
     s_i = u[I_SCALE] - cm[I_SCALE] * beta
     res = r0 - sg * beta * beta
     f_i = 1.0 + beta / s_i
