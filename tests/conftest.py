@@ -90,6 +90,7 @@ LONG = {
     "tests/learning/test_ppo.py::test_resume_is": "trains three runs to compare a resume bit for bit",
     "tests/learning/test_ppo.py::test_policy_file_flies": "trains, then flies the policy in three harnesses",
     "tests/learning/test_ppo.py::test_value_network_width": "trains a run to refuse its checkpoint",
+    "tests/learning/test_ppo.py::test_learner_flies_the_range_scale": "compiles a float64 PPO update",
     "tests/test_fuzz.py::test_random_action_campaign": "100,000 random-thruster episodes over eight cases",
     "tests/test_fuzz.py::test_valid_numeric": "flies four simulators built from drawn overrides",
     "tests/test_reports.py::test_reproduce_writes": "reproduce: a report's Monte Carlos, then read back",

@@ -268,3 +268,25 @@ def test_a_recipe_can_start_from_a_policy_file(tmp_path):
     st1 = json.load(open(tmp_path / "run" / "1-main" / "policy.json"))
     assert st1["init_from"]["path"] == ck.shipped_path("compact") and st1["init_from"]["from_policy_file"]
     assert json.load(open(tmp_path / "run" / "recipe.json"))["init_sha256"] == sha
+
+
+def test_a_recipe_with_the_range_scale_estimate_asks_for_float64(tmp_path):
+    """The train command turns on JAX x64 (before JAX starts) only for a recipe that flies the on-board
+    range-scale estimate in its env, a stage's env or its validation; the shipped recipes do not."""
+    from asteroid_gnc.cli import _recipe_needs_x64
+
+    assert not any(_recipe_needs_x64(n) for n in R.recipe_names())
+    on = '"task.range_scale_estimate" = true'
+    aim = TINY.replace('preset = "paper"', 'preset = "aim-point"')
+    for where, text in (
+        ("env", aim.replace('[env]\n', f"[env]\n{on}\n")),
+        ("stage", aim.replace('name = "sharpen"\n', f'name = "sharpen"\nenv = {{ {on} }}\n')),
+        ("validation", aim.replace("seed = 2\nepisodes = 4\n", f"seed = 2\nepisodes = 4\nset = {{ {on} }}\n")),
+    ):
+        p = tmp_path / f"{where}.toml"
+        p.write_text(text)
+        assert _recipe_needs_x64(str(p)), where
+        R.load_recipe(str(p))  # a valid recipe
+    p = tmp_path / "off.toml"
+    p.write_text(TINY.replace('[env]\n', '[env]\n"task.range_scale_estimate" = false\n'))
+    assert not _recipe_needs_x64(str(p))

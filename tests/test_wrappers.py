@@ -104,3 +104,27 @@ def test_pooled_autoreset_hands_out_pool_entries_in_order_then_draws(env64, jitt
     j1 = jitted.reset(jax.random.split(jax.random.PRNGKey(42), 3)[1])
     for x, y in zip(jax.tree.leaves(j1), jax.tree.leaves((one(pool_carry, 1), one(pool_obs, 1)))):
         np.testing.assert_allclose(np.asarray(x, float), np.asarray(y, float), rtol=1e-12, atol=1e-12)
+
+
+def test_float32_face_keeps_the_simulation_in_float64_and_hands_out_float32(env64, jitted):
+    """Float32Face: the carried state stays float64 and equals AutoReset's; observations, rewards and
+    every floating info entry are AutoReset's cast to float32; float32 actions are flown as float64."""
+    from asteroid_gnc.wrappers import Float32Face
+
+    face = Float32Face(env64)
+    keys = jax.random.split(jax.random.PRNGKey(50), 2)
+    carry, obs = jax.jit(jax.vmap(face.reset))(keys)
+    carry_ref, obs_ref = jitted.reset_batch(keys)
+    assert obs.dtype == jnp.float32 and carry[0].phys.r_A.dtype == jnp.float64
+    np.testing.assert_array_equal(np.asarray(obs), np.asarray(obs_ref, np.float32))
+    act = jnp.zeros((2, 12), jnp.float32).at[:, 3].set(1.0)
+    step_keys = jax.random.split(jax.random.PRNGKey(51), 2)
+    out = jax.jit(face.step_batch)(step_keys, carry, act)
+    ref = jitted.step_batch(step_keys, carry_ref, act.astype(jnp.float64))
+    for x, y in zip(jax.tree.leaves(out[0]), jax.tree.leaves(ref[0])):
+        assert x.dtype == y.dtype
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    for x, y in zip(jax.tree.leaves(out[1:]), jax.tree.leaves(ref[1:])):
+        want = np.asarray(y).astype(np.float32) if jnp.issubdtype(y.dtype, jnp.floating) else np.asarray(y)
+        assert np.asarray(x).dtype == want.dtype
+        np.testing.assert_array_equal(np.asarray(x), want)

@@ -296,8 +296,26 @@ def _split_sets(items):
     return ppo, env
 
 
+def _recipe_needs_x64(name_or_path: str) -> bool:
+    """Whether a recipe flies the on-board range-scale estimate (a float64 simulation; the networks stay
+    float32) in a stage or its validation: read from its TOML before JAX starts."""
+    import tomllib
+
+    from .recipe import HERE
+
+    path = name_or_path if os.path.isfile(name_or_path) else os.path.join(HERE, f"{name_or_path}.toml")
+    try:
+        with open(path, "rb") as f:
+            d = tomllib.load(f)
+    except (OSError, tomllib.TOMLDecodeError):
+        return False  # load_recipe names the problem
+    tables = [d.get("env", {}), d.get("validation", {}).get("set", {})]
+    tables += [st.get("env", {}) for st in d.get("stage", []) if isinstance(st, dict)]
+    return any(isinstance(t, dict) and t.get("task.range_scale_estimate") is True for t in tables)
+
+
 def cmd_train_recipe(args) -> int:
-    _setup_jax("float32")
+    _setup_jax("float64" if _recipe_needs_x64(args.recipe) else "float32")
     from .learning.checkpoint import CheckpointError
     from .recipe import Interrupted, RecipeError, load_recipe, run_recipe
 

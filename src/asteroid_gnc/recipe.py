@@ -378,7 +378,8 @@ def _stage_done(path: str, total: int) -> bool:
 def validate(
     path: str, preset: str, seed: int, episodes: int, progress: bool = False, overrides: dict | None = None
 ) -> dict:
-    """Greedy Monte Carlo of the policy file ``path`` on ``episodes`` episodes of ``seed`` (float32) of
+    """Greedy Monte Carlo of the policy file ``path`` on ``episodes`` episodes of ``seed`` (float32, or
+    float64 where the overrides turn on the range-scale estimate) of
     ``preset`` with the environment ``overrides`` (the recipe's ``validation.set``): good landing by
     both criteria, mean fuel, causes."""
     from .config import make_config
@@ -388,8 +389,11 @@ def validate(
     from .policies.trained import TrainedPolicy, training_observation
 
     # the held-out episodes of the validation preset, observed as in training (env.OBSERVATION_FIELDS)
-    cfg = with_overrides(make_config(preset, dtype="float32"), dict(overrides or {}))
-    env = Env(with_overrides(cfg, training_observation(path)))
+    from .learning.ppo import training_sim_dtype
+
+    cfg = with_overrides(make_config(preset), dict(overrides or {}))
+    cfg = with_overrides(cfg, {"sim.dtype": training_sim_dtype(cfg), **training_observation(path)})
+    env = Env(cfg)
     res = monte_carlo(
         env,
         TrainedPolicy(path, env, mode="greedy"),
@@ -410,7 +414,7 @@ def validate(
         "preset": preset,
         **({"set": dict(overrides)} if overrides else {}),
         "act": "greedy",
-        "dtype": "float32",
+        "dtype": cfg.sim.dtype,
     }
 
 

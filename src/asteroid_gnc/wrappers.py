@@ -137,3 +137,41 @@ class AutoReset:
         info = dict(info, final_obs=obs)
         taken = jnp.minimum(taken + jnp.sum(done, dtype=jnp.int32), size).astype(jnp.int32)
         return (state2, params2), obs2, reward, term, trunc, info, ((pool_carry, pool_obs), taken)
+
+
+def _as_float32(tree):
+    """Every floating leaf of ``tree`` as float32 (integer and boolean leaves unchanged)."""
+    return jax.tree.map(lambda a: a.astype(jnp.float32) if jnp.issubdtype(a.dtype, jnp.floating) else a, tree)
+
+
+class Float32Face(AutoReset):
+    """:class:`AutoReset` of a float64 environment feeding float32 rollout buffers: the simulation (and
+    its carried state) stays in float64, the observations, rewards and ``info`` it hands out are float32
+    and the actions it takes are cast to the environment's dtype. Used where the environment needs
+    float64 inside (the on-board range-scale estimate's normal equations, ``range_scale.py``)."""
+
+    def reset(self, key):
+        carry, obs = super().reset(key)
+        return carry, obs.astype(jnp.float32)
+
+    def _act(self, action):
+        return action.astype(self.env.dtype)
+
+    def step(self, key, carry, action):
+        carry, obs, reward, term, trunc, info = super().step(key, carry, self._act(action))
+        return carry, obs.astype(jnp.float32), reward.astype(jnp.float32), term, trunc, _as_float32(info)
+
+    def step_batch(self, keys, carry, action):
+        carry, obs, reward, term, trunc, info = super().step_batch(keys, carry, self._act(action))
+        return carry, obs.astype(jnp.float32), reward.astype(jnp.float32), term, trunc, _as_float32(info)
+
+    def step_pooled(self, keys, carry, action, pool):
+        (pool_carry, pool_obs), taken = pool
+        pool64 = ((pool_carry, pool_obs.astype(self.env.dtype)), taken)
+        carry, obs, reward, term, trunc, info, ((pc, po), tk) = super().step_pooled(
+            keys, carry, self._act(action), pool64
+        )
+        return (
+            carry, obs.astype(jnp.float32), reward.astype(jnp.float32), term, trunc, _as_float32(info),
+            ((pc, po.astype(jnp.float32)), tk),
+        )  # fmt: skip

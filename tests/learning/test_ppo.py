@@ -581,3 +581,21 @@ def test_init_from_a_policy_file_loads_its_policy_and_holds_it_during_the_value_
         )
     with pytest.raises(ValueError, match="value_warmup_updates"):
         PPOConfig(value_warmup_updates=-1)
+
+
+def test_learner_flies_the_range_scale_estimate_in_float64_behind_float32_buffers():
+    """With task.range_scale_estimate the learner's simulation is float64 (the estimate's normal
+    equations need it) and its rollouts float32; without it the simulation is float32 as always. One
+    update runs and its episodes carry the estimate's state."""
+    from asteroid_gnc.wrappers import AutoReset, Float32Face
+
+    plain = Learner(PPOConfig(**SMALL, preset="aim-point"))
+    assert plain.env.dtype == jnp.float32 and type(plain.auto) is AutoReset
+    L = Learner(PPOConfig(**SMALL, preset="aim-point"), {"task.range_scale_estimate": True})
+    assert L.env.dtype == jnp.float64 and isinstance(L.auto, Float32Face)
+    ts = L.init_state()
+    assert ts.obs.dtype == jnp.float32 and ts.env_carry[0].phys.r_A.dtype == jnp.float64
+    assert ts.env_carry[0].nav is not None
+    ts, m = L.update(ts)
+    assert np.isfinite(float(m["step_reward"])) and int(m["updates"]) == 1
+    assert ts.obs.dtype == jnp.float32

@@ -40,7 +40,7 @@ from ..config import make_config
 from ..env import CAUSES, LANDED, Env
 from ..outcome import GOOD_LANDING_KEY, REWARD_TERMS
 from ..overrides import with_overrides
-from ..wrappers import AutoReset
+from ..wrappers import AutoReset, Float32Face
 from . import normalizer as nz
 from .config import PPOConfig
 from .networks import ActorCritic, action_entropy, action_log_prob, sample_action
@@ -129,6 +129,14 @@ def _init_model(key, act_dim: int, init_std: float, arch: str, value_width: int)
     )
 
 
+def training_sim_dtype(env_cfg) -> str:
+    """The simulation dtype training flies ``env_cfg`` in: float32 (noise dominates rounding there), or
+    float64 where a component needs it inside (the on-board range-scale estimate, ``range_scale.py``;
+    JAX x64 on, the rollout buffers still float32 through ``wrappers.Float32Face``, the policy file
+    float32 as always)."""
+    return "float64" if env_cfg.task.range_scale_estimate else "float32"
+
+
 class Learner:
     """Builds the networks, optimizers and the jitted update for one PPO config.
 
@@ -140,11 +148,13 @@ class Learner:
         env_cfg = make_config(cfg.preset)
         if env_overrides:
             env_cfg = with_overrides(env_cfg, env_overrides)
-        if env_cfg.sim.dtype != "float32":  # training runs in float32 (noise dominates rounding there)
-            env_cfg = with_overrides(env_cfg, {"sim.dtype": "float32"})
+        sim_dtype = training_sim_dtype(env_cfg)
+        if env_cfg.sim.dtype != sim_dtype:
+            env_cfg = with_overrides(env_cfg, {"sim.dtype": sim_dtype})
         self.env_config = env_cfg
         self.env = Env(env_cfg)
-        self.auto = AutoReset(self.env)  # episodes back to back in the rollouts
+        # episodes back to back in the rollouts; a float64 simulation is seen through float32
+        self.auto = AutoReset(self.env) if sim_dtype == "float32" else Float32Face(self.env)
         n_dev = jax.local_device_count()
         self.n_devices = cfg.devices or n_dev
         if self.n_devices > n_dev:
@@ -179,7 +189,8 @@ class Learner:
         trainers that share a learner (:func:`shared_learner`) share the jitted test too."""
         key = (preset, _overrides_key(obs_overrides), bool(normalize_obs))
         if key not in self._greedy_tests:
-            env = Env(with_overrides(make_config(preset, dtype="float32"), dict(obs_overrides)))
+            cfg = with_overrides(make_config(preset), dict(obs_overrides))
+            env = Env(with_overrides(cfg, {"sim.dtype": training_sim_dtype(cfg)}))
             self._greedy_tests[key] = (env, greedy_test_fn(env, self.static, normalize_obs))
         return self._greedy_tests[key]
 

@@ -263,7 +263,8 @@ class Trainer:
         # their traced update and test are reused, with bit-identical results (see shared_learner)
         self.learner: Learner = shared_learner(cfg, env_overrides)
         # the test preset's episodes, observed as in training (the observation-model fields of the overrides)
-        obs_over = {k: v for k, v in env_overrides.items() if k in OBSERVATION_FIELDS}
+        # (and with the on-board range-scale estimate where training flies it)
+        obs_over = {k: v for k, v in env_overrides.items() if k in OBSERVATION_FIELDS + ("task.range_scale_estimate",)}
         self.test_env, self._test = self.learner.greedy_test(cfg.test_preset_resolved, obs_over, cfg.normalize_obs)
         self.wall_s = 0.0
         self.best = None  # (good-landing rate, -fuel) of the best greedy test
