@@ -437,3 +437,33 @@ def test_demo_flies_the_aim_policy_and_the_paper_reproduction_by_both_criteria(t
     assert "Made by `asteroid-gnc demo --episodes 4 --seed 0 --act greedy --out " in readme
     assert rows[0] in readme and rows[1] in readme and "![episode](episode.gif)" in readme
     assert sorted(os.listdir(out)) == ["README.md", "asteroid.png", "episode.gif", "histograms.png", "trajectory.png"]
+
+
+def test_evaluate_thrust_feasibility_adds_the_ratios_and_the_feasible_rate(tmp_path, capsys):
+    """``evaluate --thrust-feasibility``: the CSV carries each episode's thrust ratios, equal to
+    approach.thrust_feasibility on the same draws, and the JSON and table the feasible rate; without
+    the option neither appears."""
+    import csv
+
+    import numpy as np
+
+    from asteroid_gnc.approach import thrust_feasibility
+    from asteroid_gnc.config import make_config
+    from asteroid_gnc.env import Env
+    from asteroid_gnc.overrides import with_overrides
+
+    base = ["evaluate", "--policy", "aim", "--preset", "aim-point", "--episodes", "3", "--seed", "4", "--quiet",
+            "--act", "greedy", "--set", "asteroid.spin_rate_range_rads=[1e-6,2e-3]"]  # fmt: skip
+    on, off = tmp_path / "on", tmp_path / "off"
+    assert cli.main(base + ["--thrust-feasibility", "--csv", f"{on}.csv", "--json", f"{on}.json"]) == 0
+    assert "thrust-feasible" in capsys.readouterr().out
+    assert cli.main(base + ["--csv", f"{off}.csv", "--json", f"{off}.json"]) == 0
+    rows = list(csv.DictReader(open(f"{on}.csv")))
+    assert "param/thrust_path_ratio" not in next(csv.DictReader(open(f"{off}.csv")))
+    doc_on, doc_off = json.loads(open(f"{on}.json").read()), json.loads(open(f"{off}.json").read())
+    assert "thrust_feasible_pct" not in doc_off and 0.0 <= doc_on["thrust_feasible_pct"] <= 100.0
+    cfg = with_overrides(make_config("aim-point"), {"asteroid.spin_rate_range_rads": (1e-6, 2e-3), "task.seeker_frame": "asteroid"})
+    tf = thrust_feasibility(Env(cfg), 3, 4)
+    np.testing.assert_allclose([float(r["param/thrust_path_ratio"]) for r in rows], tf.path_ratio, rtol=1e-12)
+    np.testing.assert_allclose([float(r["param/thrust_hold_ratio"]) for r in rows], tf.hold_ratio, rtol=1e-12)
+    assert doc_on["thrust_feasible_pct"] == pytest.approx(100.0 * np.mean(tf.feasible))

@@ -185,7 +185,14 @@ def cmd_evaluate(args) -> int:
             return 1
     else:
         res = monte_carlo(env, policy, args.episodes, seed=args.seed, progress=not args.quiet, block=args.block)
-    s = summarize(res)
+    thrust_ok = None
+    if args.thrust_feasibility:  # the same draws: per-episode thrust demand of the approach and the hold
+        from .approach import thrust_feasibility
+
+        tf = thrust_feasibility(env, args.episodes, args.seed)
+        res["param/thrust_path_ratio"], res["param/thrust_hold_ratio"] = tf.path_ratio, tf.hold_ratio
+        thrust_ok = tf.feasible
+    s = summarize(res, thrust_feasible=thrust_ok)
     from .policies.trained import TrainedPolicy
 
     mode = f" act={args.act}" if isinstance(policy, TrainedPolicy) else ""
@@ -251,10 +258,14 @@ def cmd_evaluate(args) -> int:
                     "floor_feasible_episodes",
                     "good_landing_aim_of_feasible_pct",
                     "good_landing_aim_of_feasible_ci95",
+                    "thrust_feasible_pct",
+                    "good_landing_aim_of_thrust_feasible_pct",
+                    "good_landing_aim_of_thrust_feasible_ci95",
                     "site_rejected_pct",
                     "site_unreachable_episodes",
                 )
-                if k in s  # the floor keys: virtual-seeker modes only; the site keys: mesh bodies only
+                if k in s  # the floor keys: virtual-seeker modes only; the site keys: mesh bodies only;
+                #            the thrust keys: with --thrust-feasibility
             },
             "backend": args.backend,
             "wall_s": res["wall_s"],
@@ -724,6 +735,13 @@ def main(argv=None) -> int:
         "--figures",
         metavar="DIR",
         help="write trajectory.png, histograms.png and asteroid3d.png (the 3-D view: the body, its site and the first 8 approaches)",
+    )
+    e.add_argument(
+        "--thrust-feasibility",
+        action="store_true",
+        help="also check each episode's thrust demand (approach.thrust_feasibility: the approach and the "
+        "hold on the target against what the failed thruster set can give): CSV columns "
+        "param/thrust_path_ratio and param/thrust_hold_ratio, the good-landing rate of the feasible episodes",
     )
     e.add_argument("--quiet", action="store_true", help="no progress bar")
     _backend_args(e)

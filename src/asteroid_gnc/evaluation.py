@@ -642,6 +642,13 @@ def format_table(s: dict, title: str = "") -> str:
             f"{'Good Landing, aim, of feasible (%)':34s} {s['good_landing_aim_of_feasible_pct']:10.2f}   "
             f"95% CI [{lo:.2f}, {hi:.2f}]   (navigation floor < 1 m in {s['floor_feasible_pct']:.2f} %)"
         )
+    if "thrust_feasible_pct" in s:
+        lo, hi = s["good_landing_aim_of_thrust_feasible_ci95"]
+        among = "; among the floor-feasible too, criterion aim" if "floor_feasible_pct" in s else ", criterion paper"
+        lines.append(
+            f"{'Good Landing, thrust-feasible (%)':34s} {s['good_landing_aim_of_thrust_feasible_pct']:10.2f}   "
+            f"95% CI [{lo:.2f}, {hi:.2f}]   (thrust-feasible {s['thrust_feasible_pct']:.2f} %{among})"
+        )
     if "site_rejected_pct" in s:
         lines.append(
             f"Sites: {s['site_rejected_pct']:.2f} % of the area-uniform candidates unreachable (rejected, redrawn); "
