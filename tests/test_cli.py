@@ -462,7 +462,9 @@ def test_evaluate_thrust_feasibility_adds_the_ratios_and_the_feasible_rate(tmp_p
     assert "param/thrust_path_ratio" not in next(csv.DictReader(open(f"{off}.csv")))
     doc_on, doc_off = json.loads(open(f"{on}.json").read()), json.loads(open(f"{off}.json").read())
     assert "thrust_feasible_pct" not in doc_off and 0.0 <= doc_on["thrust_feasible_pct"] <= 100.0
-    cfg = with_overrides(make_config("aim-point"), {"asteroid.spin_rate_range_rads": (1e-6, 2e-3), "task.seeker_frame": "asteroid"})
+    cfg = with_overrides(
+        make_config("aim-point"), {"asteroid.spin_rate_range_rads": (1e-6, 2e-3), "task.seeker_frame": "asteroid"}
+    )
     tf = thrust_feasibility(Env(cfg), 3, 4)
     np.testing.assert_allclose([float(r["param/thrust_path_ratio"]) for r in rows], tf.path_ratio, rtol=1e-12)
     np.testing.assert_allclose([float(r["param/thrust_hold_ratio"]) for r in rows], tf.hold_ratio, rtol=1e-12)

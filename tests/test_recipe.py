@@ -279,7 +279,7 @@ def test_a_recipe_with_the_range_scale_estimate_asks_for_float64(tmp_path):
     on = '"task.range_scale_estimate" = true'
     aim = TINY.replace('preset = "paper"', 'preset = "aim-point"')
     for where, text in (
-        ("env", aim.replace('[env]\n', f"[env]\n{on}\n")),
+        ("env", aim.replace("[env]\n", f"[env]\n{on}\n")),
         ("stage", aim.replace('name = "sharpen"\n', f'name = "sharpen"\nenv = {{ {on} }}\n')),
         ("validation", aim.replace("seed = 2\nepisodes = 4\n", f"seed = 2\nepisodes = 4\nset = {{ {on} }}\n")),
     ):
@@ -288,5 +288,5 @@ def test_a_recipe_with_the_range_scale_estimate_asks_for_float64(tmp_path):
         assert _recipe_needs_x64(str(p)), where
         R.load_recipe(str(p))  # a valid recipe
     p = tmp_path / "off.toml"
-    p.write_text(TINY.replace('[env]\n', '[env]\n"task.range_scale_estimate" = false\n'))
+    p.write_text(TINY.replace("[env]\n", '[env]\n"task.range_scale_estimate" = false\n'))
     assert not _recipe_needs_x64(str(p))

@@ -385,12 +385,12 @@ def validate(
     from .config import make_config
     from .env import Env
     from .evaluation import monte_carlo, summarize
+    from .learning.ppo import training_sim_dtype
     from .overrides import with_overrides
     from .policies.trained import TrainedPolicy, training_observation
 
-    # the held-out episodes of the validation preset, observed as in training (env.OBSERVATION_FIELDS)
-    from .learning.ppo import training_sim_dtype
-
+    # the held-out episodes of the validation preset, observed as in training (env.OBSERVATION_FIELDS),
+    # in the dtype training flies them in
     cfg = with_overrides(make_config(preset), dict(overrides or {}))
     cfg = with_overrides(cfg, {"sim.dtype": training_sim_dtype(cfg), **training_observation(path)})
     env = Env(cfg)
