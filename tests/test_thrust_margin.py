@@ -45,3 +45,24 @@ def test_refuses_a_file_without_the_columns(tmp_path):
     p.write_text("episode,cause,good_landing_aim\n0,landed,1\n")
     with pytest.raises(SystemExit, match="--thrust-feasibility"):
         tm.read(str(p))
+
+
+def test_com_margin_bins_by_the_offset_size(tmp_path):
+    """scripts/com_margin.py: episodes binned by |com0| (the norm of the three drawn components)."""
+    spec = importlib.util.spec_from_file_location("com_margin", os.path.join(ROOT, "scripts", "com_margin.py"))
+    cm = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(cm)
+    p = tmp_path / "c.csv"
+    head = "episode,cause,good_landing_aim,worst_rate_rads,speed_ms,param/com0_x_m,param/com0_y_m,param/com0_z_m"
+    rows = [
+        "0,landed,1,0.001,0.05,0.03,0.04,0.0",  # |com0| 0.05
+        "1,landed,0,0.030,0.05,0.2,0.2,0.05",  # 0.287: rate broken
+        "2,landed,0,-0.027,0.05,0.0,0.26,0.0",  # 0.26: rate broken
+        "3,rate_limit,0,0.2,0.05,0.3,0.2,0.1",  # 0.374
+    ]
+    p.write_text("\n".join([head] + rows) + "\n")
+    text = cm.table(cm.read(str(p)), "t")
+    assert "| (0, 0.1] | 1 | 100.0 | none |" in text
+    assert "| (0.25, 0.3] | 2 | 0.0 | landed_rate 2 |" in text
+    assert "| > 0.3 | 1 | 0.0 | rate_limit 1 |" in text
+    assert "rate limit: 2, at 27.0-30.0 mrad/s" in text

@@ -421,18 +421,20 @@ def policy_training(root: str = ROOT) -> str:
 
 #: the policies flown in Basilisk for docs/results.md: (policy, report stem, config overrides), each
 #: report ``reports/basilisk/<stem>.json`` written by :func:`_basilisk_cmd`
+#: (policy, report stem, --set overrides, seed): seed 0 for each, then held-back seeds
 BASILISK_RUNS = (
-    ("aim", "aim", {}),
-    ("compact", "compact", {}),
-    ("aim", "aim-range-scale", {"task.range_scale_estimate": True}),
+    ("aim", "aim", {}, 0),
+    ("compact", "compact", {}, 0),
+    ("aim", "aim-range-scale", {"task.range_scale_estimate": True}, 0),
+    ("aim", "aim-range-scale-seed2", {"task.range_scale_estimate": True}, 2),
 )
 
 
-def _basilisk_cmd(name: str, stem: str | None = None, sets: dict | None = None) -> str:
+def _basilisk_cmd(name: str, stem: str | None = None, sets: dict | None = None, seed: int = 0) -> str:
     stem = stem or name
     opts = "".join(f" --set {k}={str(v).lower() if isinstance(v, bool) else v}" for k, v in (sets or {}).items())
     return (
-        f"asteroid-gnc basilisk --policy {name} --episodes 200 --seed 0{opts} "
+        f"asteroid-gnc basilisk --policy {name} --episodes 200 --seed {seed}{opts} "
         f"--json reports/basilisk/{stem}.json --csv reports/basilisk/{stem}.csv"
     )
 
@@ -453,16 +455,16 @@ def basilisk_table(root: str = ROOT) -> str:
     agreement of the two simulators; read from the ``asteroid-gnc basilisk --json`` files in
     ``reports/basilisk/``."""
     rows, agree, cmds = [], [], []
-    for name, stem, sets in BASILISK_RUNS:
-        cmd = _basilisk_cmd(name, stem, sets)
+    for name, stem, sets, seed in BASILISK_RUNS:
+        cmd = _basilisk_cmd(name, stem, sets, seed)
         rel = f"reports/basilisk/{stem}.json"
         doc = _report_json(root, rel, cmd)
         ov = doc["basilisk"]["overrides"]
-        if (doc["policy"], doc["episodes"], doc["seed"]) != (name, 200, 0) or any(
+        if (doc["policy"], doc["episodes"], doc["seed"]) != (name, 200, seed) or any(
             ov.get(k) != v for k, v in sets.items()
         ):
             raise SyncError(f"{rel} is not the output of {cmd}")
-        label = f"`{name}`" + "".join(f" + `{k}={str(v).lower()}`" for k, v in sets.items())
+        label = f"`{name}`" + "".join(f" + `{k}={str(v).lower()}`" for k, v in sets.items()) + f", seed {seed}"
         crit = doc["criterion"]
         for sim, sim_label in (("basilisk", "Basilisk"), ("asteroid_gnc", "asteroid_gnc")):
             s = doc[sim]
@@ -486,7 +488,7 @@ def basilisk_table(root: str = ROOT) -> str:
     st = doc["settings"]
     return (
         f"Basilisk {st['bsk_version']} (RK4 {st['bsk_dt_s']:g} s, `PolyhedralGravityModel` on {st['mesh_faces']} faces) "
-        f"beside asteroid_gnc (RK4 {st['dt_s']:g} s, exact ellipsoid), the same 200 episodes of seed 0 flown "
+        f"beside asteroid_gnc (RK4 {st['dt_s']:g} s, exact ellipsoid), the same 200 episodes of each seed flown "
         "greedily by the same flight software (`PolicyRuntime`); each policy in its own task mode and judged "
         "by its own criterion (in brackets).\n\n"
         "| policy (criterion) | simulator | good landing % (paper) [95 % CI] | good landing % (aim) [95 % CI] "
