@@ -86,7 +86,9 @@ def main(argv=None) -> int:
     ap.add_argument("--out", help="write the Markdown here (default: print)")
     a = ap.parse_args(argv)
     text = "# Landing with a shifted centre of mass\n\n" + table(read(a.csv), a.title)
-    text += f"\nWritten by `python scripts/com_margin.py {os.path.basename(a.csv)}` (docstring: the evaluate command).\n"
+    text += (
+        f"\nWritten by `python scripts/com_margin.py {os.path.basename(a.csv)}` (docstring: the evaluate command).\n"
+    )
     if a.out:
         tmp = a.out + ".tmp"
         with open(tmp, "w") as f:
