@@ -427,6 +427,7 @@ BASILISK_RUNS = (
     ("compact", "compact", {}, 0),
     ("aim", "aim-range-scale", {"task.range_scale_estimate": True}, 0),
     ("aim", "aim-seed2", {}, 2),
+    ("aim", "aim-seed3", {}, 3),
     ("compact", "compact-seed2", {}, 2),
     ("aim", "aim-range-scale-seed2", {"task.range_scale_estimate": True}, 2),
     ("aim", "aim-range-scale-seed3", {"task.range_scale_estimate": True}, 3),
