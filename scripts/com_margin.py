@@ -50,7 +50,7 @@ def table(d: dict[str, np.ndarray], title: str) -> str:
     """Markdown: per bin of |com0|, episodes, good landing % (aim), failures by cause."""
     lab = failure_label(d)
     lines = [
-        f"## {title}",
+        f"**{title}**",
         "",
         f"{len(lab)} episodes; |com0| = the centre of mass's distance from the geometric centre.",
         "",

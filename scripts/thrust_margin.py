@@ -70,7 +70,7 @@ def table(d: dict[str, np.ndarray], title: str) -> str:
     """Markdown: per bin of the thrust ratio, episodes, good landing % (aim), failures by cause."""
     lab = failure_label(d)
     lines = [
-        f"## {title}",
+        f"**{title}**",
         "",
         f"{len(lab)} episodes; thrust ratio = the larger of the approach's and the hold's (1: all the failed "
         "thruster set can give along one body axis).",
