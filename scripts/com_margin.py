@@ -23,7 +23,7 @@ import sys
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from thrust_margin import failure_label  # noqa: E402  (the same failure names)
+from thrust_margin import bin_rows, failure_label, write_report  # noqa: E402  (the same rows and names)
 
 BINS_M = (0.0, 0.1, 0.15, 0.2, 0.25, 0.3, np.inf)
 
@@ -57,16 +57,7 @@ def table(d: dict[str, np.ndarray], title: str) -> str:
         "| abs(com0) m | episodes | good landing (aim) % | failures |",
         "|---|---|---|---|",
     ]
-    for lo, hi in zip(BINS_M[:-1], BINS_M[1:]):
-        s = (d["com_m"] > lo) & (d["com_m"] <= hi)
-        n = int(s.sum())
-        rng = f"({lo:g}, {hi:g}]" if np.isfinite(hi) else f"> {lo:g}"
-        if not n:
-            lines.append(f"| {rng} | 0 | - | - |")
-            continue
-        causes, counts = np.unique(lab[s & (lab != "")], return_counts=True)
-        fails = ", ".join(f"{c} {k}" for c, k in zip(causes, counts)) or "none"
-        lines.append(f"| {rng} | {n} | {100 * d['good'][s].mean():.1f} | {fails} |")
+    lines += bin_rows(d["com_m"], BINS_M, d["good"], lab)
     rate = d["cause"] == "landed"
     rate &= d["rate"] >= 0.025
     if rate.any():
@@ -89,13 +80,7 @@ def main(argv=None) -> int:
     text += (
         f"\nWritten by `python scripts/com_margin.py {os.path.basename(a.csv)}` (docstring: the evaluate command).\n"
     )
-    if a.out:
-        tmp = a.out + ".tmp"
-        with open(tmp, "w") as f:
-            f.write(text)
-        os.replace(tmp, a.out)
-    else:
-        sys.stdout.write(text)
+    write_report(text, a.out)
     return 0
 
 

@@ -66,6 +66,34 @@ def failure_label(d: dict[str, np.ndarray], limits=(1.0, 0.1, 0.025)) -> np.ndar
     return np.where(d["good"], "", lab)
 
 
+def bin_rows(x: np.ndarray, bins, good: np.ndarray, lab: np.ndarray, open_end: str = "") -> list[str]:
+    """Markdown rows ``| (lo, hi] | episodes | good landing (aim) % | failures |`` per bin of ``x``
+    (the last, unbounded bin written ``> lo`` + ``open_end``); ``lab``: :func:`failure_label`."""
+    rows = []
+    for lo, hi in zip(bins[:-1], bins[1:]):
+        s = (x > lo) & (x <= hi)
+        n = int(s.sum())
+        rng = f"({lo:g}, {hi:g}]" if np.isfinite(hi) else f"> {lo:g}{open_end}"
+        if not n:
+            rows.append(f"| {rng} | 0 | - | - |")
+            continue
+        causes, counts = np.unique(lab[s & (lab != "")], return_counts=True)
+        fails = ", ".join(f"{c} {k}" for c, k in zip(causes, counts)) or "none"
+        rows.append(f"| {rng} | {n} | {100 * good[s].mean():.1f} | {fails} |")
+    return rows
+
+
+def write_report(text: str, out: str | None) -> None:
+    """``text`` to ``out`` atomically (a temporary file, then renamed), or to stdout without ``out``."""
+    if out:
+        tmp = out + ".tmp"
+        with open(tmp, "w") as f:
+            f.write(text)
+        os.replace(tmp, out)
+    else:
+        sys.stdout.write(text)
+
+
 def table(d: dict[str, np.ndarray], title: str) -> str:
     """Markdown: per bin of the thrust ratio, episodes, good landing % (aim), failures by cause."""
     lab = failure_label(d)
@@ -78,16 +106,7 @@ def table(d: dict[str, np.ndarray], title: str) -> str:
         "| thrust ratio | episodes | good landing (aim) % | failures |",
         "|---|---|---|---|",
     ]
-    for lo, hi in zip(BINS[:-1], BINS[1:]):
-        s = (d["ratio"] > lo) & (d["ratio"] <= hi)
-        n = int(s.sum())
-        rng = f"({lo:g}, {hi:g}]" if np.isfinite(hi) else f"> {lo:g} (infeasible)"
-        if not n:
-            lines.append(f"| {rng} | 0 | - | - |")
-            continue
-        causes, counts = np.unique(lab[s & (lab != "")], return_counts=True)
-        fails = ", ".join(f"{c} {k}" for c, k in zip(causes, counts)) or "none"
-        lines.append(f"| {rng} | {n} | {100 * d['good'][s].mean():.1f} | {fails} |")
+    lines += bin_rows(d["ratio"], BINS, d["good"], lab, " (infeasible)")
     feas = d["ratio"] <= 1.0
     if "floor_m" in d:
         feas &= d["floor_m"] < 1.0
@@ -116,13 +135,7 @@ def main(argv=None) -> int:
     text = "# Landing at the thrust margin\n\n" + "\n".join(table(read(p), t) for p, t in zip(a.csv, titles))
     names = " ".join(os.path.basename(p) for p in a.csv)
     text += f"\nWritten by `python scripts/thrust_margin.py {names}` (docstring: the evaluate command).\n"
-    if a.out:
-        tmp = a.out + ".tmp"
-        with open(tmp, "w") as f:
-            f.write(text)
-        os.replace(tmp, a.out)
-    else:
-        sys.stdout.write(text)
+    write_report(text, a.out)
     return 0
 
 
