@@ -308,21 +308,22 @@ def _split_sets(items):
 
 
 def _recipe_needs_x64(name_or_path: str) -> bool:
-    """Whether a recipe flies the on-board range-scale estimate (a float64 simulation; the networks stay
-    float32) in a stage or its validation: read from its TOML before JAX starts."""
+    """Whether a recipe flies the on-board range-scale estimate (a float64 simulation; the policy file
+    stays float32) in its env, a stage's env or its validation: read from its TOML before JAX starts."""
     import tomllib
 
-    from .recipe import HERE
+    from .recipe import HERE, RecipeError, find_toml, recipe_names
 
-    path = name_or_path if os.path.isfile(name_or_path) else os.path.join(HERE, f"{name_or_path}.toml")
     try:
-        with open(path, "rb") as f:
+        with open(find_toml(name_or_path, HERE, "recipe", recipe_names(), RecipeError), "rb") as f:
             d = tomllib.load(f)
-    except (OSError, tomllib.TOMLDecodeError):
+    except (OSError, RecipeError, tomllib.TOMLDecodeError):
         return False  # load_recipe names the problem
-    tables = [d.get("env", {}), d.get("validation", {}).get("set", {})]
-    tables += [st.get("env", {}) for st in d.get("stage", []) if isinstance(st, dict)]
-    return any(isinstance(t, dict) and t.get("task.range_scale_estimate") is True for t in tables)
+    table = lambda t: t if isinstance(t, dict) else {}  # noqa: E731
+    stages = d.get("stage", [])
+    tables = [table(d.get("env")), table(table(d.get("validation")).get("set"))]
+    tables += [table(st.get("env")) for st in (stages if isinstance(stages, list) else []) if isinstance(st, dict)]
+    return any(t.get("task.range_scale_estimate") is True for t in tables)
 
 
 def cmd_train_recipe(args) -> int:
