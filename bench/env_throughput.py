@@ -19,7 +19,9 @@ measured in the same process::
 
 Cases (``--mesh-cases``, default all): ``irregular-l2`` (320 faces, the irregular surrogate),
 ``irregular`` (1,280), ``itokawa-1000`` (the Itokawa surrogate), ``itokawa`` (4,998), ``eros-1708``
-(the eros-shaped surrogate), ``eros-shaped`` (7,790); ``none`` leaves them out.
+(the eros-shaped surrogate), ``eros-shaped`` (7,790), ``itokawa-grid`` and ``eros-grid`` (the same bodies
+on the grid surrogate that training flies, ``asteroid.mesh_field = "grid"``, physics.mesh_grid; the grid
+is built on first use and cached); ``none`` leaves them out.
 
 Usage: python bench/env_throughput.py [--quick] [--sizes 1 256 4096] [--reps R] [--chunk 50]
     [--gravity ellipsoid point] [--dtype float32 float64] [--points 4096] [--gravity-reps 200]
@@ -118,6 +120,8 @@ MESH_CASES = {  # name: (preset, overrides)
     "itokawa": ("itokawa", {}),
     "eros-1708": ("eros-shaped", {"asteroid__shape": "eros_1708"}),
     "eros-shaped": ("eros-shaped", {}),
+    "itokawa-grid": ("itokawa", {"asteroid__mesh_field": "grid"}),
+    "eros-grid": ("eros-shaped", {"asteroid__mesh_field": "grid"}),
 }
 
 

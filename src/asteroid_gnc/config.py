@@ -119,6 +119,9 @@ class AsteroidConfig:
     irregular_axis_ratio_range: tuple = (0.5, 1.0)  # "irregular": c/a ~ U(min, max), b/a ~ U(c/a, 1)
     site_candidates: int = 16  # mesh body: area-uniform site candidates drawn, the first reachable kept
     site_corridor_m: float = 200.0  # mesh body: a site is reachable if this far along its normal is clear
+    mesh_field: str = "exact"  # mesh body: "exact" (polyhedral gravity, hull against the faces) or "grid":
+    #                            the precomputed surrogate that training flies (physics.mesh_grid)
+    mesh_grid_shape: tuple = (48, 48, 96)  # "grid": radial nodes, polar and azimuthal intervals
 
     def __post_init__(self):
         s = "asteroid"
@@ -155,6 +158,25 @@ class AsteroidConfig:
         _check_range(s, "irregular_axis_ratio_range", self.irregular_axis_ratio_range, lo=0.2, hi=1.0)
         _check_int(s, "site_candidates", self.site_candidates, lo=1, hi=256)
         _check_num(s, "site_corridor_m", self.site_corridor_m, lo=1.0, hi=1e5)
+        _check_choice(s, "mesh_field", self.mesh_field, ("exact", "grid"))
+        g = self.mesh_grid_shape
+        if not (
+            isinstance(g, (tuple, list))
+            and len(g) == 3
+            and all(isinstance(v, int) and not isinstance(v, bool) for v in g)
+            and g[0] >= 2
+            and g[1] >= 2
+            and g[2] >= 3
+            and g[0] * (g[1] + 1) * (g[2] + 1) <= 4_000_000
+        ):
+            raise _err(
+                s,
+                "mesh_grid_shape",
+                g,
+                "expected (radial nodes >= 2, polar intervals >= 2, azimuthal intervals >= 3), at most 4,000,000 nodes",
+            )
+        if self.mesh_field == "grid" and not self.mesh:
+            raise _err(s, "mesh_field", self.mesh_field, "the grid surrogate is for a mesh body (asteroid.shape)")
 
     @property
     def mesh(self) -> bool:

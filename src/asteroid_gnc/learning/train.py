@@ -53,6 +53,10 @@ except ImportError:  # not POSIX: no run-folder locks
     fcntl = None
 
 
+#: fields of a run's overrides, besides the observation model's, that its periodic greedy test flies too
+_TEST_MODEL_FIELDS = ("task.range_scale_estimate", "asteroid.mesh_field", "asteroid.mesh_grid_shape")
+
+
 class RunLocked(ValueError):
     """Another process is training in this run folder."""
 
@@ -262,9 +266,10 @@ class Trainer:
         # shared with earlier trainers of this config in this process (a recipe's stages, a resume):
         # their traced update and test are reused, with bit-identical results (see shared_learner)
         self.learner: Learner = shared_learner(cfg, env_overrides)
-        # the test preset's episodes, observed as in training (the observation-model fields of the overrides)
-        # (and with the on-board range-scale estimate where training flies it)
-        obs_over = {k: v for k, v in env_overrides.items() if k in OBSERVATION_FIELDS + ("task.range_scale_estimate",)}
+        # the test preset's episodes, observed as in training (the observation-model fields of the overrides),
+        # with the on-board range-scale estimate where training flies it, and a mesh body's field as
+        # training flies it (the surrogate grid where training flies it: the exact field is too slow to test on)
+        obs_over = {k: v for k, v in env_overrides.items() if k in OBSERVATION_FIELDS + _TEST_MODEL_FIELDS}
         self.test_env, self._test = self.learner.greedy_test(cfg.test_preset_resolved, obs_over, cfg.normalize_obs)
         self.wall_s = 0.0
         self.best = None  # (good-landing rate, -fuel) of the best greedy test

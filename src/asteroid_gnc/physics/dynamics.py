@@ -30,7 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import asteroid, contact, gravity, mesh, polyhedron, spacecraft
+from . import asteroid, contact, gravity, mesh, mesh_grid, polyhedron, spacecraft
 from . import components as C
 
 
@@ -69,9 +69,10 @@ class Model:
     side_m: float
     tank_m: tuple  # (3,) fuel feed point [m]
     isp_g0: float  # Isp * g_ref [m/s]
-    gravity: str  # "prolate", "general", "point_mass" or "polyhedron" (a mesh body)
+    gravity: str  # "prolate", "general", "point_mass", "polyhedron" (a mesh body) or "grid" (its surrogate)
     spin_model: str  # "torque_free" or "paper"
     mesh: mesh.MeshBank | None = None  # the mesh bodies (asteroid.shape), None for the ellipsoid
+    grid: mesh_grid.FieldGrid | None = None  # asteroid.mesh_field = "grid": the bodies' surrogate fields
 
     @property
     def directions(self) -> np.ndarray:
@@ -87,8 +88,11 @@ class Model:
         a = cfg.asteroid
         g = "point_mass" if a.gravity_model == "point_mass" else ("prolate" if a.prolate else "general")
         bank = mesh.bank_for(a.shape, a.irregular_key() if a.shape == "irregular" else ()) if a.mesh else None
+        grid = None
+        if bank is not None and a.mesh_field == "grid":
+            grid = mesh_grid.grid_for(bank, tuple(a.mesh_grid_shape))
         if bank is not None and g != "point_mass":
-            g = "polyhedron"
+            g = "grid" if grid is not None else "polyhedron"
         sc = cfg.spacecraft
         return cls(
             positions_m=tuple(map(tuple, sc.thruster_positions_m)),
@@ -98,6 +102,7 @@ class Model:
             gravity=g,
             spin_model=a.spin_model,
             mesh=bank,
+            grid=grid,
         )
 
     def mesh_tables(self, p: PhysParams, dtype) -> polyhedron.Polyhedron:
@@ -130,6 +135,7 @@ class _StepConst(NamedTuple):
     poly: polyhedron.Polyhedron | None = None  # mesh body: the body's tables at unit size
     scale: jax.Array | None = None  # mesh body: its size s [m]
     grho: jax.Array | None = None  # mesh body: G rho = mu / (s^3 vol) [1/s^2]
+    body: jax.Array | None = None  # mesh body: its index in the bank
 
 
 def _step_const(model: Model, p: PhysParams, thrust_N) -> _StepConst:
@@ -144,10 +150,11 @@ def _step_const(model: Model, p: PhysParams, thrust_N) -> _StepConst:
     j0 = p.m0 * model.side_m**2 / 6.0  # paper Eq. inertia_tensor for a cube: m/12 (s^2 + s^2)
     P0 = C.sym_parallel_axis(com0)
     J_O0 = tuple((j0 if i < 3 else 0.0) + p.m0 * P0[i] for i in range(6))
-    poly = scale = grho = None
+    poly = scale = grho = body = None
     if model.mesh is not None:
         dt = jnp.result_type(p.mu)
-        poly = model.mesh_tables(p, dt)
+        body = jnp.zeros((), jnp.int32) if model.mesh.size == 1 else p.shape_index
+        poly = None if model.gravity == "grid" else model.mesh_tables(p, dt)
         scale = p.shape_scale
         vol = jnp.asarray(model.mesh.volume, dt)[p.shape_index]
         grho = p.mu / (vol * scale**3)
@@ -171,6 +178,7 @@ def _step_const(model: Model, p: PhysParams, thrust_N) -> _StepConst:
         poly=poly,
         scale=scale,
         grho=grho,
+        body=body,
     )
 
 
@@ -184,6 +192,12 @@ def _gravity_c(model: Model, k: _StepConst, r):
         ev, _, fv, _, _ = polyhedron._block_terms(k.poly, ru)  # (3, B) each
         g = tuple((-k.grho * k.scale) * (ev[i] - fv[i]) for i in range(3))
         return tuple(c.reshape(jnp.shape(r[0])) for c in g)
+    if model.gravity == "grid":  # the surrogate (module mesh_grid), scaled as the exact model
+        ru = jnp.stack(r, axis=-1).reshape(-1, 3) / jnp.reshape(k.scale, (-1, 1))
+        body = jnp.broadcast_to(jnp.reshape(k.body, (-1,)), (ru.shape[0],))
+        g1 = jax.vmap(lambda b, x: mesh_grid.acceleration_unit(model.grid, b, x))(body, ru)  # (B, 3)
+        f = jnp.reshape(k.grho * k.scale, (-1, 1))
+        return tuple((f[:, 0] * g1[:, i]).reshape(jnp.shape(r[0])) for i in range(3))
     return gravity.general_components(*r, k.a2, k.b2, k.c2, k.mu)
 
 
@@ -346,8 +360,11 @@ def hull_touches_c(model: Model, params: PhysParams, r, q_BN, q_AN, m):
     dcm_AB = jnp.stack([jnp.stack(row) for row in _dcm_AB_c(q_BN, q_AN)])
     r_com = com_offset_B(model, params, m)
     centre = jnp.stack(r) - dcm_AB @ r_com
-    poly = model.mesh_tables(params, jnp.result_type(params.mu))
     s = params.shape_scale
+    if model.grid is not None:  # the surrogate's surface (module mesh_grid)
+        body = jnp.zeros((), jnp.int32) if model.mesh.size == 1 else params.shape_index
+        return mesh_grid.box_touches_surface(model.grid, body, centre / s, dcm_AB, 0.5 * model.side_m / s)
+    poly = model.mesh_tables(params, jnp.result_type(params.mu))
     tri = jnp.moveaxis(poly.face_v, 0, 1)  # (F, 3, 3) at unit size
     dt = poly.face_n.dtype
     i = 0 if model.mesh.size == 1 else params.shape_index
