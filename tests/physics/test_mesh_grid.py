@@ -147,6 +147,12 @@ def test_config_rejects_a_grid_without_a_mesh_and_bad_shapes():
             with_overrides(make_config("itokawa"), {"asteroid.mesh_grid_shape": bad})
 
 
+@pytest.fixture(autouse=True)
+def _cache_in_tmp(tmp_path_factory, monkeypatch):
+    """Grids built here are cached in a temporary folder, not the user's cache."""
+    monkeypatch.setenv("ASTEROID_GNC_CACHE", str(tmp_path_factory.getbasetemp() / "mesh-grids"))
+
+
 def _irregular_env(**over):
     from asteroid_gnc.env import Env
 
