@@ -105,6 +105,10 @@ class Model:
             grid=grid,
         )
 
+    def mesh_body(self, p: PhysParams) -> jax.Array:
+        """The episode's body's index in the mesh bank (int32 (); 0 for a one-body bank)."""
+        return jnp.zeros((), jnp.int32) if self.mesh.size == 1 else p.shape_index
+
     def mesh_tables(self, p: PhysParams, dtype) -> polyhedron.Polyhedron:
         """The episode's body's :class:`.polyhedron.Polyhedron` tables at unit size (a mesh model)."""
         tables = self.mesh.tables(dtype)
@@ -153,7 +157,7 @@ def _step_const(model: Model, p: PhysParams, thrust_N) -> _StepConst:
     poly = scale = grho = body = None
     if model.mesh is not None:
         dt = jnp.result_type(p.mu)
-        body = jnp.zeros((), jnp.int32) if model.mesh.size == 1 else p.shape_index
+        body = model.mesh_body(p)
         poly = None if model.gravity == "grid" else model.mesh_tables(p, dt)
         scale = p.shape_scale
         vol = jnp.asarray(model.mesh.volume, dt)[p.shape_index]
@@ -362,7 +366,7 @@ def hull_touches_c(model: Model, params: PhysParams, r, q_BN, q_AN, m):
     centre = jnp.stack(r) - dcm_AB @ r_com
     s = params.shape_scale
     if model.grid is not None:  # the surrogate's surface (module mesh_grid)
-        body = jnp.zeros((), jnp.int32) if model.mesh.size == 1 else params.shape_index
+        body = model.mesh_body(params)
         return mesh_grid.box_touches_surface(model.grid, body, centre / s, dcm_AB, 0.5 * model.side_m / s)
     poly = model.mesh_tables(params, jnp.result_type(params.mu))
     tri = jnp.moveaxis(poly.face_v, 0, 1)  # (F, 3, 3) at unit size
