@@ -142,12 +142,23 @@ def cmd_evaluate(args) -> int:
             raise ValueError("--address needs --backend ray")
         if args.workers and args.backend != "ray":
             raise ValueError("--workers needs --backend ray")
+        if args.store and args.backend == "ray":
+            raise ValueError("--store flies in this process: it does not go with --backend ray")
         _check_address(args.address)
         for opt, path in (("--json", args.json), ("--csv", args.csv)):
             if path:
                 check_output_file(path, opt)
         if args.figures:
             check_output_dir(args.figures, "--figures")
+        store = None
+        if args.store:
+            check_output_dir(args.store, "--store")
+            from .blockstore import BlockStore, run_identity
+            from .evaluation import block_plan
+
+            size = block_plan(args.episodes, args.block)[0]
+            ident = run_identity(cfg, args.policy, args.act, args.seed, args.episodes, size, 64)
+            store = BlockStore(args.store, ident, log=lambda msg: print(msg, file=sys.stderr))
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -184,7 +195,9 @@ def cmd_evaluate(args) -> int:
             print(f"error: {e}", file=sys.stderr)
             return 1
     else:
-        res = monte_carlo(env, policy, args.episodes, seed=args.seed, progress=not args.quiet, block=args.block)
+        res = monte_carlo(
+            env, policy, args.episodes, seed=args.seed, progress=not args.quiet, block=args.block, store=store
+        )
     thrust_ok = None
     if args.thrust_feasibility:  # the same draws: per-episode thrust demand of the approach and the hold
         from .approach import thrust_feasibility
@@ -202,6 +215,9 @@ def cmd_evaluate(args) -> int:
     )
     if args.backend == "ray":
         title += f"\nbackend ray: {res['shards']} shards on {res['workers']} workers"
+    if store is not None:
+        title += (f"\nstore {args.store}: {res['blocks_stored']} blocks read back; wall is the flying time "
+                  f"of every block")  # fmt: skip
     print(format_table(s, title))
     if args.figures:
         from .evaluation import record_episodes
@@ -270,6 +286,7 @@ def cmd_evaluate(args) -> int:
             "backend": args.backend,
             "wall_s": res["wall_s"],
             "env_steps": res["env_steps"],
+            **({"blocks_stored": res["blocks_stored"]} if store is not None else {}),
         }
         from .learning.checkpoint import atomic_write_bytes, dumps_strict
 
@@ -528,6 +545,8 @@ def cmd_campaign(args) -> int:
             raise ValueError("--address needs --backend ray")
         if args.workers and args.backend != "ray":
             raise ValueError("--workers needs --backend ray")
+        if args.store and args.backend == "ray":
+            raise ValueError("--store flies in this process: it does not go with --backend ray")
         _check_address(args.address)
         out = args.out or os.path.join("campaigns", os.path.basename(c.path)[: -len(".toml")])
         check_output_dir(out, "--out")
@@ -743,6 +762,13 @@ def main(argv=None) -> int:
         help="also check each episode's thrust demand (approach.thrust_feasibility: the approach and the "
         "hold on the target against what the failed thruster set can give): CSV columns "
         "param/thrust_path_ratio and param/thrust_hold_ratio, the good-landing rate of the feasible episodes",
+    )
+    e.add_argument(
+        "--store",
+        metavar="DIR",
+        help="keep each finished block of episodes in DIR (atomically) and fly only the blocks not there: "
+        "a killed run, started again with the same arguments, goes on where it stopped, bit for bit "
+        "the same results (module blockstore)",
     )
     e.add_argument("--quiet", action="store_true", help="no progress bar")
     _backend_args(e)

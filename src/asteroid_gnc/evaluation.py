@@ -202,15 +202,18 @@ class BlockRunner:
         self._chunk = jax.pmap(run_chunk, in_axes=(0, 0, 0, 0, 0, 0, None))
         self._finish = jax.pmap(partial(_episode_columns, env))
 
-    def run(self, seed: int, blocks: Iterable[int], progress: Progress | None = None) -> dict:
+    def run(self, seed: int, blocks: Iterable[int], progress: Progress | None = None, on_block=None) -> dict:
         """Per-episode NumPy arrays (see :func:`monte_carlo`) of the episodes of ``blocks`` of ``seed``,
-        block after block in the order given (``len(blocks) * block`` episodes)."""
+        block after block in the order given (``len(blocks) * block`` episodes). ``on_block(b, cols,
+        wall_s)``, if given, is called for each block as soon as it is flown (its columns, and its
+        share of the seconds its group of blocks took)."""
         blocks = [int(b) for b in blocks]
         if not blocks:
             raise ValueError("no blocks to fly")
         d, env = self.devices, self.env
         parts = []
         for r in range(0, len(blocks), d):
+            t0 = time.perf_counter()
             group = blocks[r : r + d]
             idx = jnp.asarray(group + [group[-1]] * (d - len(group)), jnp.int32)  # pad: fly one again, drop it
             params, state, obs, pcarry, ret, ks = self._start(seed, idx)
@@ -225,6 +228,10 @@ class BlockRunner:
                     break
             cols = jax.tree.map(np.asarray, self._finish(state, params, ret))
             parts.append({k: v[: len(group)].reshape(-1) for k, v in cols.items()})
+            if on_block is not None:
+                wall = (time.perf_counter() - t0) / len(group)
+                for i, b in enumerate(group):
+                    on_block(b, {k: v[i] for k, v in cols.items()}, wall)
         return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
 
@@ -319,6 +326,7 @@ def monte_carlo(
     progress: bool = True,
     label: str = "evaluate",
     block: int | None = None,
+    store=None,
 ) -> dict:
     """Run ``episodes`` episodes of ``env`` under ``policy``; returns per-episode NumPy arrays.
 
@@ -332,14 +340,36 @@ def monte_carlo(
     Keys: ``cause`` (index into CAUSES), ``good_landing`` (criterion "paper"), ``good_landing_aim``
     (criterion "aim"; see :meth:`Env.good_landing`), the terminal metrics, ``steps``, ``t_s``,
     ``return``, ``wall_s``, ``env_steps`` and the sampled parameters under ``param/...``.
+
+    ``store``: a :class:`.blockstore.BlockStore` of this run (the caller checks that its identity is
+    this run's: :func:`.blockstore.run_identity`). The blocks it holds are read, not flown; each block
+    flown is written to it as soon as it is done, so a killed run goes on from its last block. Then
+    ``wall_s`` is the seconds spent flying every block, in whichever process flew it, and
+    ``blocks_stored`` the number read back.
     """
     size, nblocks = block_plan(episodes, block)
     t0 = time.perf_counter()
     runner = block_runner(env, policy, size, chunk)
-    bar = Progress(math.ceil(nblocks / runner.devices) * env.max_steps, label, progress)
-    cols = runner.run(seed, range(nblocks), bar)
-    bar.close()
-    return dict(finish_results(cols, episodes, time.perf_counter() - t0), landing_limits=landing_limits(env.config))
+    done = {} if store is None else {b: c for b in range(nblocks) if (c := store.load(b)) is not None}
+    todo = [b for b in range(nblocks) if b not in done]
+    flown = {}
+
+    def keep(b, cols, wall_s):
+        flown[b] = dict(cols, _wall_s=np.asarray(wall_s))
+        if store is not None:
+            store.save(b, cols, wall_s)
+
+    if todo:
+        bar = Progress(math.ceil(len(todo) / runner.devices) * env.max_steps, label, progress)
+        runner.run(seed, todo, bar, on_block=keep)
+        bar.close()
+    parts = [done.get(b, flown.get(b)) for b in range(nblocks)]
+    cols = {k: np.concatenate([p[k] for p in parts]) for k in parts[0] if k != "_wall_s"}
+    wall = time.perf_counter() - t0 if store is None else sum(float(p["_wall_s"]) for p in parts)
+    out = dict(finish_results(cols, episodes, wall), landing_limits=landing_limits(env.config))
+    if store is not None:
+        out["blocks_stored"] = len(done)
+    return out
 
 
 def landing_limits(cfg) -> tuple:
