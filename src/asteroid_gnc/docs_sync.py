@@ -376,9 +376,18 @@ def _chain(m: dict) -> list[tuple[str, int]]:
     """(stage folder, env-steps) of a policy's training chain, first stage first, from ``init_from``."""
     out, x = [], m.get("init_from")
     while x:
-        out.append((os.path.basename(os.path.dirname(x.get("path") or "")) or "?", int(x.get("env_steps") or 0)))
+        path = x.get("path") or ""
+        stage = os.path.basename(path) if x.get("from_policy_file") else os.path.basename(os.path.dirname(path))
+        out.append((stage or "?", int(x.get("env_steps") or 0)))
         x = x.get("parent_init_from")
     return out[::-1]
+
+
+def _validation_set(sets: dict | None) -> str:
+    """How a recipe's validation changed its preset: its field model, widened ranges (any other field)."""
+    sets = dict(sets or {})
+    out = [f"{sets.pop('asteroid.mesh_field')} field"] if "asteroid.mesh_field" in sets else []
+    return "".join(f", {x}" for x in out + (["widened ranges"] if sets else []))
 
 
 def policy_training(root: str = ROOT) -> str:
@@ -399,7 +408,7 @@ def policy_training(root: str = ROOT) -> str:
         if v:
             val = (
                 f"{v['good_landing_pct']:.2f} / {v['good_landing_aim_pct']:.2f} ({v['act']}, {v['episodes']:,} "
-                f"{v['dtype']} episodes of seed {v['seed']}, preset `{v['preset']}`{', widened ranges' if v.get('set') else ''})"
+                f"{v['dtype']} episodes of seed {v['seed']}, preset `{v['preset']}`{_validation_set(v.get('set'))})"
             )
         else:
             val = "-"
