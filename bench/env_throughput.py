@@ -140,6 +140,59 @@ def mesh_cost(cases, n, reps, chunk):
         )
 
 
+def face_select_cost(shape: str, n: int, reps: int):
+    """The mesh contact test's choice of the faces it tests in full (physics.mesh.box_touches_mesh):
+    the search it uses (physics.mesh.first_true: cumulative count and binary search) against a sort
+    (lax.top_k of the 32 nearest) and a scatter compaction (jnp.nonzero with a fixed size), beside the
+    bounding-sphere gaps alone (what every method computes first) and one exact polyhedral gravity
+    evaluation for scale, at n points near the surface of the shape at unit size, float64, per batch of n."""
+    from asteroid_gnc.physics import mesh, polyhedron
+
+    bank = mesh.bank_for(shape)
+    poly = jax.tree.map(lambda a: a[0], bank.tables("float64"))
+    cen, rad = jnp.asarray(bank.face_centre[0]), jnp.asarray(bank.face_radius[0])
+    rng = np.random.default_rng(0)
+    f = rng.integers(bank.n_faces, size=n)
+    pts = jnp.asarray(bank.face_centre[0][f] * (1.0 + rng.uniform(0.0, 0.02, (n, 1))))
+    half = 1.0 / float(bank.unit_m[0])  # a 2 m hull at the shape's true size
+
+    def gap(c):
+        return jnp.linalg.norm(cen - c, axis=-1) - rad
+
+    def by_sort(c):
+        return jax.lax.top_k(-gap(c), mesh.NEAR_FACES)[1]
+
+    def by_scatter(c):
+        g = gap(c)
+        return jnp.nonzero(g <= 3.0**0.5 * half, size=mesh.NEAR_FACES, fill_value=jnp.argmin(g))[0]
+
+    def by_search(c):
+        g = gap(c)
+        return mesh.first_true(g <= 3.0**0.5 * half, mesh.NEAR_FACES, jnp.argmin(g))
+
+    fns = {
+        "sort": jax.jit(jax.vmap(by_sort)),
+        "nonzero": jax.jit(jax.vmap(by_scatter)),
+        "search": jax.jit(jax.vmap(by_search)),
+        "gap": jax.jit(jax.vmap(lambda c: jnp.argmin(gap(c)))),
+        "gravity": jax.jit(lambda r: polyhedron._block_terms(poly, r)[0]),
+    }
+    ms = {}
+    for name, fn in fns.items():
+        jax.block_until_ready(fn(pts))
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            jax.block_until_ready(fn(pts))
+        ms[name] = 1e3 * (time.perf_counter() - t0) / reps
+    print(
+        f"face_select shape={shape} faces={bank.n_faces} N={n} sort_ms={ms['sort']:.1f} "
+        f"nonzero_ms={ms['nonzero']:.1f} search_ms={ms['search']:.1f} gaps_only_ms={ms['gap']:.1f} "
+        f"gravity_eval_ms={ms['gravity']:.1f} sort_over_search={ms['sort'] / ms['search']:.2f} "
+        f"(float64, one device, {reps} calls each)",
+        flush=True,
+    )
+
+
 def gravity_cost(dtype, form, n=4096, reps=200):
     dt = jnp.dtype(dtype)
     rng = np.random.default_rng(0)
@@ -169,6 +222,9 @@ def main(argv=None):
     ap.add_argument("--contact-n", type=int, default=4096, help="batch size of contact_cost")
     ap.add_argument("--mesh-cases", nargs="+", default=list(MESH_CASES), choices=[*MESH_CASES, "none"])
     ap.add_argument("--mesh-n", type=int, default=256, help="batch size of mesh_cost")
+    ap.add_argument("--face-select", nargs="+", default=["itokawa_4998", "eros_7790"], metavar="SHAPE",
+                    help="shape models for face_select_cost ('none': skip)")  # fmt: skip
+    ap.add_argument("--face-select-n", type=int, default=250, help="points per face_select_cost call")
     a = ap.parse_args(argv)
     print(
         f"# jax {jax.__version__}, backend {jax.default_backend()}, {jax.local_device_count()} devices, {os.cpu_count()} cpus",
@@ -191,6 +247,8 @@ def main(argv=None):
             f"(float32, N={a.contact_n}, medians of {a.contact_runs} alternating runs each)",
             flush=True,
         )
+    for shape in (x for x in a.face_select if x != "none"):
+        face_select_cost(shape, a.face_select_n, 10)
     cases = [c for c in a.mesh_cases if c != "none"]
     if cases:
         mesh_cost(cases, a.mesh_n, a.reps or 4, a.chunk)

@@ -70,6 +70,19 @@ def test_box_triangle_overlap_matches_polygon_clipping():
     assert agree == 4000
 
 
+def test_first_true_lists_the_first_true_entries_in_order():
+    # against NumPy's flatnonzero, padded with the fill: none, a few, exactly k and more than k True
+    rng = np.random.default_rng(5)
+    fn = jax.jit(lambda m: mesh.first_true(m, 8, -7))
+    for density in (0.0, 0.001, 0.004, 0.02, 0.5, 1.0):
+        for _ in range(20):
+            m = rng.uniform(size=1000) < density
+            want = np.full(8, -7)
+            nz = np.flatnonzero(m)[:8]
+            want[: len(nz)] = nz
+            assert np.array_equal(np.asarray(fn(jnp.asarray(m))), want)
+
+
 def test_box_inside_mesh_and_outside():
     v, f = polyhedron.icosphere(2)
     v = v / np.linalg.norm(v, axis=-1, keepdims=True) * 20.0

@@ -236,6 +236,15 @@ def near_face_count(tri_A, point_A, radius_m):
     return jnp.sum(jnp.linalg.norm(cen - point_A, axis=-1) - rad <= radius_m)
 
 
+def first_true(mask, k: int, fill):
+    """Indices (int32 (k,)) of the first ``k`` True entries of the bool vector ``mask``, in order, and
+    ``fill`` in the places left: the k-th True is where the running count of ``mask`` first reaches k
+    (a cumulative sum and a binary search, no sort and no scatter)."""
+    count = jnp.cumsum(mask, dtype=jnp.int32)
+    idx = jnp.searchsorted(count, jnp.arange(1, k + 1, dtype=jnp.int32), side="left", method="scan_unrolled")
+    return jnp.where(idx < mask.shape[0], idx, fill).astype(jnp.int32)
+
+
 def box_touches_mesh(
     tri_A, poly: polyhedron.Polyhedron, centre_A, dcm_AB, half_m, near: int = NEAR_FACES, spheres=None
 ):
@@ -243,16 +252,20 @@ def box_touches_mesh(
     (:func:`box_touches_triangles`) or the cube's centre is inside (solid-angle sum > 2 pi of the
     tables ``poly``, the same mesh).
 
-    Only the ``near`` faces whose bounding spheres come nearest the cube's circumsphere get the full
-    test; the others cannot touch the cube as long as fewer than ``near`` faces come within its
-    circumradius (:func:`near_face_count`, at most a few for the shipped presets, see tests).
+    Only the faces whose bounding spheres reach the cube's circumsphere (radius sqrt(3) h about its
+    centre, widened by 1e-6 of itself against rounding) get the full test, at most ``near`` of them
+    (the first by index) with the nearest face filling the unused places; a face whose sphere does not
+    reach the cube's cannot touch it. Exact as long as fewer than ``near`` faces come that close
+    (:func:`near_face_count`, at most a few for the shipped presets, see tests). The faces are picked
+    by :func:`first_true`, not a sort: on the CPU ``lax.top_k`` over thousands of faces cost more than
+    the step's polyhedral gravity (bench/env_throughput.py, ``face_select`` lines).
     ``spheres``: the faces' bounding spheres (centroids, radii) if known (a bank holds them), else
     computed here."""
     F = tri_A.shape[0]
     if F > near:
         cen, rad = _bounding_spheres(tri_A) if spheres is None else spheres
         gap = jnp.linalg.norm(cen - centre_A, axis=-1) - rad
-        _, idx = jax.lax.top_k(-gap, near)
+        idx = first_true(gap <= (3.0**0.5 * (1.0 + 1e-6)) * half_m, near, jnp.argmin(gap))
         tri_A = tri_A[idx]
     faces_hit = jnp.any(box_touches_triangles(tri_A, centre_A, dcm_AB, half_m))
     _, _, _, _, w = polyhedron._block_terms(poly, centre_A[None, :])
