@@ -120,9 +120,9 @@ def test_the_shapes_table_reads_the_evaluate_files_and_refuses_others(tmp_path):
 
     os.makedirs(tmp_path / "reports" / "shapes")
     stat = {"mean": 40.0, "std": 1.0, "max": 60.0, "n": 1}
-    for preset, episodes in D.SHAPE_RUNS:
+    for policy, preset, episodes, seed, _ in D.SHAPE_RUNS:
         doc = {
-            "policy": "aim", "preset": preset, "episodes": episodes, "seed": 0, "dtype": "float64",
+            "policy": policy, "preset": preset, "episodes": episodes, "seed": seed, "dtype": "float64",
             "good_landing_pct": 99.5, "good_landing_ci95": [98.0, 99.9], "good_landing_aim_pct": 99.0,
             "good_landing_aim_ci95": [97.0, 99.8], "floor_feasible_pct": 100.0,
             "good_landing_aim_of_feasible_pct": 99.0, "good_landing_aim_of_feasible_ci95": [97.0, 99.8],
@@ -130,11 +130,12 @@ def test_the_shapes_table_reads_the_evaluate_files_and_refuses_others(tmp_path):
             "miss_aim_point_cm": stat, "fuel_kg": {"mean": 0.7, "std": 0.1, "max": 0.9, "n": 1},
             "site_rejected_pct": 1.25, "site_unreachable_episodes": 0,
         }  # fmt: skip
-        with open(tmp_path / "reports" / "shapes" / f"aim-{preset}.json", "w") as f:
+        with open(tmp_path / "reports" / "shapes" / f"{policy}-{preset}.json", "w") as f:
             json.dump(doc, f)
     text = D.shapes_table(str(tmp_path))
-    assert text.count("| `") == len(D.SHAPE_RUNS)
-    assert "| 99.00 [97.00, 99.80] |" in text and "| position 2 | 1 | 1.25 / 0 |" in text
+    assert text.count("\n| `") == len(D.SHAPE_RUNS)
+    assert "| 99.00 [97.00, 99.80] |" in text and "| position 2 | 1 (< 2.78 %) | 1.25 / 0 |" in text  # 1 of 200
+    assert "| 1 (< 0.56 %) |" in text  # 1 of 1,000: Wilson upper bound 0.564 %
     path = tmp_path / "reports" / "shapes" / "aim-itokawa.json"
     doc = json.loads(path.read_text())
     doc["episodes"] = 7

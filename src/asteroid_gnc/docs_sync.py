@@ -518,46 +518,64 @@ def basilisk_table(root: str = ROOT) -> str:
     )
 
 
-#: the shape presets and the episodes each was flown on, for docs/results.md: ``reports/shapes/aim-<preset>.json``
-SHAPE_RUNS = (("irregular", 1000), ("itokawa", 200), ("eros-shaped", 200))
+#: the mesh-body Monte Carlos of docs/results.md: (policy, preset, episodes, seed, block store or None),
+#: each ``reports/shapes/<policy>-<preset>.json`` written by :func:`_shape_cmd`
+SHAPE_RUNS = (
+    ("aim", "irregular", 1000, 0, None),
+    ("aim", "itokawa", 200, 0, None),
+    ("aim", "eros-shaped", 200, 0, None),
+)
 
 
-def _shape_cmd(preset: str, episodes: int) -> str:
-    stem = f"reports/shapes/aim-{preset}"
+def _shape_cmd(policy: str, preset: str, episodes: int, seed: int, store: str | None) -> str:
+    stem = f"reports/shapes/{policy}-{preset}"
+    tail = f"--store {store}" if store else f"--figures {stem}"
     return (
-        f"asteroid-gnc evaluate --policy aim --preset {preset} --episodes {episodes} --seed 0 --act greedy "
-        f"--json {stem}.json --csv {stem}.csv --figures {stem}"
+        f"asteroid-gnc evaluate --policy {policy} --preset {preset} --episodes {episodes} --seed {seed} --act greedy "
+        f"--json {stem}.json --csv {stem}.csv {tail}"
     )
 
 
 def shapes_table(root: str = ROOT) -> str:
-    """The shipped ``aim`` (trained on ellipsoids) flown on each mesh-body preset, read from the
-    ``evaluate --json`` files in ``reports/shapes/``: both criteria, the share of episodes feasible by the
-    navigation floor and a reachable site, the rate among them, failures, sites, fuel."""
+    """The shipped ``aim`` (trained on ellipsoids) and ``aim-itokawa`` (fine-tuned on Itokawa's grid
+    surrogate) flown on the mesh-body presets, read from the ``evaluate --json`` files in
+    ``reports/shapes/``: both criteria, the share of episodes feasible by the navigation floor and a
+    reachable site, the rate among them, failures, contacts (with the Wilson upper bound of their
+    rate), sites, fuel."""
+    from .evaluation import wilson_interval
+
     rows, cmds = [], []
-    for preset, episodes in SHAPE_RUNS:
-        cmd = _shape_cmd(preset, episodes)
-        rel = f"reports/shapes/aim-{preset}.json"
+    for policy, preset, episodes, seed, store in SHAPE_RUNS:
+        cmd = _shape_cmd(policy, preset, episodes, seed, store)
+        rel = f"reports/shapes/{policy}-{preset}.json"
         s = _report_json(root, rel, cmd)
-        if (s["policy"], s["preset"], s["episodes"], s["seed"], s["dtype"]) != ("aim", preset, episodes, 0, "float64"):
+        if (s["policy"], s["preset"], s["episodes"], s["seed"], s["dtype"]) != (
+            policy,
+            preset,
+            episodes,
+            seed,
+            "float64",
+        ):
             raise SyncError(f"{rel} is not the output of {cmd}")
         fails = ", ".join(f"{k} {v}" for k, v in s["failures_aim"].items()) or "none"
         # the site keys: in files written since evaluate --json carries them
         sites = f"{s['site_rejected_pct']:.2f} / {s['site_unreachable_episodes']}" if "site_rejected_pct" in s else "-"
+        contacts = s.get("causes", {}).get("contact", 0)
         rows.append(
-            f"| `{preset}` | {episodes} | {_ci(s, 'good_landing_aim')} | {_ci(s, 'good_landing')} "
+            f"| `{policy}` | `{preset}` | {episodes} | {seed} | {_ci(s, 'good_landing_aim')} | {_ci(s, 'good_landing')} "
             f"| {s['floor_feasible_pct']:.2f} | {_ci(s, 'good_landing_aim_of_feasible')} | {fails} "
-            f"| {s.get('causes', {}).get('contact', 0)} | {sites} "
+            f"| {contacts} (< {100 * wilson_interval(contacts, episodes)[1]:.2f} %) | {sites} "
             f"| {s['miss_aim_point_cm']['mean']:.1f} | {s['fuel_kg']['mean']:.3f} |"
         )
         cmds.append(cmd)
     return (
-        "The shipped `aim` (trained on ellipsoids only) flown greedily, float64, on the mesh-body presets, "
-        "exact polyhedral gravity and hull-mesh contact; seed 0.\n\n"
-        "| preset | episodes | good landing % (aim) [95 % CI] | good landing % (paper) [95 % CI] "
+        "The shipped `aim` (trained on ellipsoids only) and `aim-itokawa` (`aim` fine-tuned on Itokawa's grid "
+        "surrogate) flown greedily, float64, on the mesh-body presets, exact polyhedral gravity and hull-mesh "
+        "contact; contact with the 95 % Wilson upper bound of its rate.\n\n"
+        "| policy | preset | episodes | seed | good landing % (aim) [95 % CI] | good landing % (paper) [95 % CI] "
         "| feasible % (floor and site) | aim, of feasible % [95 % CI] | failures (aim) | contact "
         "| sites rejected % / unreachable episodes | miss cm mean | fuel kg mean |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n\n"
         "Written by `python -m asteroid_gnc.docs_sync` from the files in `reports/shapes/`, each written by:"
         "\n\n```\n" + "\n".join(cmds) + "\n```"
     )
