@@ -99,6 +99,46 @@ def test_a_damaged_or_foreign_block_file_is_flown_again(setup, tmp_path):
     _assert_same(res, full)
 
 
+def test_a_block_missing_a_column_is_flown_again_and_a_store_of_another_run_is_refused(setup, tmp_path):
+    from asteroid_gnc.learning.checkpoint import load_arrays, save_arrays
+
+    cfg, env, pol, full = setup
+    store = BlockStore(str(tmp_path / "mc"), _identity(cfg))
+    monte_carlo(env, pol, EPISODES, seed=SEED, progress=False, block=BLOCK, store=store)
+    arrays, meta = load_arrays(store.block_path(1))
+    arrays.pop("param/range_bias")  # the metadata still lists it
+    save_arrays(store.block_path(1), arrays, meta)
+    logged = []
+    store = BlockStore(str(tmp_path / "mc"), _identity(cfg), log=logged.append)
+    res = monte_carlo(env, pol, EPISODES, seed=SEED, progress=False, block=BLOCK, store=store)
+    assert res["blocks_stored"] == 4 and "columns are not those its metadata lists" in logged[0]
+    _assert_same(res, full)
+    with pytest.raises(ValueError, match=r"another run than the one asked \(differs in seed\)"):
+        monte_carlo(env, pol, EPISODES, seed=SEED + 1, progress=False, block=BLOCK, store=store)
+    with pytest.raises(ValueError, match=r"differs in block, episodes"):
+        monte_carlo(env, pol, 4, seed=SEED, progress=False, block=4, store=store)
+
+
+def test_the_identity_follows_the_policy_file_not_its_path(tmp_path, monkeypatch):
+    import shutil
+
+    from asteroid_gnc.policies.trained import shipped_path
+
+    cfg = with_overrides(make_config("paper"), SHORTER)
+    shutil.copy(shipped_path("compact"), tmp_path / "p.npz")
+    monkeypatch.chdir(tmp_path)
+    a = run_identity(cfg, "p.npz", "greedy", 0, 10, 5, 64)
+    b = run_identity(cfg, "./p.npz", "greedy", 0, 10, 5, 64)
+    c = run_identity(cfg, "compact", "greedy", 0, 10, 5, 64)
+    assert a["policy"] == b["policy"] == c["policy"] and a["policy"].startswith("sha256:")
+    BlockStore(str(tmp_path / "mc"), a)
+    BlockStore(str(tmp_path / "mc"), c)  # the same file by its shipped name: the same run
+    shutil.copy(shipped_path("aim"), tmp_path / "p.npz")
+    with pytest.raises(ValueError, match=r"differs in policy\)"):
+        BlockStore(str(tmp_path / "mc"), run_identity(cfg, "p.npz", "greedy", 0, 10, 5, 64))
+    assert "source_sha256" in a and "jax" in a and a["jax"].endswith(("x64=True", "x64=False"))
+
+
 def test_cli_store_resumes_and_refuses_bad_combinations(tmp_path, capsys):
     base = ["evaluate", "--policy", "scripted", "--episodes", "3", "--block", "2", "--seed", "1", "--quiet",
             *sum((["--set", f"{k}={v}"] for k, v in SHORTER.items()), [])]  # fmt: skip
@@ -114,3 +154,6 @@ def test_cli_store_resumes_and_refuses_bad_combinations(tmp_path, capsys):
     assert "holds blocks of another run (differs in seed)" in capsys.readouterr().err
     assert cli.main([*base, "--store", store, "--backend", "ray"]) == 2
     assert "--store flies in this process" in capsys.readouterr().err
+    missing = str(tmp_path / "missing")  # a policy file that is not there: no store is made
+    assert cli.main([*base, "--policy", str(tmp_path / "nope.npz"), "--store", missing]) == 2
+    assert "nope.npz" in capsys.readouterr().err and not os.path.exists(os.path.join(missing, "run.json"))

@@ -313,9 +313,10 @@ def test_itokawa_sites_lie_on_the_mesh_with_clear_aim_points():
 
 @pytest.mark.parametrize("preset", ["itokawa", "eros-shaped", "irregular"])
 def test_near_faces_cover_every_face_a_hull_can_touch(preset):
-    # the contact test gives the full separating-axis test to the NEAR_FACES faces nearest the hull;
-    # exact while fewer faces come within the hull's circumradius (half-diagonal + centre-of-mass
-    # offset) of its centre: checked at 2,000 points within 3 m of the surface of the smallest bodies
+    # the contact test gives the full separating-axis test to the faces whose bounding spheres reach
+    # the cube's circumsphere, at most NEAR_FACES of them: exact while no more come that close. Checked
+    # with a wider radius (the hull's circumradius about its centre of mass: half-diagonal + centre-of-
+    # mass offset), at 2,000 centre-of-mass positions within 3 m of the surface of the smallest bodies
     import asteroid_gnc
     from asteroid_gnc import scenario
     from asteroid_gnc.config import make_config

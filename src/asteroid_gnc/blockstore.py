@@ -6,8 +6,10 @@ episodes on an exact polyhedral body take hours on two cores) can be cut anywher
 process, on another day, with results bit-identical to one uninterrupted run: :class:`BlockStore` keeps
 each block's columns as ``block-NNNNN.npz`` (written atomically, read back without pickle and checked)
 beside ``run.json``, the run's identity (configuration, policy file digest, act mode, seed, episodes,
-block size, chunk, package version). A store made by another run is refused with the fields that differ;
-a block file that cannot be read, or does not hold a block of this run, is reported and flown again.
+block size, chunk, and the code: package version, a digest of the flight modules' source, JAX version,
+backend and x64 mode). A store made by another run is refused with the fields that differ; a block file
+that cannot be read, or does not hold a block of this run, is reported and flown again. The episode
+count is part of the identity: a store is finished, not extended.
 
 ``asteroid-gnc evaluate ... --store DIR`` flies through one.
 """
@@ -36,10 +38,40 @@ def file_digest(path: str) -> str:
     return h.hexdigest()
 
 
+#: files and folders of the package that do not decide an episode's draws or flight (interface, reports,
+#: orchestration): left out of the source digest, so that editing them does not orphan a store
+_NOT_FLIGHT = {"cli.py", "docs_sync.py", "reports.py", "campaign.py", "sweep.py", "distributed.py", "demo.py",
+               "figures.py", "recipe.py", "blockstore.py", "gym.py", "compiled.py", "integrations", "campaigns",
+               "recipes"}  # fmt: skip
+
+
+def source_digest() -> str:
+    """SHA-256 (hex) of every file of the package that decides an episode: its ``.py`` files less those
+    in ``_NOT_FLIGHT``, and the shipped shape models (``data/``), so that a store is not reused across
+    changes to the simulator, the sensors, the scenario, the policies or the networks."""
+    root = os.path.dirname(os.path.abspath(__file__))
+    h = hashlib.sha256()
+    for dirpath, dirnames, filenames in os.walk(root):
+        rel = os.path.relpath(dirpath, root)
+        dirnames[:] = sorted(d for d in dirnames if d != "__pycache__" and not (rel == "." and d in _NOT_FLIGHT))
+        in_data = rel.split(os.sep)[0] == "data"
+        for name in sorted(filenames):
+            if (rel == "." and name in _NOT_FLIGHT) or not (name.endswith(".py") or in_data):
+                continue
+            path = os.path.join(dirpath, name)
+            h.update(os.path.relpath(path, root).encode() + b"\0" + bytes.fromhex(file_digest(path)))
+    return h.hexdigest()
+
+
 def run_identity(cfg, policy: str, act: str, seed: int, episodes: int, block: int, chunk: int) -> dict:
     """What makes two Monte Carlos the same run: the full configuration (``cfg.to_dict()``), the
-    policy's name and, for a policy file (a path or a shipped name), the SHA-256 of its bytes, the act
-    mode, seed, episode count, block size and chunk, and the package version."""
+    policy (the SHA-256 of its file's bytes for a policy file, a path or a shipped name; its name
+    otherwise), the act mode, seed, episode count, block size and chunk; the code that flies it (the
+    package version, :func:`source_digest`, the JAX and jaxlib versions, backend and x64 mode, on
+    which bit-for-bit results depend). ``policy_name`` is kept for the reader, not compared."""
+    import jax
+    import jaxlib
+
     from . import __version__
     from .policies import policy_file
     from .policies.trained import shipped_names, shipped_path
@@ -47,15 +79,18 @@ def run_identity(cfg, policy: str, act: str, seed: int, episodes: int, block: in
     path = policy_file(policy)
     if path is None and policy in shipped_names():
         path = shipped_path(policy)
-    digest = file_digest(path.split(":")[0]) if path is not None and os.path.isfile(path.split(":")[0]) else None
+    digest = file_digest(path) if path is not None and os.path.isfile(path) else None
     return json.loads(
         dumps_strict(
             {
                 "store_version": STORE_VERSION,
                 "package_version": __version__,
+                "source_sha256": source_digest(),
+                "jax": f"{jax.__version__} jaxlib {jaxlib.__version__} {jax.default_backend()} "
+                f"x64={bool(jax.config.jax_enable_x64)}",
                 "config": cfg.to_dict(),
-                "policy": policy,
-                "policy_sha256": digest,
+                "policy": policy if digest is None else f"sha256:{digest}",
+                "policy_name": policy,
                 "act": act,
                 "seed": int(seed),
                 "episodes": int(episodes),
@@ -92,7 +127,7 @@ class BlockStore:
                     stored = json.loads(f.read().decode())
             except (ValueError, OSError) as e:
                 raise ValueError(f"--store {path}: {RUN_FILE} cannot be read ({e}); remove the folder") from None
-            diff = _differences(stored, identity)
+            diff = [d for d in _differences(stored, identity) if d != "policy_name"]
             if diff:
                 raise ValueError(
                     f"--store {path}: holds blocks of another run (differs in {', '.join(diff[:6])}"
@@ -117,10 +152,15 @@ class BlockStore:
             if meta.get("block_index") != b or meta.get("run_sha256") != self.digest:
                 raise CheckpointError(f"{path}: not block {b} of this run")
             n = self.identity["block"]
+            columns = meta.get("columns")
+            got = {k: str(v.dtype) for k, v in arrays.items() if k != "_wall_s"}
+            if not isinstance(columns, dict) or got != columns:
+                raise CheckpointError(f"{path}: its columns are not those its metadata lists")
             for k, v in arrays.items():
                 if k != "_wall_s" and v.shape != (n,):
                     raise CheckpointError(f"{path}: {k} has shape {v.shape}, expected ({n},)")
-            if arrays.get("_wall_s", np.zeros(2)).shape != ():
+            wall = arrays.get("_wall_s", np.zeros(2))
+            if wall.shape != () or not np.isfinite(wall) or wall < 0:
                 raise CheckpointError(f"{path}: no block wall time")
         except CheckpointError as e:
             self.log(f"{e}: flown again")
@@ -129,12 +169,30 @@ class BlockStore:
 
     @property
     def digest(self) -> str:
-        return hashlib.sha256(dumps_strict(self.identity, sort_keys=True).encode()).hexdigest()
+        """SHA-256 of the run's identity (less ``policy_name``), which every block file carries."""
+        ident = {k: v for k, v in self.identity.items() if k != "policy_name"}
+        return hashlib.sha256(dumps_strict(ident, sort_keys=True).encode()).hexdigest()
+
+    def check_run(self, config: dict, seed: int, episodes: int, block: int, chunk: int) -> None:
+        """ValueError unless this store's run has this configuration (``cfg.to_dict()``), seed, episode
+        count, block size and chunk (what :func:`.evaluation.monte_carlo` is asked to fly)."""
+        want = json.loads(dumps_strict({"config": config, "seed": seed, "episodes": episodes, "block": block,
+                                        "chunk": chunk}))  # fmt: skip
+        diff = _differences({k: self.identity.get(k) for k in want}, want)
+        if diff:
+            raise ValueError(
+                f"block store {self.path} holds another run than the one asked (differs in {', '.join(diff[:6])})"
+            )
 
     def save(self, b: int, cols: dict, wall_s: float) -> None:
         """Write block ``b``'s columns atomically (a kill leaves the previous state of the folder)."""
         save_arrays(
             self.block_path(b),
             {**cols, "_wall_s": np.asarray(float(wall_s))},
-            {"kind": KIND, "block_index": int(b), "run_sha256": self.digest},
+            {
+                "kind": KIND,
+                "block_index": int(b),
+                "run_sha256": self.digest,
+                "columns": {k: str(np.asarray(v).dtype) for k, v in cols.items()},
+            },  # fmt: skip
         )

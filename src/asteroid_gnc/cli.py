@@ -150,15 +150,8 @@ def cmd_evaluate(args) -> int:
                 check_output_file(path, opt)
         if args.figures:
             check_output_dir(args.figures, "--figures")
-        store = None
         if args.store:
             check_output_dir(args.store, "--store")
-            from .blockstore import BlockStore, run_identity
-            from .evaluation import block_plan
-
-            size = block_plan(args.episodes, args.block)[0]
-            ident = run_identity(cfg, args.policy, args.act, args.seed, args.episodes, size, 64)
-            store = BlockStore(args.store, ident, log=lambda msg: print(msg, file=sys.stderr))
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -168,8 +161,16 @@ def cmd_evaluate(args) -> int:
     from .policies import make_policy
 
     env = Env(cfg)
+    store = None
     try:
         policy = make_policy(args.policy, env, mode=args.act)
+        if args.store:  # once the policy loads: a store names the run it holds
+            from .blockstore import BlockStore, run_identity
+            from .evaluation import block_plan
+
+            size = block_plan(args.episodes, args.block)[0]
+            ident = run_identity(cfg, args.policy, args.act, args.seed, args.episodes, size, 64)
+            store = BlockStore(args.store, ident, log=lambda msg: print(msg, file=sys.stderr))
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -545,8 +546,6 @@ def cmd_campaign(args) -> int:
             raise ValueError("--address needs --backend ray")
         if args.workers and args.backend != "ray":
             raise ValueError("--workers needs --backend ray")
-        if args.store and args.backend == "ray":
-            raise ValueError("--store flies in this process: it does not go with --backend ray")
         _check_address(args.address)
         out = args.out or os.path.join("campaigns", os.path.basename(c.path)[: -len(".toml")])
         check_output_dir(out, "--out")

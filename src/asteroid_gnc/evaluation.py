@@ -342,13 +342,16 @@ def monte_carlo(
     ``return``, ``wall_s``, ``env_steps`` and the sampled parameters under ``param/...``.
 
     ``store``: a :class:`.blockstore.BlockStore` of this run (the caller checks that its identity is
-    this run's: :func:`.blockstore.run_identity`). The blocks it holds are read, not flown; each block
-    flown is written to it as soon as it is done, so a killed run goes on from its last block. Then
-    ``wall_s`` is the seconds spent flying every block, in whichever process flew it, and
-    ``blocks_stored`` the number read back.
+    this run's code and policy: :func:`.blockstore.run_identity`; its configuration, seed, episodes,
+    block size and chunk are checked here). The blocks it holds are read, not flown; each block flown
+    is written to it as soon as it is done, so a killed run goes on from its last block. Then
+    ``wall_s`` is the seconds spent flying every block, in whichever process flew it (each process's
+    compilation counted in its first group of blocks), and ``blocks_stored`` the number read back.
     """
     size, nblocks = block_plan(episodes, block)
     t0 = time.perf_counter()
+    if store is not None:
+        store.check_run(env.config.to_dict(), seed, episodes, size, chunk)
     runner = block_runner(env, policy, size, chunk)
     done = {} if store is None else {b: c for b in range(nblocks) if (c := store.load(b)) is not None}
     todo = [b for b in range(nblocks) if b not in done]
@@ -364,6 +367,12 @@ def monte_carlo(
         runner.run(seed, todo, bar, on_block=keep)
         bar.close()
     parts = [done.get(b, flown.get(b)) for b in range(nblocks)]
+    schema = {k: v.dtype for k, v in parts[0].items()}
+    for b, p in enumerate(parts):
+        if {k: v.dtype for k, v in p.items()} != schema:
+            raise ValueError(
+                f"block {b} of {'the store' if store is None else store.path} has other columns than block 0"
+            )
     cols = {k: np.concatenate([p[k] for p in parts]) for k in parts[0] if k != "_wall_s"}
     wall = time.perf_counter() - t0 if store is None else sum(float(p["_wall_s"]) for p in parts)
     out = dict(finish_results(cols, episodes, wall), landing_limits=landing_limits(env.config))

@@ -219,7 +219,8 @@ def box_touches_triangles(tri_A, centre_A, dcm_AB, half_m):
     return ~sep
 
 
-#: faces given the full separating-axis test per contact check: the nearest by bounding sphere
+#: faces given the full separating-axis test per contact check, at most: those whose bounding spheres
+#: reach the cube's circumsphere
 NEAR_FACES = 32
 
 
@@ -253,10 +254,12 @@ def box_touches_mesh(
     tables ``poly``, the same mesh).
 
     Only the faces whose bounding spheres reach the cube's circumsphere (radius sqrt(3) h about its
-    centre, widened by 1e-6 of itself against rounding) get the full test, at most ``near`` of them
-    (the first by index) with the nearest face filling the unused places; a face whose sphere does not
-    reach the cube's cannot touch it. Exact as long as fewer than ``near`` faces come that close
-    (:func:`near_face_count`, at most a few for the shipped presets, see tests). The faces are picked
+    centre, widened by 1e-6 of itself and 64 ulps of 1 against the rounding of the distances, which are
+    computed at unit body size) get the full test, at most ``near`` of them (the first by index) with
+    the nearest face filling the unused places; a face whose sphere does not reach the cube's cannot
+    touch it. Exact as long as at most ``near`` faces come that close (:func:`near_face_count`, at most
+    a few for the shipped presets, see tests); beyond that the faces past the first ``near`` by index
+    go untested (a sort would keep the nearest instead). The faces are picked
     by :func:`first_true`, not a sort: on the CPU ``lax.top_k`` over thousands of faces cost more than
     the step's polyhedral gravity (bench/env_throughput.py, ``face_select`` lines).
     ``spheres``: the faces' bounding spheres (centroids, radii) if known (a bank holds them), else
@@ -265,7 +268,8 @@ def box_touches_mesh(
     if F > near:
         cen, rad = _bounding_spheres(tri_A) if spheres is None else spheres
         gap = jnp.linalg.norm(cen - centre_A, axis=-1) - rad
-        idx = first_true(gap <= (3.0**0.5 * (1.0 + 1e-6)) * half_m, near, jnp.argmin(gap))
+        reach = 3.0**0.5 * half_m * (1.0 + 1e-6) + 64.0 * jnp.finfo(gap.dtype).eps  # rounding of |cen - o| ~ 1
+        idx = first_true(gap <= reach, near, jnp.argmin(gap))
         tri_A = tri_A[idx]
     faces_hit = jnp.any(box_touches_triangles(tri_A, centre_A, dcm_AB, half_m))
     _, _, _, _, w = polyhedron._block_terms(poly, centre_A[None, :])
