@@ -58,6 +58,10 @@ CASES = {
             "irregular-l2",
             "--mesh-n",
             "4",
+            "--face-select",
+            "itokawa_1000",
+            "--face-select-n",
+            "8",
         ],  # fmt: skip
         [
             (rf"gravity_cost form=(prolate|general) dtype=float32 N=16 ns_per_point={NUM} \(one device\)", 2),
@@ -68,6 +72,7 @@ CASES = {
                 1,
             ),
             (rf"contact_cost env_steps_per_s_with=\d+ without=\d+ ratio={NUM} ", 1),
+            (rf"face_select shape=itokawa_1000 faces=1000 N=8 sort_ms={NUM} nonzero_ms={NUM} search_ms={NUM} ", 1),
         ],
     ),
     "monte_carlo_backends": (
