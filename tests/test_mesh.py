@@ -83,6 +83,32 @@ def test_first_true_lists_the_first_true_entries_in_order():
             assert np.array_equal(np.asarray(fn(jnp.asarray(m))), want)
 
 
+@pytest.mark.parametrize("dtype", ["float32", "float64"])
+def test_the_faces_picked_for_the_full_test_give_the_verdict_of_every_face(dtype):
+    # box_touches_mesh tests in full only the faces whose bounding spheres reach the cube's; against
+    # the same separating-axis test on every face of Itokawa (1,000 faces, unit size, a 2 m hull at its
+    # true size), at 3,000 poses from 2 m inside to 3 m above the surface, grazing ones among them
+    import asteroid_gnc
+
+    asteroid_gnc.enable_x64()
+    bank = mesh.bank_for("itokawa_1000")
+    poly = jax.tree.map(lambda a: a[0].astype(dtype), bank.tables("float64"))
+    tri = jnp.moveaxis(poly.face_v, 0, 1)
+    half = jnp.asarray(1.0 / float(bank.unit_m[0]), dtype)
+    rng = np.random.default_rng(7)
+    f = rng.integers(tri.shape[0], size=3000)
+    nrm = np.asarray(mesh.face_normals(tri))[f]
+    depth = rng.uniform(-2.0, 3.0, (3000, 1)) * float(half)  # in half sides: inside, grazing, clear
+    centres = jnp.asarray(np.asarray(tri.mean(axis=1))[f] + nrm * depth, dtype)
+    dcm = jnp.asarray(np.stack([_random_rotation(rng) for _ in range(3000)]), dtype)
+    got = jax.jit(jax.vmap(lambda c, m: mesh.box_touches_mesh(tri, poly, c, m, half)))(centres, dcm)
+    every = jax.jit(jax.vmap(lambda c, m: jnp.any(mesh.box_touches_triangles(tri, c, m, half))))(centres, dcm)
+    inside = jax.jit(jax.vmap(lambda c: polyhedron._block_terms(poly, c[None, :])[4][0] > 2 * np.pi))(centres)
+    want = np.asarray(every) | np.asarray(inside)
+    assert 500 < int(want.sum()) < 2500  # many contacts and many misses
+    assert np.array_equal(np.asarray(got), want)
+
+
 def test_box_inside_mesh_and_outside():
     v, f = polyhedron.icosphere(2)
     v = v / np.linalg.norm(v, axis=-1, keepdims=True) * 20.0
