@@ -524,6 +524,7 @@ SHAPE_RUNS = (
     ("aim", "irregular", 1000, 0, None),
     ("aim", "itokawa", 200, 0, None),
     ("aim", "eros-shaped", 200, 0, None),
+    ("aim-itokawa", "itokawa", 5000, 3, "reports/shapes/mc/aim-itokawa-itokawa-seed3"),
 )
 
 
