@@ -73,12 +73,10 @@ def run_identity(cfg, policy: str, act: str, seed: int, episodes: int, block: in
     import jaxlib
 
     from . import __version__
+    from .learning.checkpoint import resolve_policy
     from .policies import policy_file
-    from .policies.trained import shipped_names, shipped_path
 
-    path = policy_file(policy)
-    if path is None and policy in shipped_names():
-        path = shipped_path(policy)
+    path = policy_file(resolve_policy(policy))  # a shipped name: its file
     digest = file_digest(path) if path is not None and os.path.isfile(path) else None
     return json.loads(
         dumps_strict(
